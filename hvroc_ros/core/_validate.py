@@ -1,0 +1,44 @@
+"""One place for argument validation of the core's public functions."""
+
+import numpy as np
+
+from hvroc_ros.core.exceptions import DimensionError, ParameterError
+
+
+def as_array(value: object, shape: tuple[int | None, ...], name: str) -> np.ndarray:
+    """Return ``value`` as a finite float array of ``shape``; ``None`` entries match any size.
+
+    Raises
+    ------
+    DimensionError
+        If the shape does not match; the message shows expected and found shapes.
+    ParameterError
+        If an entry is NaN or infinite.
+    """
+    array = np.asarray(value, dtype=float)
+    if array.ndim != len(shape) or any(
+        want is not None and want != got for want, got in zip(shape, array.shape, strict=False)
+    ):
+        expected = '(' + ', '.join('*' if s is None else str(s) for s in shape) + ')'
+        raise DimensionError(f'{name}: expected shape {expected} but found {array.shape}')
+    if not np.all(np.isfinite(array)):
+        raise ParameterError(f'{name}: contains NaN or infinite values')
+    return array
+
+
+def check_symmetric_psd(matrix: np.ndarray, name: str) -> None:
+    """Raise ParameterError unless ``matrix`` is symmetric positive semidefinite."""
+    scale = max(np.linalg.norm(matrix, 1), np.finfo(float).tiny)
+    tolerance = 100 * np.spacing(scale)
+    if np.max(np.abs(matrix - matrix.T)) > tolerance:
+        raise ParameterError(f'{name}: must be symmetric')
+    if np.min(np.linalg.eigvalsh(matrix)) < -1e-10 * scale:
+        raise ParameterError(f'{name}: must be positive semidefinite')
+
+
+def check_positive(value: float, name: str) -> float:
+    """Return ``value`` as float if finite and > 0, else raise ParameterError."""
+    number = float(value)
+    if not np.isfinite(number) or number <= 0:
+        raise ParameterError(f'{name}: must be a finite number > 0, got {value!r}')
+    return number

@@ -1,0 +1,150 @@
+"""Exact mean and covariance of a closed loop with additive and multiplicative noise (section 3).
+
+Every closed loop of the project (human alone over z = [x, xhat_H]; human with automation over
+z = [x, xhat_H, xhat_A]) is written in one form::
+
+    z_{t+1} = F_t z_t + sum_j eps_{j,t} M_{j,t} z_t + w_t,   w_t ~ N(0, W_t),  eps ~ N(0, 1)
+
+with all noises independent and white. Then, exactly, m_{t+1} = F_t m_t and
+P_{t+1} = F_t P_t F_t' + W_t + sum_j M_{j,t} (P_t + m_t m_t') M_{j,t}'.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hvroc_ros.core.lqs import LQSProblem
+
+
+@dataclass(frozen=True)
+class LinearStochasticSystem:
+    """A time-varying linear system with multiplicative noise over z (size nz).
+
+    Attributes
+    ----------
+    F : (N-1, nz, nz) ndarray
+        Mean transition.
+    M : (N-1, J, nz, nz) ndarray
+        Multiplicative noise directions, one per scalar unit-variance noise.
+    W : (N-1, nz, nz) ndarray
+        Additive noise covariance.
+    mean0 : (nz,) ndarray
+    cov0 : (nz, nz) ndarray
+    """
+
+    F: np.ndarray
+    M: np.ndarray
+    W: np.ndarray
+    mean0: np.ndarray
+    cov0: np.ndarray
+
+
+@dataclass(frozen=True)
+class Moments:
+    """First and second central moments over the horizon.
+
+    Attributes
+    ----------
+    mean : (N, nz) ndarray
+    cov : (N, nz, nz) ndarray
+    """
+
+    mean: np.ndarray
+    cov: np.ndarray
+
+    def second_moment(self) -> np.ndarray:
+        """Return E[z z'] (N, nz, nz)."""
+        return self.cov + np.einsum('ta,tb->tab', self.mean, self.mean)
+
+
+def propagate_moments(system: LinearStochasticSystem) -> Moments:
+    """Propagate mean and covariance exactly over the horizon.
+
+    Parameters
+    ----------
+    system : LinearStochasticSystem
+
+    Returns
+    -------
+    Moments
+        With mean (N, nz) and cov (N, nz, nz); N = len(system.F) + 1.
+    """
+    F, M, W = system.F, system.M, system.W
+    steps, nz = F.shape[0], F.shape[1]
+    mean = np.empty((steps + 1, nz))
+    cov = np.empty((steps + 1, nz, nz))
+    mean[0] = system.mean0
+    cov[0] = system.cov0
+    has_multiplicative = M.shape[1] > 0
+    for t in range(steps):
+        m_t, P_t = mean[t], cov[t]
+        P_next = F[t] @ P_t @ F[t].T + W[t]
+        if has_multiplicative:
+            E_t = P_t + np.outer(m_t, m_t)
+            P_next += np.einsum('jab,bc,jdc->ad', M[t], E_t, M[t])
+        mean[t + 1] = F[t] @ m_t
+        cov[t + 1] = 0.5 * (P_next + P_next.T)
+    return Moments(mean, cov)
+
+
+def human_loop(problem: LQSProblem, L: np.ndarray, K: np.ndarray) -> LinearStochasticSystem:
+    """The human-alone closed loop over z = [x, xhat] for any gains (algorithms.md section 3).
+
+    Parameters
+    ----------
+    problem : LQSProblem
+    L : (N-1, m, n) ndarray
+        Control gains, u_t = -L[t] xhat_t.
+    K : (N-1, n, k) ndarray
+        Filter gains.
+
+    Returns
+    -------
+    LinearStochasticSystem
+        Over z (2n), with J = c + d multiplicative directions.
+    """
+    A, B, H, C, D = problem.A, problem.B, problem.H, problem.C, problem.D
+    steps, n = L.shape[0], A.shape[0]
+    BL = B @ L  # (N-1, n, n)
+    KH = K @ H
+    F = np.zeros((steps, 2 * n, 2 * n))
+    F[:, :n, :n] = A
+    F[:, :n, n:] = -BL
+    F[:, n:, :n] = KH
+    F[:, n:, n:] = A - BL - KH
+    c, d = C.shape[0], D.shape[0]
+    M = np.zeros((steps, c + d, 2 * n, 2 * n))
+    # Control-dependent noise C_i u = -C_i L xhat enters the state row.
+    M[:, :c, :n, n:] = -np.einsum('inm,tmk->tink', C, L)
+    # State-dependent sensory noise D_j x enters the estimate through K.
+    M[:, c:, n:, :n] = np.einsum('tnk,jkl->tjnl', K, D)
+    W = np.zeros((steps, 2 * n, 2 * n))
+    W[:, :n, :n] = problem.Omega_xi
+    W[:, n:, n:] = K @ problem.Omega_omega @ K.transpose(0, 2, 1) + problem.Omega_eta
+    mean0 = np.r_[problem.x0, problem.x0]
+    cov0 = np.zeros((2 * n, 2 * n))
+    cov0[:n, :n] = problem.Sigma0
+    return LinearStochasticSystem(F, M, W, mean0, cov0)
+
+
+def expected_cost(problem: LQSProblem, L: np.ndarray, moments: Moments) -> float:
+    """Human cost E[J] from the moments of the human-alone loop.
+
+    Parameters
+    ----------
+    problem : LQSProblem
+    L : (N-1, m, n) ndarray
+    moments : Moments
+        Of ``human_loop(problem, L, K)``; the first n entries of z are x, the next n are xhat.
+    """
+    n = problem.A.shape[0]
+    second = moments.second_moment()
+    Exx, Ehh = second[:, :n, :n], second[:-1, n : 2 * n, n : 2 * n]
+    state_cost = np.einsum('tab,tba->', problem.Q, Exx)
+    effort = np.einsum('tma,mk,tkb,tba->', L, problem.R, L, Ehh)
+    return float(state_cost + effort)
+
+
+def control_energy(L: np.ndarray, second_moment: np.ndarray) -> np.ndarray:
+    """Return E[u_t' u_t] (N-1,) for u_t = -L[t] s_t, given E[s s'] (N or N-1, n, n)."""
+    return np.einsum('tma,tmb,tba->t', L, L, second_moment[: L.shape[0]])

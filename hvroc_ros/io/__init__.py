@@ -1,0 +1,1 @@
+"""File formats: subject and gains files, bags, configuration."""

@@ -1,0 +1,30 @@
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'hvroc_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
+        (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
+        (os.path.join('share', package_name, 'urdf'), glob('urdf/*.urdf')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='hvroc_ros developers',
+    maintainer_email='hvroc@example.org',
+    description='HVROC haptic study: LQS human model, HVROC synthesis, ROS 2 node graph.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'hvroc = hvroc_ros.cli:main',
+        ],
+    },
+)
