@@ -14,5 +14,5 @@ fi
 [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --upgrade pip 2>/dev/null || true
 "$venv/bin/python" -m pip install --quiet -r "$root/requirements.txt"
-"$venv/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e "$root"
+"$venv/bin/python" -m pip install --quiet --no-deps -e "$root"
 echo "$want" > "$stamp"

@@ -1,4 +1,4 @@
-"""The study's LQS human: subject parameters and the LQS problem they define (algorithms.md section 6)."""
+"""The study's LQS human: subject parameters and the LQS problem they define (algorithms.md 6)."""
 
 from dataclasses import dataclass, field
 
@@ -7,7 +7,14 @@ import numpy as np
 from hvroc_ros.core._validate import as_array, check_positive
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.core.lqs import LQSProblem
-from hvroc_ros.core.plant import N_STATES, P_REF, Plant, PlantParameters, build_plant, error_coordinates
+from hvroc_ros.core.plant import (
+    N_STATES,
+    P_REF,
+    Plant,
+    PlantParameters,
+    build_plant,
+    error_coordinates,
+)
 
 N_SIGMA = 9
 N_TERMINAL_WEIGHTS = 5

@@ -7,8 +7,8 @@ The model (algorithms.md section 2.1, paper convention C_i in R^{n x m})::
     xhat_{t+1} = A xhat_t + B u_t + K_t (y_t - H xhat_t) + eta_t,   u_t = -L_t xhat_t
 
 with cost E[x_N' Q_N x_N + sum_{t<N} (x_t' Q_t x_t + u_t' R u_t)]. Time runs over N state samples
-(index 0..N-1) and N-1 transitions; gains are stored as (N-1, ...) arrays, L[t] and K[t] acting on the
-transition t -> t+1.
+(index 0..N-1) and N-1 transitions; gains are stored as (N-1, ...) arrays, L[t] and K[t]
+acting on the transition t -> t+1.
 """
 
 from dataclasses import dataclass, field

@@ -88,7 +88,7 @@ def propagate_moments(system: LinearStochasticSystem) -> Moments:
 
 
 def human_loop(problem: LQSProblem, L: np.ndarray, K: np.ndarray) -> LinearStochasticSystem:
-    """The human-alone closed loop over z = [x, xhat] for any gains (algorithms.md section 3).
+    """Build the human-alone closed loop over z = [x, xhat] for any gains (section 3).
 
     Parameters
     ----------

@@ -1,0 +1,138 @@
+"""Sampling the LQS human step by step: the simulated participant and batched Monte Carlo.
+
+Trials run as columns: a state batch has shape (n, n_trials). All randomness comes from an explicit
+``np.random.Generator``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hvroc_ros.core.lqs import LQSProblem
+
+
+def _gaussian(cov: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
+    """Draw ``size`` columns from N(0, cov); cov (a, a) PSD, may be singular. Returns (a, size)."""
+    eigenvalues, eigenvectors = np.linalg.eigh(cov)
+    root = eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
+    return root @ rng.standard_normal((cov.shape[0], size))
+
+
+@dataclass
+class LQSAgent:
+    """The LQS human as an agent: noisy perception, non-adaptive filter and feedback controller.
+
+    The agent keeps its estimate xhat (n, n_trials); the caller owns the true state and the clock.
+    One transition t -> t+1 is ``u = command(t)``, then the world moves, ``observe(t, x_t)`` folds
+    in the measurement of the state at t (taken before the move) together with ``u``.
+
+    Attributes
+    ----------
+    problem : LQSProblem
+    L : (N-1, m, n) ndarray
+    K : (N-1, n, k) ndarray
+    rng : numpy.random.Generator
+    n_trials : int
+    """
+
+    problem: LQSProblem
+    L: np.ndarray
+    K: np.ndarray
+    rng: np.random.Generator
+    n_trials: int = 1
+
+    def __post_init__(self) -> None:
+        self.reset()
+
+    def reset(self, x0: np.ndarray | None = None) -> None:
+        """Start a new reach; the agent believes the state is ``x0`` (default problem.x0)."""
+        start = self.problem.x0 if x0 is None else np.asarray(x0, dtype=float)
+        self.xhat = np.repeat(start[:, np.newaxis], self.n_trials, axis=1)
+
+    def command(self, t: int) -> np.ndarray:
+        """Return u_t = -L[t] xhat_t, shape (m, n_trials)."""
+        return -self.L[t] @ self.xhat
+
+    def sense(self, x: np.ndarray) -> np.ndarray:
+        """Return the noisy perception H x + omega + sum_j eps_j D_j x of x (n, n_trials)."""
+        problem, rng = self.problem, self.rng
+        y = problem.H @ x + _gaussian(problem.Omega_omega, self.n_trials, rng)
+        if problem.D.shape[0]:
+            eps = rng.standard_normal((problem.D.shape[0], self.n_trials))
+            y += np.einsum('jkn,nt,jt->kt', problem.D, x, eps)
+        return y
+
+    def observe(self, t: int, y: np.ndarray, u: np.ndarray) -> None:
+        """Advance the estimate over t -> t+1 with measurement y_t (k, n_trials) and command u."""
+        problem = self.problem
+        innovation = y - problem.H @ self.xhat
+        self.xhat = problem.A @ self.xhat + problem.B @ u + self.K[t] @ innovation
+        if np.any(problem.Omega_eta):
+            self.xhat += _gaussian(problem.Omega_eta, self.n_trials, self.rng)
+
+
+def process_noise(problem: LQSProblem, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Return xi + sum_i eps_i C_i u (n, n_trials) for a command batch u (m, n_trials)."""
+    n_trials = u.shape[1]
+    noise = _gaussian(problem.Omega_xi, n_trials, rng)
+    if problem.C.shape[0]:
+        eps = rng.standard_normal((problem.C.shape[0], n_trials))
+        noise += np.einsum('inm,mt,it->nt', problem.C, u, eps)
+    return noise
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """Sampled trials.
+
+    Attributes
+    ----------
+    x : (N, n, n_trials) ndarray
+        True states.
+    xhat : (N, n, n_trials) ndarray
+        The human's estimates.
+    u : (N-1, m, n_trials) ndarray
+        Human commands.
+    """
+
+    x: np.ndarray
+    xhat: np.ndarray
+    u: np.ndarray
+
+
+def sample_human_trials(
+    problem: LQSProblem,
+    L: np.ndarray,
+    K: np.ndarray,
+    n_trials: int,
+    rng: np.random.Generator,
+) -> Trajectories:
+    """Monte-Carlo trials of the human-alone loop.
+
+    Parameters
+    ----------
+    problem : LQSProblem
+    L : (N-1, m, n) ndarray
+    K : (N-1, n, k) ndarray
+    n_trials : int
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    Trajectories
+    """
+    steps = L.shape[0]
+    n, m = problem.B.shape
+    agent = LQSAgent(problem, L, K, rng, n_trials)
+    x = np.empty((steps + 1, n, n_trials))
+    xhat = np.empty_like(x)
+    u = np.empty((steps, m, n_trials))
+    x[0] = problem.x0[:, np.newaxis] + _gaussian(problem.Sigma0, n_trials, rng)
+    xhat[0] = agent.xhat
+    for t in range(steps):
+        u[t] = agent.command(t)
+        y = agent.sense(x[t])
+        x[t + 1] = problem.A @ x[t] + problem.B @ u[t] + process_noise(problem, u[t], rng)
+        agent.observe(t, y, u[t])
+        xhat[t + 1] = agent.xhat
+    return Trajectories(x, xhat, u)
