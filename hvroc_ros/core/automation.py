@@ -95,9 +95,12 @@ def automation_lqr(
         A_t = A if human_gains is None else A - plant.B_H @ human_gains[t]
         SB = S @ B
         # Scalar input: (r + B'SB) is 1 x 1; dividing avoids a solve with weights up to 1e30.
-        L_t = (SB.T @ A_t) / (r_A + float(B.T @ SB))
+        L_t = (SB.T @ A_t) / (r_A + (B.T @ SB)[0, 0])
         L_A[t] = L_t
-        S = Q_run + A_t.T @ S @ (A_t - B @ L_t)
+        # Joseph form: a sum of PSD terms. The short form Q + A'S(A - BL) cancels catastrophically
+        # once S is ~1e16 times Q (weights up to 1e30 are in the search box).
+        closed = A_t - B @ L_t
+        S = Q_run + r_A * L_t.T @ L_t + closed.T @ S @ closed
         S = 0.5 * (S + S.T)
     return L_A
 

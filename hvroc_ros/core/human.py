@@ -6,7 +6,8 @@ import numpy as np
 
 from hvroc_ros.core._validate import as_array, check_positive
 from hvroc_ros.core.exceptions import ParameterError
-from hvroc_ros.core.lqs import LQSProblem
+from hvroc_ros.core.lqs import LQSProblem, LQSSolution, solve_lqs
+from hvroc_ros.core.moments import Moments, human_loop, propagate_moments
 from hvroc_ros.core.plant import (
     N_STATES,
     P_REF,
@@ -128,3 +129,33 @@ def human_problem(
         x0=initial_state(subject.reach),
         Sigma0=np.zeros((N_STATES, N_STATES)),
     )
+
+
+@dataclass(frozen=True)
+class HumanModel:
+    """A subject's solved human-alone model: problem, gains and exact moments over [x, xhat].
+
+    Attributes
+    ----------
+    subject : SubjectParameters
+    plant : Plant
+    problem : LQSProblem
+    solution : LQSSolution
+    moments : Moments
+        Over z = [x, xhat_H] (2n).
+    """
+
+    subject: SubjectParameters
+    plant: Plant
+    problem: LQSProblem
+    solution: LQSSolution
+    moments: Moments
+
+
+def solve_human(subject: SubjectParameters, *, horizon: int | None = None) -> HumanModel:
+    """Solve a subject's LQS problem and propagate its exact human-alone moments."""
+    plant = build_plant(subject.plant)
+    problem = human_problem(subject, plant, horizon=horizon)
+    solution = solve_lqs(problem)
+    moments = propagate_moments(human_loop(problem, solution.L, solution.K))
+    return HumanModel(subject, plant, problem, solution, moments)

@@ -131,14 +131,14 @@ def _noise_sum(mats: np.ndarray, middle: np.ndarray) -> np.ndarray:
     """Return sum_i mats[i] @ middle @ mats[i].T for a stack (c, a, b) and middle (b, b)."""
     if mats.shape[0] == 0:
         return np.zeros((mats.shape[1], mats.shape[1]))
-    return np.einsum('iab,bc,idc->ad', mats, middle, mats)
+    return np.tensordot(mats @ middle, mats, axes=([0, 2], [0, 2]))
 
 
 def _noise_sum_transposed(mats: np.ndarray, middle: np.ndarray) -> np.ndarray:
     """Return sum_i mats[i].T @ middle @ mats[i] for a stack (c, a, b) and middle (a, a)."""
     if mats.shape[0] == 0:
         return np.zeros((mats.shape[2], mats.shape[2]))
-    return np.einsum('iab,ac,icd->bd', mats, middle, mats)
+    return np.tensordot(mats, middle @ mats, axes=([0, 1], [0, 1]))
 
 
 def _solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:

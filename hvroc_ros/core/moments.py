@@ -81,7 +81,8 @@ def propagate_moments(system: LinearStochasticSystem) -> Moments:
         P_next = F[t] @ P_t @ F[t].T + W[t]
         if has_multiplicative:
             E_t = P_t + np.outer(m_t, m_t)
-            P_next += np.einsum('jab,bc,jdc->ad', M[t], E_t, M[t])
+            # sum_j M_j E M_j' as one tensordot (a three-operand einsum would loop in Python).
+            P_next += np.tensordot(M[t] @ E_t, M[t], axes=([0, 2], [0, 2]))
         mean[t + 1] = F[t] @ m_t
         cov[t + 1] = 0.5 * (P_next + P_next.T)
     return Moments(mean, cov)

@@ -8,7 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hvroc_ros.core.automation import AutomationAgent, AutomationGains
 from hvroc_ros.core.lqs import LQSProblem
+from hvroc_ros.core.plant import Plant
 
 
 def _gaussian(cov: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
@@ -135,4 +137,58 @@ def sample_human_trials(
         x[t + 1] = problem.A @ x[t] + problem.B @ u[t] + process_noise(problem, u[t], rng)
         agent.observe(t, y, u[t])
         xhat[t + 1] = agent.xhat
+    return Trajectories(x, xhat, u)
+
+
+def sample_coupled_trials(
+    plant: Plant,
+    problem: LQSProblem,
+    L: np.ndarray,
+    K: np.ndarray,
+    gains: AutomationGains,
+    n_trials: int,
+    rng: np.random.Generator,
+) -> Trajectories:
+    """Monte-Carlo trials of the human with the automation acting through B_A.
+
+    Parameters
+    ----------
+    plant : Plant
+    problem : LQSProblem
+        Human-alone problem.
+    L : (N-1, 1, n) ndarray
+    K : (N-1, n, k) ndarray
+        The human's gains.
+    gains : AutomationGains
+    n_trials : int
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    Trajectories
+        ``u`` holds the human's commands; the automation's are not kept.
+    """
+    steps = L.shape[0]
+    n, m = problem.B.shape
+    human = LQSAgent(problem, L, K, rng, n_trials)
+    automation = AutomationAgent(plant, gains, n_trials)
+    automation.reset(problem.x0)
+    x = np.empty((steps + 1, n, n_trials))
+    xhat = np.empty_like(x)
+    u = np.empty((steps, m, n_trials))
+    x[0] = problem.x0[:, np.newaxis] + _gaussian(problem.Sigma0, n_trials, rng)
+    xhat[0] = human.xhat
+    for t in range(steps):
+        u[t] = human.command(t)
+        u_A = automation.command(t)
+        y = human.sense(x[t])
+        automation.observe(t, plant.H_A @ x[t], u_A)
+        x[t + 1] = (
+            problem.A @ x[t]
+            + problem.B @ u[t]
+            + plant.B_A @ u_A
+            + process_noise(problem, u[t], rng)
+        )
+        human.observe(t, y, u[t])
+        xhat[t + 1] = human.xhat
     return Trajectories(x, xhat, u)

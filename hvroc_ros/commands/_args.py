@@ -1,0 +1,31 @@
+"""Argument types shared by the subcommands (they validate at parse time)."""
+
+import argparse
+from pathlib import Path
+
+
+def existing_file(value: str) -> Path:
+    """Argparse type: a path that must be an existing file."""
+    path = Path(value)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f'no such file: {value}')
+    return path
+
+
+def positive_int(value: str) -> int:
+    """Argparse type: an integer >= 1."""
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected an integer, got {value!r}') from None
+    if number < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {number}')
+    return number
+
+
+def horizon(value: str) -> int:
+    """Argparse type: a horizon of at least 2 state samples."""
+    number = positive_int(value)
+    if number < 2:
+        raise argparse.ArgumentTypeError(f'a horizon needs at least 2 samples, got {number}')
+    return number

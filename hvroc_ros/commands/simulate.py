@@ -1,0 +1,113 @@
+"""``hvroc simulate``: exact mean and variance of the human-alone or human-automation loop."""
+
+import argparse
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hvroc_ros.commands._args import existing_file, horizon
+from hvroc_ros.core.automation import coupled_loop
+from hvroc_ros.core.human import HumanModel, solve_human
+from hvroc_ros.core.metrics import peak, time_to_target
+from hvroc_ros.core.moments import Moments, propagate_moments
+from hvroc_ros.core.plant import STATE_NAMES
+from hvroc_ros.io.gains_file import load_gains
+from hvroc_ros.io.paths import config_file
+from hvroc_ros.io.subject_file import load_subject
+
+REPORTED_STATES = ('p', 'v', 'f')
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register the subcommand."""
+    parser = subparsers.add_parser(
+        'simulate',
+        help='exact moments of the human-only or assisted reach',
+        description='Solve the subject\'s LQS model and print (or write as JSON) the exact mean '
+        'and variance of p, v, f over one reach, human-only or with an automation gains file.',
+    )
+    parser.add_argument('--subject', type=existing_file, default=None,
+                        help='subject YAML (default: the paper\'s subject)')
+    parser.add_argument('--horizon', type=horizon, default=None,
+                        help='state samples N (default: the subject file\'s)')
+    parser.add_argument('--gains', type=existing_file, default=None,
+                        help='automation gains file (.npz) from `hvroc synthesize`')
+    parser.add_argument('--json', metavar='PATH|-', default=None,
+                        help='write the result as JSON to PATH, or to stdout with -')
+    parser.add_argument('--plot', metavar='PNG', type=Path, default=None,
+                        help='write a figure of mean and variance of p (human-only and assisted)')
+    parser.set_defaults(run=run)
+
+
+def _moments_with_gains(model: HumanModel, gains_path: Path) -> Moments:
+    gains = load_gains(gains_path, model.subject).gains
+    solution = model.solution
+    system = coupled_loop(model.plant, model.problem, solution.L, solution.K, gains)
+    return propagate_moments(system)
+
+
+def result_document(model: HumanModel, moments: Moments, condition: str) -> dict[str, Any]:
+    """Return the JSON document of ``hvroc simulate`` for one set of moments."""
+    dt = model.subject.dt
+    N = moments.mean.shape[0]
+    index = {name: STATE_NAMES.index(name) for name in REPORTED_STATES}
+    var_p = moments.cov[:, 0, 0]
+    peak_var, peak_time = peak(var_p, dt)
+    reach = model.problem.x0[STATE_NAMES.index('p_ref')]
+    return {
+        'condition': condition,
+        'dt': dt,
+        'horizon': N,
+        't': np.round(np.arange(N) * dt, 12).tolist(),
+        'mean': {name: moments.mean[:, i].tolist() for name, i in index.items()},
+        'var': {name: moments.cov[:, i, i].tolist() for name, i in index.items()},
+        'expected_cost': model.solution.expected_cost,
+        'iterations': model.solution.iterations,
+        'time_to_target': time_to_target(moments.mean[:, 0], reach, dt),
+        'peak_var_p': peak_var,
+        'peak_var_p_time': peak_time,
+        'end_var_p': float(var_p[-1]),
+        'end_mean_p': float(moments.mean[-1, 0]),
+    }
+
+
+def _summary(document: dict[str, Any]) -> str:
+    sd = np.sqrt(document['var']['p'])
+    return (
+        f'{document["condition"]}: N={document["horizon"]} dt={document["dt"]} s, '
+        f'end mean p {document["end_mean_p"]:.4f} m, peak SD p {100 * sd.max():.3f} cm '
+        f'at {document["peak_var_p_time"]:.2f} s, end SD p {100 * sd[-1]:.3f} cm, '
+        f'time to target {document["time_to_target"]:.2f} s, '
+        f'E[J] {document["expected_cost"]:.6g} ({document["iterations"]} iterations)'
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit code."""
+    subject = load_subject(args.subject or config_file('subject_paper.yaml')).subject
+    if args.horizon is not None:
+        subject = replace(subject, horizon=args.horizon)
+    model = solve_human(subject)
+    human = result_document(model, model.moments, 'human')
+    document = human
+    if args.gains is not None:
+        document = result_document(model, _moments_with_gains(model, args.gains), 'assisted')
+    if args.plot is not None:
+        from hvroc_ros.io.figures import plot_conditions
+
+        curves = [human] if document is human else [human, document]
+        plot_conditions(args.plot, curves)
+    if args.json is None:
+        if document is not human:
+            print(_summary(human))
+        print(_summary(document))
+    elif args.json == '-':
+        json.dump(document, sys.stdout)
+        sys.stdout.write('\n')
+    else:
+        Path(args.json).write_text(json.dumps(document))
+    return 0

@@ -1,0 +1,294 @@
+"""HVROC upper level: choose the automation's cost weights from the coupled moments (section 5).
+
+Proposition 1's structure, each term a squared deviation of a ratio to the human-only model
+(algorithms.md section 0, item 8)::
+
+    J = s_high ((O_mid - O_mid,h) / O_mid,h)^2 + s_low (O_mid / O_mid,h)^2
+      + s_end (O_N / O_N,h - rho_end)^2 + s_ref (|E p_N - p_ref| / |E p_N,h - p_ref|)^2
+      + s_eff sum_t E[u_A,t^2] / sum_t E[u_H,t^2]
+
+with O_t the position variance at sample t, mid = floor(N / 2), and the human-only effort
+sum_t E[u_H,t^2] of the human-alone model as the effort scale. The decision variables are
+log10 of the automation's LQR weights [q_p, q_v, q_pN, q_vN] with r_A = 1.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+
+from hvroc_ros.core._validate import as_array
+from hvroc_ros.core.automation import (
+    AutomationGains,
+    automation_estimator,
+    automation_lqr,
+    coupled_loop,
+)
+from hvroc_ros.core.exceptions import ParameterError
+from hvroc_ros.core.human import HumanModel
+from hvroc_ros.core.moments import Moments, control_energy, propagate_moments
+from hvroc_ros.core.plant import P_REF, P, Plant
+
+N_WEIGHTS = 4
+# Returned for weights whose coupled loop diverges numerically, so the optimiser moves away.
+_DIVERGED = 1e12
+
+
+@dataclass(frozen=True)
+class HvrocSettings:
+    """Upper-level objective and optimiser settings of one variant.
+
+    Attributes
+    ----------
+    s : (4,) ndarray
+        [s_highMidVar, s_lowMidVar, s_endVar, s_ref], >= 0; only one of the first two non-zero.
+    s_eff : float
+        Effort weight (0 is the paper's objective).
+    rho_end : float
+        Target endpoint-variance ratio: 0 is the literal reading, 1 keeps it human-like.
+    bounds_log10 : (2,) ndarray
+        Box on each log10 weight.
+    aware : bool
+        Plan the LQR on A - B_H L_H,t instead of A.
+    measurement_std : (2,) ndarray
+        Std of the automation's p [m] and v [m/s] measurements, for its estimator.
+    popsize, maxiter : int
+        Differential-evolution population multiplier and generations.
+    seed : int
+        Seed of the optimiser.
+    workers : int
+        Processes for the population evaluation (1 = serial).
+    """
+
+    s: np.ndarray
+    s_eff: float = 0.0
+    rho_end: float = 1.0
+    bounds_log10: np.ndarray = (-6.0, 14.0)  # type: ignore[assignment]
+    aware: bool = False
+    measurement_std: np.ndarray = (1e-4, 1e-3)  # type: ignore[assignment]
+    popsize: int = 10
+    maxiter: int = 60
+    seed: int = 1
+    workers: int = 1
+
+    def __post_init__(self) -> None:
+        s = as_array(self.s, (4,), 's')
+        if np.any(s < 0):
+            raise ParameterError('s: weights must be >= 0')
+        if s[0] > 0 and s[1] > 0:
+            raise ParameterError('s: only one of s_highMidVar and s_lowMidVar may be non-zero')
+        bounds = as_array(self.bounds_log10, (2,), 'bounds_log10')
+        if bounds[0] >= bounds[1]:
+            raise ParameterError('bounds_log10: lower bound must be below the upper bound')
+        if self.s_eff < 0 or not np.isfinite(self.s_eff):
+            raise ParameterError('s_eff: must be finite and >= 0')
+        if not np.isfinite(self.rho_end) or self.rho_end < 0:
+            raise ParameterError('rho_end: must be finite and >= 0')
+        std = as_array(self.measurement_std, (2,), 'measurement_std')
+        if np.any(std <= 0):
+            raise ParameterError('measurement_std: must be > 0')
+        for name, value in (('s', s), ('bounds_log10', bounds), ('measurement_std', std)):
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True)
+class HumanReference:
+    """Human-only values every ratio refers to."""
+
+    var_mid: float
+    var_end: float
+    end_error: float
+    effort: float
+
+
+@dataclass(frozen=True)
+class Ratios:
+    """Achieved ratios of a coupled loop to the human-only model."""
+
+    mid_var: float
+    peak_var: float
+    end_var: float
+    end_error: float
+    effort: float
+
+
+@dataclass(frozen=True)
+class HvrocResult:
+    """Result of :func:`synthesize`.
+
+    Attributes
+    ----------
+    gains : AutomationGains
+    log10_weights : (4,) ndarray
+        log10 [q_p, q_v, q_pN, q_vN].
+    objective : float
+    ratios : Ratios
+    moments : Moments
+        Of the coupled loop over [x, xhat_H, xhat_A].
+    evaluations : int
+    """
+
+    gains: AutomationGains
+    log10_weights: np.ndarray
+    objective: float
+    ratios: Ratios
+    moments: Moments
+    evaluations: int
+
+
+def human_reference(model: HumanModel) -> HumanReference:
+    """Return the human-only values of a solved model."""
+    moments, N = model.moments, model.problem.horizon
+    n = model.plant.A.shape[0]
+    effort = control_energy(model.solution.L, moments.second_moment()[:, n:, n:]).sum()
+    return HumanReference(
+        var_mid=float(moments.cov[N // 2, P, P]),
+        var_end=float(moments.cov[-1, P, P]),
+        end_error=float(abs(moments.mean[-1, P] - model.problem.x0[P_REF])),
+        effort=float(effort),
+    )
+
+
+class _Objective:
+    """J_HVROC as a picklable callable of log10 weights (so scipy can use worker processes)."""
+
+    def __init__(self, model: HumanModel, settings: HvrocSettings) -> None:
+        self.model = model
+        self.settings = settings
+        self.reference = human_reference(model)
+        solution = model.solution
+        self.K_A = automation_estimator(
+            model.plant, model.problem, solution.L, model.moments, settings.measurement_std
+        )
+
+    def gains(self, log10_weights: np.ndarray) -> AutomationGains:
+        weights = 10.0 ** np.asarray(log10_weights, dtype=float)
+        model = self.model
+        L_A = automation_lqr(
+            model.plant,
+            weights[:2],
+            weights[2:],
+            model.problem.horizon,
+            human_gains=model.solution.L if self.settings.aware else None,
+        )
+        return AutomationGains(L_A, self.K_A, model.solution.L)
+
+    def moments(self, gains: AutomationGains) -> Moments:
+        plant, problem, human = self.model.plant, self.model.problem, self.model.solution
+        return propagate_moments(coupled_loop(plant, problem, human.L, human.K, gains))
+
+    def ratios(self, gains: AutomationGains, moments: Moments) -> Ratios:
+        reference, N = self.reference, self.model.problem.horizon
+        n = self.model.plant.A.shape[0]
+        var_p = moments.cov[:, P, P]
+        effort = control_energy(gains.L_A, moments.second_moment()[:, 2 * n :, 2 * n :]).sum()
+        human_peak = float(self.model.moments.cov[:, P, P].max())
+        return Ratios(
+            mid_var=float(var_p[N // 2] / reference.var_mid),
+            peak_var=float(var_p.max() / human_peak),
+            end_var=float(var_p[-1] / reference.var_end),
+            end_error=float(abs(moments.mean[-1, P] - self.model.problem.x0[P_REF]))
+            / reference.end_error,
+            effort=float(effort / reference.effort),
+        )
+
+    def value(self, ratios: Ratios) -> float:
+        s, settings = self.settings.s, self.settings
+        return float(
+            s[0] * (ratios.mid_var - 1.0) ** 2
+            + s[1] * ratios.mid_var**2
+            + s[2] * (ratios.end_var - settings.rho_end) ** 2
+            + s[3] * ratios.end_error**2
+            + settings.s_eff * ratios.effort
+        )
+
+    def __call__(self, log10_weights: np.ndarray) -> float:
+        with np.errstate(all='ignore'):
+            gains = self.gains(log10_weights)
+            value = self.value(self.ratios(gains, self.moments(gains)))
+        return value if np.isfinite(value) else _DIVERGED
+
+
+def evaluate(
+    model: HumanModel, settings: HvrocSettings, log10_weights: np.ndarray
+) -> HvrocResult:
+    """Gains, coupled moments, ratios and objective for given log10 weights (4,)."""
+    objective = _Objective(model, settings)
+    weights = as_array(log10_weights, (N_WEIGHTS,), 'log10_weights')
+    gains = objective.gains(weights)
+    moments = objective.moments(gains)
+    ratios = objective.ratios(gains, moments)
+    return HvrocResult(gains, weights, objective.value(ratios), ratios, moments, 1)
+
+
+def synthesize(model: HumanModel, settings: HvrocSettings) -> HvrocResult:
+    """Minimise J_HVROC over log10 weights: differential evolution, then a bounded local polish.
+
+    Parameters
+    ----------
+    model : HumanModel
+        The subject's solved human-alone model.
+    settings : HvrocSettings
+
+    Returns
+    -------
+    HvrocResult
+        Reproducible for a given ``settings.seed`` (also with several workers).
+    """
+    objective = _Objective(model, settings)
+    bounds = [tuple(settings.bounds_log10)] * N_WEIGHTS
+    result = scipy.optimize.differential_evolution(
+        objective,
+        bounds,
+        popsize=settings.popsize,
+        maxiter=settings.maxiter,
+        seed=settings.seed,
+        polish=False,
+        tol=1e-8,
+        workers=settings.workers,
+        updating='deferred' if settings.workers != 1 else 'immediate',
+    )
+    polished = scipy.optimize.minimize(
+        objective, result.x, method='L-BFGS-B', bounds=bounds, options={'maxiter': 200}
+    )
+    best = polished if polished.fun < result.fun else result
+    gains = objective.gains(best.x)
+    moments = objective.moments(gains)
+    ratios = objective.ratios(gains, moments)
+    return HvrocResult(
+        gains,
+        np.asarray(best.x),
+        objective.value(ratios),
+        ratios,
+        moments,
+        int(result.nfev + polished.nfev),
+    )
+
+
+def end_variance_floor(plant: Plant, Omega_xi: np.ndarray) -> float:
+    """Lower bound [m^2] on the final position variance for any deterministic automation.
+
+    u_A enters through B_A and needs d steps to reach p, d the relative degree of p
+    (smallest d with e_p' A^(d-1) B_A != 0; d = 3 for B_A = e_f: f, then v, then p). The process
+    noise of the last d transitions is drawn after the last input that can still move p_(N-1), is
+    independent of everything before, and so adds its variance whatever the automation does::
+
+        floor = sum_{k=0}^{d-1} (A^k Omega_xi A^k')_pp
+
+    For B_A on the mass (d = 2) this is about 2 sigma_1^2 (algorithms.md section 5.4).
+
+    Parameters
+    ----------
+    plant : Plant
+    Omega_xi : (n, n) ndarray
+        Additive process noise covariance.
+    """
+    A = plant.A
+    power = np.eye(A.shape[0])
+    floor = 0.0
+    while True:
+        floor += float((power @ Omega_xi @ power.T)[P, P])
+        if abs((power @ plant.B_A)[P, 0]) > 0:
+            return floor
+        power = A @ power
