@@ -13,7 +13,7 @@ from hvroc_ros.commands._args import existing_file, horizon
 from hvroc_ros.core.automation import coupled_loop
 from hvroc_ros.core.human import HumanModel, solve_human
 from hvroc_ros.core.metrics import peak, time_to_target
-from hvroc_ros.core.moments import Moments, propagate_moments
+from hvroc_ros.core.moments import Moments, expected_cost, propagate_moments
 from hvroc_ros.core.plant import STATE_NAMES
 from hvroc_ros.io.gains_file import load_gains
 from hvroc_ros.io.paths import config_file
@@ -38,16 +38,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help='automation gains file (.npz) from `hvroc synthesize`')
     parser.add_argument('--json', metavar='PATH|-', default=None,
                         help='write the result as JSON to PATH, or to stdout with -')
+    parser.add_argument('--compare', type=existing_file, nargs='+', default=[], metavar='GAINS',
+                        help='more gains files to show in the summary and the figure')
     parser.add_argument('--plot', metavar='PNG', type=Path, default=None,
-                        help='write a figure of mean and variance of p (human-only and assisted)')
+                        help='write a figure of mean and variance of p: human-only and every '
+                        'gains file (the paper\'s Fig. 2b)')
     parser.set_defaults(run=run)
 
 
-def _moments_with_gains(model: HumanModel, gains_path: Path) -> Moments:
-    gains = load_gains(gains_path, model.subject).gains
+def _assisted_document(model: HumanModel, gains_path: Path) -> dict[str, Any]:
+    loaded = load_gains(gains_path, model.subject)
     solution = model.solution
-    system = coupled_loop(model.plant, model.problem, solution.L, solution.K, gains)
-    return propagate_moments(system)
+    system = coupled_loop(model.plant, model.problem, solution.L, solution.K, loaded.gains)
+    condition = loaded.metadata.get('variability', 'assisted')
+    return result_document(model, propagate_moments(system), condition)
 
 
 def result_document(model: HumanModel, moments: Moments, condition: str) -> dict[str, Any]:
@@ -65,7 +69,8 @@ def result_document(model: HumanModel, moments: Moments, condition: str) -> dict
         't': np.round(np.arange(N) * dt, 12).tolist(),
         'mean': {name: moments.mean[:, i].tolist() for name, i in index.items()},
         'var': {name: moments.cov[:, i, i].tolist() for name, i in index.items()},
-        'expected_cost': model.solution.expected_cost,
+        # The human's expected cost in this loop (equal to the solver's E[J] when human-only).
+        'expected_cost': expected_cost(model.problem, model.solution.L, moments),
         'iterations': model.solution.iterations,
         'time_to_target': time_to_target(moments.mean[:, 0], reach, dt),
         'peak_var_p': peak_var,
@@ -82,7 +87,7 @@ def _summary(document: dict[str, Any]) -> str:
         f'end mean p {document["end_mean_p"]:.4f} m, peak SD p {100 * sd.max():.3f} cm '
         f'at {document["peak_var_p_time"]:.2f} s, end SD p {100 * sd[-1]:.3f} cm, '
         f'time to target {document["time_to_target"]:.2f} s, '
-        f'E[J] {document["expected_cost"]:.6g} ({document["iterations"]} iterations)'
+        f'human E[J] {document["expected_cost"]:.6g}'
     )
 
 
@@ -92,19 +97,18 @@ def run(args: argparse.Namespace) -> int:
     if args.horizon is not None:
         subject = replace(subject, horizon=args.horizon)
     model = solve_human(subject)
-    human = result_document(model, model.moments, 'human')
-    document = human
-    if args.gains is not None:
-        document = result_document(model, _moments_with_gains(model, args.gains), 'assisted')
+    curves = [result_document(model, model.moments, 'human')]
+    gains_files = ([args.gains] if args.gains is not None else []) + list(args.compare)
+    curves += [_assisted_document(model, path) for path in gains_files]
+    # The JSON holds one condition: the --gains one if given, else human-only.
+    document = curves[1] if args.gains is not None else curves[0]
     if args.plot is not None:
         from hvroc_ros.io.figures import plot_conditions
 
-        curves = [human] if document is human else [human, document]
         plot_conditions(args.plot, curves)
     if args.json is None:
-        if document is not human:
-            print(_summary(human))
-        print(_summary(document))
+        for curve in curves:
+            print(_summary(curve))
     elif args.json == '-':
         json.dump(document, sys.stdout)
         sys.stdout.write('\n')

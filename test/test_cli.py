@@ -1,0 +1,99 @@
+"""The ``hvroc`` command line, run as a real process."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hvroc_ros.io.paths import config_file
+from test.core.reference import SUBJECT_N100, SUBJECT_TABLE
+
+PAPER_YAML = config_file('subject_paper.yaml').read_text()
+
+
+def hvroc(*args, check=True):
+    result = subprocess.run(
+        [sys.executable, '-m', 'hvroc_ros.cli', *args], capture_output=True, text=True, timeout=300
+    )
+    if check:
+        assert result.returncode == 0, result.stderr
+    return result
+
+
+def test_simulate_json_contract():
+    document = json.loads(hvroc('simulate', '--json', '-').stdout)
+    assert document['dt'] == 0.01
+    assert len(document['t']) == 100 and document['t'][-1] == pytest.approx(0.99)
+    for block in ('mean', 'var'):
+        assert set(document[block]) >= {'p', 'v', 'f'}
+        assert all(len(values) == 100 for values in document[block].values())
+    assert document['mean']['p'][-1] == pytest.approx(0.24 - SUBJECT_N100['end_error'], rel=1e-4)
+    assert document['var']['p'][50] == pytest.approx(SUBJECT_N100['var_p_mid'], rel=1e-4)
+    assert document['expected_cost'] == pytest.approx(float(SUBJECT_TABLE[100]['E_J']), abs=5e-7)
+    assert document['iterations'] >= 2
+    assert document['time_to_target'] == pytest.approx(0.97)
+
+
+def test_simulate_horizon_and_summary(tmp_path):
+    out = tmp_path / 'sim.json'
+    hvroc('simulate', '--horizon', '150', '--json', str(out))
+    document = json.loads(out.read_text())
+    assert document['mean']['p'][-1] == pytest.approx(float(SUBJECT_TABLE[150]['E_pN']), abs=5e-5)
+    summary = hvroc('simulate').stdout
+    assert 'end mean p 0.2291 m' in summary and 'peak SD p 1.823 cm' in summary
+
+
+@pytest.mark.parametrize(
+    ('old', 'new', 'message'),
+    [
+        ('sigma: [1.8e-3,', 'sigma: [-1.8e-3,', 'noise.sigma[0]: standard deviation must be'),
+        ('Q_N: [1.0, 0.253, 34.2, 0.0, 0.0]', 'Q_N: [1.0, 0.253]', 'cost.Q_N: expected 5 values'),
+        ('horizon: 100', 'horizon: [100', 'malformed YAML at line'),
+    ],
+)
+def test_bad_subject_file_gives_one_clear_line(tmp_path, old, new, message):
+    path = tmp_path / 'subject.yaml'
+    path.write_text(PAPER_YAML.replace(old, new, 1))
+    result = hvroc('simulate', '--subject', str(path), check=False)
+    assert result.returncode != 0
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+def test_missing_subject_file():
+    result = hvroc('simulate', '--subject', '/nonexistent/subject.yaml', check=False)
+    assert result.returncode != 0
+    assert 'no such file: /nonexistent/subject.yaml' in result.stderr
+
+
+@pytest.fixture(scope='module')
+def low_gains(tmp_path_factory):
+    out = tmp_path_factory.mktemp('gains') / 'low.npz'
+    result = hvroc(
+        'synthesize', '--subject', str(config_file('subject_paper.yaml')),
+        '--variability', 'low', '--out', str(out), '--seed', '1',
+    )
+    assert 'mid-variance ratio' in result.stdout and 'effort ratio' in result.stdout
+    return out
+
+
+def test_synthesize_then_simulate_with_gains(low_gains, tmp_path):
+    assisted = json.loads(hvroc('simulate', '--gains', str(low_gains), '--json', '-').stdout)
+    human = json.loads(hvroc('simulate', '--json', '-').stdout)
+    assert assisted['condition'] == 'low'
+    assert assisted['peak_var_p'] < human['peak_var_p']
+    assert assisted['time_to_target'] < human['time_to_target']
+    assert np.max(assisted['var']['p']) == pytest.approx(assisted['peak_var_p'])
+    plot = tmp_path / 'fig.png'
+    hvroc('simulate', '--gains', str(low_gains), '--plot', str(plot))
+    assert plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_gains_for_another_subject_are_refused(low_gains, tmp_path):
+    path = tmp_path / 'other.yaml'
+    path.write_text(PAPER_YAML.replace('R: 3.43e-9', 'R: 5.0e-9'))
+    result = hvroc('simulate', '--subject', str(path), '--gains', str(low_gains), check=False)
+    assert result.returncode != 0
+    assert 'gains were made for another subject model (subject hash' in result.stderr
