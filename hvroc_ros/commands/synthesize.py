@@ -27,6 +27,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--variability', choices=VARIANTS, required=True)
     parser.add_argument('--out', type=Path, required=True, help='gains file to write (.npz)')
     parser.add_argument('--seed', type=int, default=None, help='optimiser seed (default: config)')
+    parser.add_argument('--rho-end', type=float, default=None,
+                        help='target endpoint-variance ratio: 1 keeps it human-like, 0 is the '
+                        'literal reading of Proposition 1 (default: config)')
     parser.add_argument('--config', type=existing_file, default=None,
                         help='HVROC settings YAML (default: the shipped config/hvroc.yaml)')
     parser.set_defaults(run=run)
@@ -35,7 +38,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
     subject = load_subject(args.subject).subject
-    overrides = {} if args.seed is None else {'seed': args.seed}
+    overrides = {
+        name: value
+        for name, value in (('seed', args.seed), ('rho_end', args.rho_end))
+        if value is not None
+    }
     settings = load_hvroc_settings(
         args.config or config_file('hvroc.yaml'), args.variability, overrides
     )
