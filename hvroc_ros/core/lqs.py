@@ -127,114 +127,214 @@ class LQSSolution:
     cost_history: np.ndarray = field(repr=False)
 
 
+def _swap(array: np.ndarray) -> np.ndarray:
+    """Transpose the last two axes of a stack of matrices."""
+    return np.swapaxes(array, -1, -2)
+
+
 def _noise_sum(mats: np.ndarray, middle: np.ndarray) -> np.ndarray:
-    """Return sum_i mats[i] @ middle @ mats[i].T for a stack (c, a, b) and middle (b, b)."""
-    if mats.shape[0] == 0:
-        return np.zeros((mats.shape[1], mats.shape[1]))
-    return np.tensordot(mats @ middle, mats, axes=([0, 2], [0, 2]))
+    """Return sum_i mats_i middle mats_i' for stacks mats (b, c, a, a2) and middle (b, a2, a2)."""
+    return (mats @ middle[:, np.newaxis] @ _swap(mats)).sum(axis=1)
 
 
 def _noise_sum_transposed(mats: np.ndarray, middle: np.ndarray) -> np.ndarray:
-    """Return sum_i mats[i].T @ middle @ mats[i] for a stack (c, a, b) and middle (a, a)."""
-    if mats.shape[0] == 0:
-        return np.zeros((mats.shape[2], mats.shape[2]))
-    return np.tensordot(mats, middle @ mats, axes=([0, 1], [0, 1]))
+    """Return sum_i mats_i' middle mats_i for stacks mats (b, c, a, a2) and middle (b, a, a)."""
+    return (_swap(mats) @ middle[:, np.newaxis] @ mats).sum(axis=1)
 
 
-def _solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve matrix @ X = rhs, with pinv where matrix is singular (as kalman_lqg.m does)."""
+def _solve_right(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Return matrix^-1 rhs for stacks (b, m, m) and (b, m, q); pinv where singular."""
+    if matrix.shape[-1] == 1:
+        return rhs / matrix
     try:
         return np.linalg.solve(matrix, rhs)
     except np.linalg.LinAlgError:
         return np.linalg.pinv(matrix) @ rhs
 
 
-def controller_pass(problem: LQSProblem, K: np.ndarray) -> tuple[np.ndarray, float]:
-    """Optimal control gains for a fixed filter (algorithms.md section 2.2).
+@dataclass(frozen=True)
+class _Stack:
+    """The arrays of several LQS problems of one structure, stacked on a leading batch axis."""
+
+    A: np.ndarray
+    B: np.ndarray
+    H: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    Omega_xi: np.ndarray
+    Omega_omega: np.ndarray
+    Omega_eta: np.ndarray
+    x0: np.ndarray
+    Sigma0: np.ndarray
+
+    @classmethod
+    def of(cls, problems: 'list[LQSProblem]') -> '_Stack':
+        first = problems[0]
+        for index, problem in enumerate(problems[1:], start=1):
+            for name in cls.__dataclass_fields__:
+                if getattr(problem, name).shape != getattr(first, name).shape:
+                    raise DimensionError(
+                        f'problems[{index}].{name}: shape {getattr(problem, name).shape} differs '
+                        f'from problems[0].{name} {getattr(first, name).shape}'
+                    )
+        return cls(**{
+            name: np.stack([getattr(problem, name) for problem in problems])
+            for name in cls.__dataclass_fields__
+        })
+
+
+def _controller_pass(P: _Stack, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Optimal control gains for fixed filters (algorithms.md section 2.2), for a stack.
 
     Parameters
     ----------
-    problem : LQSProblem
-    K : (N-1, n, k) ndarray
+    P : _Stack
+        b problems.
+    K : (b, N-1, n, k) ndarray
         Filter gains.
 
     Returns
     -------
-    L : (N-1, m, n) ndarray
-        Control gains.
-    expected_cost : float
-        E[J] for (L, K).
+    L : (b, N-1, m, n) ndarray
+    expected_cost : (b,) ndarray
+        E[J] of each (L, K) pair.
     """
-    A, B, H, C, D, R = problem.A, problem.B, problem.H, problem.C, problem.D, problem.R
-    steps = problem.horizon - 1
-    n, m = B.shape
-    L = np.empty((steps, m, n))
-    Sx = problem.Q[-1].copy()
-    Se = np.zeros((n, n))
-    s = 0.0
-    process = problem.Omega_xi
-    estimator_noise = process + problem.Omega_eta
+    A, B, H, R = P.A, P.B, P.H, P.R
+    batch, steps = K.shape[0], K.shape[1]
+    n, m = B.shape[1], B.shape[2]
+    A_T, B_T = _swap(A), _swap(B)
+    # Everything that depends on K alone is computed for all t at once.
+    closed = A[:, np.newaxis] - K @ H[:, np.newaxis]
+    estimator_noise = (P.Omega_xi + P.Omega_eta)[:, np.newaxis] + K @ (
+        P.Omega_omega[:, np.newaxis] @ _swap(K)
+    )
+    L = np.empty((batch, steps, m, n))
+    Sx = P.Q[:, -1].copy()
+    Se = np.zeros_like(Sx)
+    s = np.zeros(batch)
     for t in range(steps - 1, -1, -1):
-        K_t = K[t]
-        s += np.sum(Sx * process) + np.sum(
-            Se * (estimator_noise + K_t @ problem.Omega_omega @ K_t.T)
-        )
+        K_t = K[:, t]
+        s += np.sum(Sx * P.Omega_xi, axis=(1, 2)) + np.sum(Se * estimator_noise[:, t], axis=(1, 2))
         SxB = Sx @ B
-        M = R + B.T @ SxB + _noise_sum_transposed(C, Sx + Se)
-        L_t = _solve(M, SxB.T @ A)
-        L[t] = L_t
-        closed = A - K_t @ H
-        Se_next = A.T @ SxB @ L_t + closed.T @ Se @ closed
-        Sx = problem.Q[t] + A.T @ Sx @ (A - B @ L_t) + _noise_sum_transposed(
-            D, K_t.T @ Se @ K_t
-        )
-        Sx = 0.5 * (Sx + Sx.T)
-        Se = 0.5 * (Se_next + Se_next.T)
-    x0 = problem.x0
-    cost = float(x0 @ Sx @ x0 + np.sum((Sx + Se) * problem.Sigma0) + s)
+        M = R + B_T @ SxB + _noise_sum_transposed(P.C, Sx + Se)
+        L_t = _solve_right(M, _swap(SxB) @ A)
+        L[:, t] = L_t
+        closed_t = closed[:, t]
+        Se_next = A_T @ SxB @ L_t + _swap(closed_t) @ Se @ closed_t
+        Sx_next = P.Q[:, t] + A_T @ Sx @ (A - B @ L_t)
+        Sx = Sx_next + _noise_sum_transposed(P.D, _swap(K_t) @ Se @ K_t)
+        Sx = 0.5 * (Sx + _swap(Sx))
+        Se = 0.5 * (Se_next + _swap(Se_next))
+    x0 = P.x0[:, :, np.newaxis]
+    cost = (_swap(x0) @ Sx @ x0)[:, 0, 0] + np.sum((Sx + Se) * P.Sigma0, axis=(1, 2)) + s
     return L, cost
 
 
-def filter_pass(problem: LQSProblem, L: np.ndarray) -> np.ndarray:
-    """Optimal non-adaptive filter gains for fixed control gains (algorithms.md section 2.3).
+def _filter_pass(P: _Stack, L: np.ndarray) -> np.ndarray:
+    """Optimal non-adaptive filter gains for fixed controls (algorithms.md section 2.3).
 
     Parameters
     ----------
-    problem : LQSProblem
-    L : (N-1, m, n) ndarray
+    P : _Stack
+        b problems.
+    L : (b, N-1, m, n) ndarray
         Control gains.
 
     Returns
     -------
-    K : (N-1, n, k) ndarray
-        Filter gains.
+    K : (b, N-1, n, k) ndarray
     """
-    A, B, H, C, D = problem.A, problem.B, problem.H, problem.C, problem.D
-    steps = problem.horizon - 1
-    n, k = A.shape[0], H.shape[0]
-    K = np.empty((steps, n, k))
-    Se = problem.Sigma0.copy()
-    Sxhat = np.outer(problem.x0, problem.x0)
-    Sxe = np.zeros((n, n))
-    eta = problem.Omega_eta
+    A, B, H = P.A, P.B, P.H
+    batch, steps = L.shape[0], L.shape[1]
+    n, k = A.shape[1], H.shape[1]
+    A_T, H_T = _swap(A), _swap(H)
+    closed_control = A[:, np.newaxis] - B[:, np.newaxis] @ L
+    K = np.empty((batch, steps, n, k))
+    Se = P.Sigma0.copy()
+    Sxhat = P.x0[:, :, np.newaxis] * P.x0[:, np.newaxis, :]
+    Sxe = np.zeros_like(Se)
+    eta = P.Omega_eta
     for t in range(steps):
-        L_t = L[t]
-        second_moment = Se + Sxhat + Sxe + Sxe.T
-        innovation = H @ Se @ H.T + problem.Omega_omega + _noise_sum(D, second_moment)
-        K_t = _solve(innovation.T, H @ Se @ A.T).T
-        K[t] = K_t
-        closed_control = A - B @ L_t
-        closed_filter = A - K_t @ H
-        KHSeA = K_t @ H @ Se @ A.T
-        Se_next = problem.Omega_xi + eta + closed_filter @ Se @ A.T + _noise_sum(
-            C, L_t @ Sxhat @ L_t.T
-        )
-        cross = closed_control @ Sxe @ H.T @ K_t.T
-        Sxhat_next = eta + KHSeA + closed_control @ Sxhat @ closed_control.T + cross + cross.T
-        Sxe = closed_control @ Sxe @ closed_filter.T - eta
-        Se = 0.5 * (Se_next + Se_next.T)
-        Sxhat = 0.5 * (Sxhat_next + Sxhat_next.T)
+        L_t = L[:, t]
+        second_moment = Se + Sxhat + Sxe + _swap(Sxe)
+        SeA_T = Se @ A_T
+        innovation = H @ Se @ H_T + P.Omega_omega + _noise_sum(P.D, second_moment)
+        K_t = _swap(_solve_right(_swap(innovation), H @ SeA_T))
+        K[:, t] = K_t
+        AL = closed_control[:, t]
+        AL_T = _swap(AL)
+        KH = K_t @ H
+        KHSeA = KH @ SeA_T
+        Se_next = P.Omega_xi + eta + (A - KH) @ SeA_T + _noise_sum(P.C, L_t @ Sxhat @ _swap(L_t))
+        cross = AL @ Sxe @ _swap(KH)
+        Sxhat_next = eta + KHSeA + AL @ Sxhat @ AL_T + cross + _swap(cross)
+        Sxe = AL @ Sxe @ _swap(A - KH) - eta
+        Se = 0.5 * (Se_next + _swap(Se_next))
+        Sxhat = 0.5 * (Sxhat_next + _swap(Sxhat_next))
     return K
+
+
+def solve_lqs_batch(
+    problems: list[LQSProblem],
+    *,
+    rtol: float = 1e-12,
+    max_iterations: int = 100,
+    atol: float = 0.0,
+    raise_on_failure: bool = True,
+) -> list[LQSSolution]:
+    """Solve several LQS problems of one structure together (see :func:`solve_lqs`).
+
+    The recursions run on stacked arrays, so b problems cost little more than one: this is what
+    the identification and synthesis loops use. Each problem stops on its own criterion; its
+    gains, cost and iteration count are those :func:`solve_lqs` returns for it alone.
+
+    Parameters
+    ----------
+    problems : list of LQSProblem
+        All with the same dimensions and horizon.
+    rtol, max_iterations, atol, raise_on_failure
+        As in :func:`solve_lqs`.
+
+    Returns
+    -------
+    list of LQSSolution
+    """
+    if not problems:
+        return []
+    P = _Stack.of(list(problems))
+    batch, steps = len(problems), problems[0].horizon - 1
+    m, n = P.B.shape[2], P.A.shape[1]
+    K = _filter_pass(P, np.zeros((batch, steps, m, n)))
+    L = np.zeros((batch, steps, m, n))
+    history: list[np.ndarray] = []
+    done = np.zeros(batch, dtype=bool)
+    iterations = np.zeros(batch, dtype=int)
+    for _ in range(max_iterations):
+        L_new, cost = _controller_pass(P, K)
+        # A finished problem keeps its gains and cost; only the others move on.
+        L = np.where(done[:, None, None, None], L, L_new)
+        cost = np.where(done, history[-1], cost) if history else cost
+        iterations += ~done
+        if history:
+            done |= np.abs(history[-1] - cost) <= np.maximum(rtol * np.abs(cost), atol)
+        history.append(cost)
+        if done.all():
+            break
+        K = np.where(done[:, None, None, None], K, _filter_pass(P, L))
+    else:
+        if raise_on_failure:
+            change = np.abs(history[-2] - history[-1]) if len(history) > 1 else np.inf
+            raise ConvergenceError(
+                f'LQS solver did not converge in {max_iterations} iterations '
+                f'(last cost change {np.max(change):.3e})'
+            )
+    costs = np.array(history)
+    return [
+        LQSSolution(L[i], K[i], float(costs[-1, i]), int(iterations[i]), costs[: iterations[i], i])
+        for i in range(batch)
+    ]
 
 
 def solve_lqs(
@@ -271,21 +371,10 @@ def solve_lqs(
     ConvergenceError
         If the cost has not settled after ``max_iterations`` and ``raise_on_failure`` is set.
     """
-    steps = problem.horizon - 1
-    m, n = problem.B.shape[1], problem.A.shape[0]
-    K = filter_pass(problem, np.zeros((steps, m, n)))
-    history: list[float] = []
-    for _ in range(max_iterations):
-        L, cost = controller_pass(problem, K)
-        history.append(cost)
-        if len(history) > 1 and abs(history[-2] - cost) <= max(rtol * abs(cost), atol):
-            # Stop before the filter update so that L is optimal for K and cost is E[J] of (L, K).
-            break
-        K = filter_pass(problem, L)
-    else:
-        if raise_on_failure:
-            raise ConvergenceError(
-                f'LQS solver did not converge in {max_iterations} iterations '
-                f'(last cost change {abs(history[-2] - history[-1]):.3e})'
-            )
-    return LQSSolution(L, K, history[-1], len(history), np.array(history))
+    return solve_lqs_batch(
+        [problem],
+        rtol=rtol,
+        max_iterations=max_iterations,
+        atol=atol,
+        raise_on_failure=raise_on_failure,
+    )[0]

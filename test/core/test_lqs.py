@@ -190,3 +190,31 @@ def test_bad_shapes_and_values_are_refused_with_the_name():
 def test_iteration_cap_raises():
     with pytest.raises(ConvergenceError, match='did not converge in 2 iterations'):
         solve_lqs(subject_problem(100), rtol=0.0, max_iterations=2)
+
+
+def test_batch_solve_equals_single_solves():
+    from dataclasses import replace
+
+    from hvroc_ros.core.human import human_problem
+    from hvroc_ros.core.lqs import solve_lqs_batch
+    from test.core.reference import PAPER_SUBJECT
+
+    problems = [
+        human_problem(replace(PAPER_SUBJECT, sigma=PAPER_SUBJECT.sigma * scale, R=3.43e-9 * scale))
+        for scale in (0.5, 1.0, 2.0, 4.0)
+    ]
+    batch = solve_lqs_batch(problems)
+    for problem, together in zip(problems, batch, strict=True):
+        alone = solve_lqs(problem)
+        assert together.iterations == alone.iterations
+        assert together.expected_cost == pytest.approx(alone.expected_cost, rel=1e-12)
+        np.testing.assert_allclose(together.L, alone.L, rtol=1e-10)
+        np.testing.assert_allclose(together.K, alone.K, rtol=1e-10, atol=1e-15)
+    assert len({solution.iterations for solution in batch}) > 1, 'stopping must be per problem'
+
+
+def test_batch_refuses_mixed_structures():
+    from hvroc_ros.core.lqs import solve_lqs_batch
+
+    with pytest.raises(DimensionError, match=r'problems\[1\]\.Q: shape \(50, 5, 5\) differs'):
+        solve_lqs_batch([subject_problem(100), subject_problem(50)])
