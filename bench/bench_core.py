@@ -107,14 +107,16 @@ def main():
     subject = load_subject(config_file('subject_paper.yaml')).subject
     problem = human_problem(subject)
     solve_s, solution = timed(lambda: solve_lqs(problem), 20)
-    ref_solve_s, (L_ref, K_ref, cost_ref) = timed(lambda: reference_solve(problem), 5)
+    ref_solve_s, (_, _, cost_ref) = timed(lambda: reference_solve(problem), 5)
     assert abs(cost_ref - solution.expected_cost) < 1e-9 * solution.expected_cost
     print(f'LQS solve (N=100, {solution.iterations} iterations): {1e3 * solve_s:.1f} ms; '
           f'plain reference {1e3 * ref_solve_s:.1f} ms; speed-up {ref_solve_s / solve_s:.2f}x')
     loop = human_loop(problem, solution.L, solution.K)
     moments_s, moments = timed(lambda: propagate_moments(loop), 50)
     build_s, _ = timed(lambda: human_loop(problem, solution.L, solution.K), 50)
-    ref_moments_s, (_, cov_ref) = timed(lambda: reference_moments(problem, solution.L, solution.K), 20)
+    ref_moments_s, (_, cov_ref) = timed(
+        lambda: reference_moments(problem, solution.L, solution.K), 20
+    )
     assert np.allclose(cov_ref, moments.cov, rtol=1e-9, atol=1e-18)
     print(f'moment propagation (N=100, z of 10): {1e3 * (moments_s + build_s):.2f} ms '
           f'(loop build {1e3 * build_s:.2f} ms); plain reference {1e3 * ref_moments_s:.2f} ms; '
