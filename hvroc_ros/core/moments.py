@@ -69,23 +69,41 @@ def propagate_moments(system: LinearStochasticSystem) -> Moments:
     Moments
         With mean (N, nz) and cov (N, nz, nz); N = len(system.F) + 1.
     """
-    F, M, W = system.F, system.M, system.W
-    steps, nz = F.shape[0], F.shape[1]
-    mean = np.empty((steps + 1, nz))
-    cov = np.empty((steps + 1, nz, nz))
-    mean[0] = system.mean0
-    cov[0] = system.cov0
-    has_multiplicative = M.shape[1] > 0
+    return propagate_moments_batch([system])[0]
+
+
+def propagate_moments_batch(systems: list[LinearStochasticSystem]) -> list[Moments]:
+    """Propagate several systems of one size together (one recursion over stacked arrays).
+
+    Parameters
+    ----------
+    systems : list of LinearStochasticSystem
+        All with the same horizon, nz and number of multiplicative directions.
+
+    Returns
+    -------
+    list of Moments
+    """
+    F = np.stack([system.F for system in systems])
+    M = np.stack([system.M for system in systems])
+    W = np.stack([system.W for system in systems])
+    batch, steps, nz = F.shape[0], F.shape[1], F.shape[2]
+    mean = np.empty((batch, steps + 1, nz))
+    cov = np.empty((batch, steps + 1, nz, nz))
+    mean[:, 0] = [system.mean0 for system in systems]
+    cov[:, 0] = [system.cov0 for system in systems]
+    F_T = np.swapaxes(F, -1, -2)
+    M_T = np.swapaxes(M, -1, -2)
+    has_multiplicative = M.shape[2] > 0
     for t in range(steps):
-        m_t, P_t = mean[t], cov[t]
-        P_next = F[t] @ P_t @ F[t].T + W[t]
+        m_t, P_t = mean[:, t], cov[:, t]
+        P_next = F[:, t] @ P_t @ F_T[:, t] + W[:, t]
         if has_multiplicative:
-            E_t = P_t + np.outer(m_t, m_t)
-            # sum_j M_j E M_j' as one tensordot (a three-operand einsum would loop in Python).
-            P_next += np.tensordot(M[t] @ E_t, M[t], axes=([0, 2], [0, 2]))
-        mean[t + 1] = F[t] @ m_t
-        cov[t + 1] = 0.5 * (P_next + P_next.T)
-    return Moments(mean, cov)
+            E_t = P_t + m_t[:, :, np.newaxis] * m_t[:, np.newaxis, :]
+            P_next += (M[:, t] @ E_t[:, np.newaxis] @ M_T[:, t]).sum(axis=1)
+        mean[:, t + 1] = (F[:, t] @ m_t[:, :, np.newaxis])[:, :, 0]
+        cov[:, t + 1] = 0.5 * (P_next + np.swapaxes(P_next, -1, -2))
+    return [Moments(mean[i], cov[i]) for i in range(batch)]
 
 
 def human_loop(problem: LQSProblem, L: np.ndarray, K: np.ndarray) -> LinearStochasticSystem:
