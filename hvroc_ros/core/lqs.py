@@ -283,6 +283,7 @@ def solve_lqs_batch(
     max_iterations: int = 100,
     atol: float = 0.0,
     raise_on_failure: bool = True,
+    initial_filter: np.ndarray | None = None,
 ) -> list[LQSSolution]:
     """Solve several LQS problems of one structure together (see :func:`solve_lqs`).
 
@@ -296,6 +297,9 @@ def solve_lqs_batch(
         All with the same dimensions and horizon.
     rtol, max_iterations, atol, raise_on_failure
         As in :func:`solve_lqs`.
+    initial_filter : (N-1, n, k) or (b, N-1, n, k) ndarray, optional
+        Filter gains to start from instead of the LQG filter (a warm start from a nearby
+        problem's solution saves iterations; the result agrees to the tolerance, not exactly).
 
     Returns
     -------
@@ -306,7 +310,10 @@ def solve_lqs_batch(
     P = _Stack.of(list(problems))
     batch, steps = len(problems), problems[0].horizon - 1
     m, n = P.B.shape[2], P.A.shape[1]
-    K = _filter_pass(P, np.zeros((batch, steps, m, n)))
+    if initial_filter is None:
+        K = _filter_pass(P, np.zeros((batch, steps, m, n)))
+    else:
+        K = np.broadcast_to(initial_filter, (batch, steps, n, P.H.shape[1])).copy()
     L = np.zeros((batch, steps, m, n))
     history: list[np.ndarray] = []
     done = np.zeros(batch, dtype=bool)
