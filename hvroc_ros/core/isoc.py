@@ -93,7 +93,7 @@ class IdentificationSettings:
     seed : int
     """
 
-    max_outer: int = 8
+    max_outer: int = 5
     tol: float = 1e-3
     box_decades: float = 1.5
     global_points: int = 16

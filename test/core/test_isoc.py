@@ -1,0 +1,100 @@
+"""Synthetic recovery of the identification (algorithms.md section 4.4) from Monte-Carlo trials."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hvroc_ros.core.exceptions import ParameterError
+from hvroc_ros.core.human import solve_human
+from hvroc_ros.core.isoc import (
+    PARAMETER_NAMES,
+    identify,
+    parameters_to_vector,
+    trial_moments,
+    vector_to_parameters,
+)
+from hvroc_ros.core.montecarlo import sample_human_trials
+from test.core.reference import PAPER_SUBJECT
+
+N_TRIALS = 300
+# Perturbed start: every parameter x3 or /3 (issue 7).
+PERTURBATION = np.log10(3.0) * np.array([1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1])
+# algorithms.md 4.4 lists Q_N[v], Q_N[f], R/Q_N[p], sigma_1, sigma_5, sigma_8 as identifiable.
+# Q_N[f] and sigma_5 trade off against the other sensory and force noises and are recovered
+# only within a factor of 2 from 300 trials (README, "Identification"); the rest within 25 %.
+RECOVERED_WITHIN_25_PERCENT = ('Q_N[v]', 'R', 'sigma_1', 'sigma_8')
+RECOVERED_WITHIN_FACTOR_2 = ('Q_N[f]', 'sigma_5')
+
+SUBJECTS = {
+    'paper': PAPER_SUBJECT,
+    'noisy_soft_force': replace(
+        PAPER_SUBJECT,
+        sigma=2 * PAPER_SUBJECT.sigma,
+        Q_N=PAPER_SUBJECT.Q_N * np.array([1, 1, 0.25, 1, 1]),
+    ),
+}
+
+
+def _trials(subject, n_trials, seed):
+    model = solve_human(subject)
+    sampled = sample_human_trials(
+        model.problem, model.solution.L, model.solution.K, n_trials, np.random.default_rng(seed)
+    )
+    return model, np.transpose(sampled.x[:, :3, :], (2, 0, 1))
+
+
+@pytest.fixture(scope='module', params=sorted(SUBJECTS))
+def recovery(request):
+    truth = SUBJECTS[request.param]
+    true_model, trials = _trials(truth, N_TRIALS, seed=5)
+    start = vector_to_parameters(parameters_to_vector(truth) + PERTURBATION, truth)
+    progress = []
+    result = identify(trial_moments(trials), start, progress=progress.append)
+    return truth, true_model, result, progress
+
+
+def test_identified_moments_match_the_true_model(recovery):
+    _, true_model, result, _ = recovery
+    identified = solve_human(result.subject).moments
+    true_moments = true_model.moments
+    mean_rmse = np.sqrt(np.mean((identified.mean[:, 0] - true_moments.mean[:, 0]) ** 2))
+    assert mean_rmse < 1e-3, f'mean RMSE {1e3 * mean_rmse:.2f} mm'
+    true_var = true_moments.cov[1:, 0, 0]
+    relative = (identified.cov[1:, 0, 0] - true_var) / true_var
+    assert np.sqrt(np.mean(relative**2)) < 0.15
+
+
+def test_identifiable_parameters_are_recovered(recovery):
+    truth, _, result, _ = recovery
+    ratio = 10 ** (parameters_to_vector(result.subject) - parameters_to_vector(truth))
+    for name in RECOVERED_WITHIN_25_PERCENT:
+        value = ratio[PARAMETER_NAMES.index(name)]
+        assert 0.75 <= value <= 1.25, f'{name}: identified / true = {value:.3f}'
+    for name in RECOVERED_WITHIN_FACTOR_2:
+        value = ratio[PARAMETER_NAMES.index(name)]
+        assert 0.5 <= value <= 2.0, f'{name}: identified / true = {value:.3f}'
+
+
+def test_fit_report_and_progress(recovery):
+    _, _, result, progress = recovery
+    assert [entry['step'] for entry in progress[:2]] == ['cost', 'noise']
+    assert progress[-1]['step'] == 'joint'
+    assert all(entry['seconds'] >= 0 for entry in progress)
+    assert result.mean_rmse['p'] < 1e-3
+    assert set(result.log10_standard_error) == set(PARAMETER_NAMES)
+    # sigma_9 (state-dependent noise) is nearly unidentifiable for a 24 cm reach (4.3 item 3).
+    assert 'sigma_9' in result.poorly_identifiable
+    assert result.subject.Q_N[0] == 1.0 and result.subject.Q_N[3:].tolist() == [0.0, 0.0]
+
+
+def test_too_few_trials_are_refused():
+    _, trials = _trials(PAPER_SUBJECT, 4, seed=1)
+    with pytest.raises(ParameterError, match='at least 5 trials, got 4'):
+        trial_moments(trials)
+
+
+def test_data_on_another_grid_is_refused():
+    _, trials = _trials(replace(PAPER_SUBJECT, horizon=50), 10, seed=1)
+    with pytest.raises(ParameterError, match='50 samples per trial, but the model horizon is 100'):
+        identify(trial_moments(trials), PAPER_SUBJECT)
