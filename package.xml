@@ -24,8 +24,9 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>example-robot-data</exec_depend>
-  <!-- mcap, mcap-ros2-support and rosbags have no rosdep keys: pip install them (README,
-       "Building in a real Jazzy install"). -->
+  <!-- mcap, mcap-ros2-support, rosbags and pygame-ce (Debian's python3-pygame is the other
+       pygame) have no rosdep keys: pip install them (README, "Building in a real Jazzy install"). -->
+  <exec_depend>python3-pil</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

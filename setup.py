@@ -25,6 +25,8 @@ setup(
     entry_points={
         'console_scripts': [
             'hvroc = hvroc_ros.cli:main',
+            'hvroc_display = hvroc_ros.display.node:main',
+            'hvroc_questionnaire = hvroc_ros.study.forms:main',
         ],
     },
 )

@@ -1,0 +1,329 @@
+"""The participant report: one self-contained HTML file (figures inline, CSS inline, no links).
+
+:func:`write_report` lays out, in order: the title with the participant's pseudonym; the figures
+(Fig. 2a identified model vs data, Fig. 2b the conditions compared, then any others); the
+objective metrics per condition; the questionnaire scores per condition; the reproducibility
+facts (hashes, software version, seed, condition order). Every string that comes from the caller
+is HTML-escaped; PNG figures are embedded as ``data:image/png;base64`` URIs, so the file opens
+anywhere, offline, and references nothing outside itself.
+"""
+
+import base64
+import datetime as dt
+import html
+import math
+import numbers
+import os
+import re
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from hvroc_ros import __version__
+from hvroc_ros.core.exceptions import HvrocError
+
+PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+FILE_MODE = 0o600
+
+# Known figures: key -> caption (paper Fig. 2). Others are shown after these, captioned by key.
+FIGURE_CAPTIONS = {
+    'model_vs_data': (
+        'Fig. 2a. Measured reaches and the identified LQS model: mean and variance of the '
+        'position p.'
+    ),
+    'conditions': (
+        'Fig. 2b. The conditions compared: HVROC high and low variability with the simulated '
+        'human, and the human alone.'
+    ),
+}
+
+# Known metrics (keys of hvroc_ros.core.metrics.reach_metrics): key -> (label, unit, scale).
+METRIC_SPECS: dict[str, tuple[str, str, float]] = {
+    'n_trials': ('Trials', '', 1.0),
+    'trials': ('Trials', '', 1.0),
+    'peak_var_p': ('Peak variance of p', 'cm²', 1e4),
+    'peak_var_time': ('Time of peak variance', 's', 1.0),
+    'end_var_p': ('Endpoint variance of p', 'cm²', 1e4),
+    'time_to_target': ('Time to target', 's', 1.0),
+    'movement_time': ('Movement time', 's', 1.0),
+    'movement_time_trials': ('Trials with a movement time', '', 1.0),
+    'timeouts': ('Timeouts', '', 1.0),
+    'end_error': ('End error', 'mm', 1e3),
+}
+_SUFFIX_UNITS = (('_m2', 'm²'), ('_hz', 'Hz'), ('_ms', 'ms'), ('_s', 's'), ('_m', 'm'))
+
+# Questionnaire scores: key -> label with range and direction.
+SCORE_LABELS = {
+    'tlx': 'Raw NASA-TLX (0–100, lower = less workload)',
+    'usefulness': 'Van der Laan usefulness (−2…+2)',
+    'satisfying': 'Van der Laan satisfying (−2…+2)',
+    'trust': 'Jian et al. trust (1–7)',
+    'distrust': 'Jian et al. distrust (1–7)',
+}
+
+_CSS = """
+body { font-family: sans-serif; margin: 2em auto; max-width: 60em; color: #222; }
+h1 { font-size: 1.6em; } h2 { font-size: 1.25em; border-bottom: 1px solid #ccc; }
+table { border-collapse: collapse; margin: 0.5em 0 1.5em; }
+th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: left; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; }
+figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { font-size: 0.9em; color: #444; }
+.sim { color: #a40; font-weight: bold; } .note { color: #666; font-size: 0.9em; }
+code { font-size: 0.9em; word-break: break-all; }
+"""
+
+
+class ReportError(HvrocError, ValueError):
+    """A figure is missing or not a PNG, or the report cannot be written."""
+
+
+def _e(value: Any) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def format_number(value: Any, *, scale: float = 1.0, digits: int = 4) -> str:
+    """Format a table value: ints as is, floats to ``digits`` significant digits, NaN as n/a.
+
+    The result is not yet HTML-escaped.
+    """
+    if value is None:
+        return '—'
+    if isinstance(value, bool):
+        return 'yes' if value else 'no'
+    if isinstance(value, numbers.Integral) and scale == 1.0:
+        return str(int(value))
+    if _is_number(value):
+        number = float(value) * scale
+        return 'n/a' if not math.isfinite(number) else f'{number:.{digits}g}'
+    return str(value)
+
+
+def metric_spec(key: str) -> tuple[str, str, float]:
+    """Return (label, unit, display scale) of a metric key; unknown keys get a unit by suffix."""
+    if key in METRIC_SPECS:
+        return METRIC_SPECS[key]
+    for suffix, unit in _SUFFIX_UNITS:
+        if key.endswith(suffix):
+            return key, unit, 1.0
+    return key, '', 1.0
+
+
+def _figure_html(key: str, path: Path) -> str:
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise ReportError(f'figure {key!r}: cannot read {path}: {exc}') from None
+    if not data.startswith(PNG_SIGNATURE):
+        raise ReportError(f'figure {key!r}: {path} is not a PNG file')
+    encoded = base64.b64encode(data).decode('ascii')
+    caption = FIGURE_CAPTIONS.get(key, key)
+    return (
+        f'<figure id="fig-{_e(key)}"><img alt="{_e(caption)}" '
+        f'src="data:image/png;base64,{encoded}">'
+        f'<figcaption>{_e(caption)}</figcaption></figure>'
+    )
+
+
+def _ordered_keys(known: Iterable[str], rows: Iterable[Mapping[str, Any]]) -> list[str]:
+    present: list[str] = []
+    for row in rows:
+        for key in row:
+            if key not in present:
+                present.append(key)
+    return [k for k in known if k in present] + [k for k in present if k not in known]
+
+
+def _metrics_html(metrics: Mapping[str, Mapping[str, Any]]) -> str:
+    if not metrics:
+        return '<p class="note">No objective metrics given.</p>'
+    conditions = list(metrics)
+    keys = _ordered_keys(METRIC_SPECS, metrics.values())
+    shown, skipped = [], []
+    for key in keys:
+        values = [metrics[c].get(key) for c in conditions]
+        scalar = all(v is None or _is_number(v) or isinstance(v, str) for v in values)
+        (shown if scalar else skipped).append(key)
+    head = ''.join(f'<th>{_e(c)}</th>' for c in conditions)
+    rows = []
+    for key in shown:
+        label, unit, scale = metric_spec(key)
+        unit_text = f' [{unit}]' if unit else ''
+        cells = ''.join(
+            f'<td class="num">{_e(format_number(metrics[c].get(key), scale=scale))}</td>'
+            for c in conditions
+        )
+        rows.append(f'<tr><th>{_e(label)}{_e(unit_text)} <code>{_e(key)}</code></th>{cells}</tr>')
+    note = ''
+    if skipped:
+        names = ', '.join(_e(k) for k in skipped)
+        note = f'<p class="note">Not tabulated (trajectories, see the figures): {names}.</p>'
+    return f'<table id="metrics"><tr><th>metric</th>{head}</tr>{"".join(rows)}</table>{note}'
+
+
+def _scores_of(entry: Any) -> tuple[dict[str, Any], bool]:
+    if hasattr(entry, 'scores') and hasattr(entry, 'simulated'):  # forms.ConditionAnswers
+        return dict(entry.scores), bool(entry.simulated)
+    if not isinstance(entry, Mapping):
+        raise ReportError(
+            f'questionnaire scores must be a mapping or ConditionAnswers, got '
+            f'{type(entry).__name__}'
+        )
+    scores = {k: v for k, v in entry.items() if k != 'simulated'}
+    return scores, bool(entry.get('simulated', False))
+
+
+def _questionnaires_html(questionnaires: Mapping[str, Any]) -> str:
+    if not questionnaires:
+        return '<p class="note">No questionnaire answers given.</p>'
+    conditions = list(questionnaires)
+    parsed = {c: _scores_of(questionnaires[c]) for c in conditions}
+    keys = _ordered_keys(SCORE_LABELS, (scores for scores, _ in parsed.values()))
+    head = ''.join(
+        f'<th>{_e(c)}'
+        + (' <span class="sim">(simulated)</span>' if parsed[c][1] else '')
+        + '</th>'
+        for c in conditions
+    )
+    rows = []
+    for key in keys:
+        cells = ''.join(
+            f'<td class="num">{_e(format_number(parsed[c][0].get(key), digits=3))}</td>'
+            for c in conditions
+        )
+        rows.append(
+            f'<tr><th>{_e(SCORE_LABELS.get(key, key))} <code>{_e(key)}</code></th>{cells}</tr>'
+        )
+    note = ''
+    if any(simulated for _, simulated in parsed.values()):
+        note = (
+            '<p class="note"><span class="sim">simulated</span>: answers drawn by the '
+            'seeded stand-in (<code>--sim-human</code>), not given by a person.</p>'
+        )
+    return f'<table id="questionnaires"><tr><th>score</th>{head}</tr>{"".join(rows)}</table>{note}'
+
+
+def _flatten(prefix: str, value: Any) -> list[tuple[str, str]]:
+    if isinstance(value, Mapping):
+        pairs = []
+        for key, inner in value.items():
+            pairs.extend(_flatten(f'{prefix}.{key}' if prefix else str(key), inner))
+        return pairs
+    if isinstance(value, (list, tuple)):
+        return [(prefix, ', '.join(format_number(v, digits=12) for v in value))]
+    return [(prefix, format_number(value, digits=12))]
+
+
+def _reproducibility_html(reproducibility: Mapping[str, Any]) -> str:
+    pairs = _flatten('', reproducibility)
+    pairs.append(('report written by hvroc_ros', __version__))
+    rows = ''.join(f'<tr><th>{_e(k)}</th><td><code>{_e(v)}</code></td></tr>' for k, v in pairs)
+    return f'<table id="reproducibility">{rows}</table>'
+
+
+def render_report(
+    *,
+    participant: str,
+    figures: Mapping[str, Path],
+    metrics: Mapping[str, Mapping[str, Any]],
+    questionnaires: Mapping[str, Any],
+    reproducibility: Mapping[str, Any],
+    generated: str | None = None,
+) -> str:
+    """Return the report as an HTML string (see :func:`write_report` for the arguments)."""
+    ordered = [k for k in FIGURE_CAPTIONS if k in figures] + [
+        k for k in figures if k not in FIGURE_CAPTIONS
+    ]
+    figure_html = ''.join(_figure_html(k, Path(figures[k])) for k in ordered) or (
+        '<p class="note">No figures given.</p>'
+    )
+    when = generated or dt.datetime.now(dt.UTC).isoformat(timespec='seconds')
+    title = f'HVROC study report: participant {participant}'
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f'<title>{_e(title)}</title><style>{_CSS}</style></head><body>'
+        f'<h1>{_e(title)}</h1><p class="note">Generated {_e(when)}.</p>'
+        f'<h2>Figures</h2>{figure_html}'
+        f'<h2>Objective metrics per condition</h2>{_metrics_html(metrics)}'
+        f'<h2>Questionnaires per condition</h2>{_questionnaires_html(questionnaires)}'
+        f'<h2>Reproducibility</h2>{_reproducibility_html(reproducibility)}'
+        '</body></html>\n'
+    )
+
+
+def report_filename(participant: str) -> str:
+    """Return ``sub-<label>_report.html``, with every character but ``[A-Za-z0-9-]`` as ``_``."""
+    return f'sub-{re.sub(r"[^A-Za-z0-9-]", "_", participant)[:32] or "_"}_report.html'
+
+
+def write_report(
+    out_dir: str | os.PathLike,
+    *,
+    participant: str,
+    figures: Mapping[str, Path],
+    metrics: Mapping[str, Mapping[str, Any]],
+    questionnaires: Mapping[str, Any],
+    reproducibility: Mapping[str, Any],
+) -> Path:
+    """Write one self-contained HTML report for a participant and return its path.
+
+    Parameters
+    ----------
+    out_dir : path
+        Directory of the report (created if missing).
+    participant : str
+        Pseudonym shown in the title (escaped; the file name keeps only ``[A-Za-z0-9-]``).
+    figures : mapping of str to Path
+        PNG files by key: ``model_vs_data`` (Fig. 2a) and ``conditions`` (Fig. 2b) first, any
+        other key after them, captioned by the key.
+    metrics : mapping of condition to mapping
+        Objective metrics per condition, e.g. the output of
+        :func:`hvroc_ros.core.metrics.reach_metrics`; every scalar key is tabulated with its unit
+        (variances in cm², end error in mm, times in s), trajectories are listed as not tabulated.
+    questionnaires : mapping of condition to scores
+        Per condition either a :class:`~hvroc_ros.study.forms.ConditionAnswers` or a mapping
+        ``{'tlx': ..., 'usefulness': ..., 'satisfying': ..., 'trust': ..., 'distrust': ...,
+        'simulated': bool}``; simulated answers are marked.
+    reproducibility : mapping
+        Hashes (config, gains, subject, bags), software version, seed, condition order, ...;
+        nested mappings are flattened to dotted keys.
+
+    Returns
+    -------
+    Path
+        ``out_dir / report_filename(participant)``, mode 0o600, written atomically; an existing
+        report is replaced (it is derived data).
+
+    Raises
+    ------
+    ReportError
+        If a figure is missing or not a PNG, or the file cannot be written.
+    """
+    text = render_report(
+        participant=participant,
+        figures=figures,
+        metrics=metrics,
+        questionnaires=questionnaires,
+        reproducibility=reproducibility,
+    )
+    folder = Path(out_dir)
+    path = folder / report_filename(participant)
+    temporary = folder / f'.{path.name}.{os.getpid()}.tmp'
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, FILE_MODE)
+        with os.fdopen(fd, 'w', encoding='utf-8') as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.chmod(temporary, FILE_MODE)
+        os.replace(temporary, path)
+    except OSError as exc:
+        raise ReportError(f'cannot write {path}: {exc}') from None
+    finally:
+        temporary.unlink(missing_ok=True)
+    return path
