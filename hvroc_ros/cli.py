@@ -4,10 +4,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from hvroc_ros.commands import simulate, synthesize
+from hvroc_ros.commands import analyze, identify, simulate, synthesize
 from hvroc_ros.core.exceptions import HvrocError
 
-SUBCOMMANDS = (simulate, synthesize)
+SUBCOMMANDS = (simulate, synthesize, analyze, identify)
 
 
 def build_parser() -> argparse.ArgumentParser:

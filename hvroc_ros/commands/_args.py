@@ -29,3 +29,17 @@ def horizon(value: str) -> int:
     if number < 2:
         raise argparse.ArgumentTypeError(f'a horizon needs at least 2 samples, got {number}')
     return number
+
+
+def transition(value: str) -> tuple[float, float]:
+    """Argparse type: ``START:TARGET`` in metres, e.g. ``-0.12:0.12``."""
+    parts = value.split(':')
+    try:
+        start, target = (float(part) for part in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f'expected START:TARGET in metres, e.g. -0.12:0.12, got {value!r}'
+        ) from None
+    if start == target:
+        raise argparse.ArgumentTypeError(f'start and target are the same: {value!r}')
+    return start, target

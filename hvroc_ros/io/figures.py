@@ -51,3 +51,46 @@ def plot_conditions(path: str | Path, curves: Sequence[dict[str, Any]]) -> None:
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
+
+
+def plot_trials(
+    path: str | Path,
+    t: np.ndarray,
+    trials_p: np.ndarray,
+    *,
+    title: str,
+    model: dict[str, Any] | None = None,
+) -> None:
+    """Write a PNG like the paper's Fig. 2a: trials, their mean and variance, a model overlay.
+
+    Parameters
+    ----------
+    path : str or Path
+    t : (N,) ndarray
+        Time since the trial's start [s].
+    trials_p : (M, N) ndarray
+        Positions [m], each re-referenced to its trial's start.
+    title : str
+    model : dict, optional
+        ``mean['p']`` and ``var['p']`` of a model on the same grid (``hvroc simulate --json``),
+        drawn in red.
+    """
+    plt = _pyplot()
+    figure, (mean_axis, var_axis) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 5.6))
+    for trial in trials_p:
+        mean_axis.plot(t, 100 * trial, color='0.75', linewidth=0.8)
+    mean_axis.plot(t, 100 * trials_p.mean(axis=0), 'k--', label=f'data mean ({len(trials_p)})')
+    var_axis.plot(t, 1e4 * trials_p.var(axis=0, ddof=1), 'k--', label='data variance')
+    if model is not None:
+        mean_axis.plot(t, 100 * np.asarray(model['mean']['p']), color='tab:red', label='model')
+        var_axis.plot(t, 1e4 * np.asarray(model['var']['p']), color='tab:red', label='model')
+    mean_axis.set_ylabel('p [cm]')
+    var_axis.set_ylabel('variance of p [cm²]')
+    var_axis.set_xlabel('time since trial start [s]')
+    mean_axis.set_title(title)
+    for axis in (mean_axis, var_axis):
+        axis.legend(loc='best')
+        axis.grid(alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)

@@ -1,0 +1,1 @@
+"""Offline analysis of recorded sessions: trial segmentation, metrics, figures."""

@@ -1,0 +1,174 @@
+"""Cut recorded sessions into trials on the model grid, from the task events.
+
+Every ``/hvroc/state`` message is stamped with the nominal time of its step and every trial's
+events carry its first step's stamp ``due_ns``, its sample time and its number of samples
+(:mod:`hvroc_ros.session.events`), so a state belongs to sample t of a trial exactly when
+``stamp = due_ns + t * dt``: no resampling, no kinematic detection. Each trial is re-referenced
+to its own start: p minus the measured p of its first state.
+"""
+
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.bag import read_messages
+from hvroc_ros.session.events import EventError, Trial, decode_event, trial_from_event
+
+STATE_TOPIC = '/hvroc/state'
+EVENTS_TOPIC = '/hvroc/task/events'
+CHANNELS = ('p', 'v', 'f')
+
+
+class SegmentationError(HvrocError, ValueError):
+    """The recording holds no usable trials of the kind asked for."""
+
+
+@dataclass(frozen=True)
+class TrialSet:
+    """Trials of one condition and one transition, on a common grid.
+
+    Attributes
+    ----------
+    condition : str
+    start, target : float
+        World positions [m] of the transition.
+    dt : float
+        Sample time [s].
+    data : (M, N, 3) ndarray
+        p (re-referenced to each trial's start) [m], v [m/s] and f [N] of M trials.
+    trials : tuple of int
+        Trial numbers, in the order of ``data``.
+    sources : tuple of str
+        The bags the trials came from.
+    """
+
+    condition: str
+    start: float
+    target: float
+    dt: float
+    data: np.ndarray
+    trials: tuple[int, ...]
+    sources: tuple[str, ...]
+
+    @property
+    def reach(self) -> float:
+        """Nominal reach target - start [m]."""
+        return self.target - self.start
+
+
+def _stamp_ns(message: object) -> int:
+    stamp = message.header.stamp  # type: ignore[attr-defined]
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def read_trials(bag: str | Path) -> tuple[list[Trial], dict[int, np.ndarray]]:
+    """Return the trials a bag announces and, per trial number, its samples (N, 3), complete only.
+
+    A trial whose recording misses any of its samples (the session stopped, a message was lost)
+    is left out rather than padded.
+    """
+    trials: dict[int, Trial] = {}
+    states: list[tuple[int, np.ndarray]] = []
+    for topic, _, message in read_messages(bag, [STATE_TOPIC, EVENTS_TOPIC]):
+        if topic == EVENTS_TOPIC:
+            try:
+                event = decode_event(message.data)
+            except EventError:
+                continue
+            if event['phase'] in ('announce', 'start'):
+                trial = trial_from_event(event)
+                trials.setdefault(trial.index, trial)
+        else:
+            values = np.array([message.position[0], message.velocity[0], message.effort[0]])
+            states.append((_stamp_ns(message), values))
+    samples: dict[int, dict[int, np.ndarray]] = defaultdict(dict)
+    ordered = sorted(trials.values(), key=lambda trial: trial.due_ns)
+    for stamp, values in states:
+        for trial in ordered:
+            t = trial.sample_index(stamp)
+            if t is not None:
+                samples[trial.index][t] = values
+                break
+    complete = {
+        index: np.stack([found[t] for t in range(trials[index].samples)])
+        for index, found in samples.items()
+        if len(found) == trials[index].samples
+    }
+    return ordered, complete
+
+
+def segment(
+    bags: Iterable[str | Path],
+    *,
+    condition: str | None = None,
+    transition: tuple[float, float] | None = None,
+    analysed_only: bool = False,
+) -> list[TrialSet]:
+    """Group the complete trials of one or more bags by (condition, start, target).
+
+    Parameters
+    ----------
+    bags : iterable of paths
+    condition : str, optional
+        Keep only this condition ('human', 'high', 'low').
+    transition : (start, target), optional
+        Keep only this transition [m] (matched to 1 mm).
+    analysed_only : bool
+        Keep only trials the scheduler marked for analysis.
+
+    Returns
+    -------
+    list of TrialSet
+        Sorted by condition, start, target.
+
+    Raises
+    ------
+    SegmentationError
+        If no trial is left, or trials of one group disagree on dt or N.
+    """
+    groups: dict[tuple[str, float, float], list[tuple[str, Trial, np.ndarray]]] = defaultdict(list)
+    for bag in bags:
+        trials, complete = read_trials(bag)
+        for trial in trials:
+            if trial.index not in complete:
+                continue
+            if condition is not None and trial.condition != condition:
+                continue
+            if analysed_only and not trial.analysed:
+                continue
+            key = (trial.condition, round(trial.start, 3), round(trial.target, 3))
+            if transition is not None and key[1:] != tuple(round(x, 3) for x in transition):
+                continue
+            groups[key].append((str(bag), trial, complete[trial.index]))
+    if not groups:
+        wanted = ', '.join(
+            text for text in (
+                f'condition {condition}' if condition else '',
+                f'transition {transition[0]:+.2f} -> {transition[1]:+.2f} m' if transition else '',
+            ) if text
+        )
+        raise SegmentationError(f'no complete trials{" of " + wanted if wanted else ""} found')
+    sets = []
+    for (name, start, target), members in sorted(groups.items()):
+        grids = {(trial.dt, trial.samples) for _, trial, _ in members}
+        if len(grids) > 1:
+            raise SegmentationError(
+                f'{name} {start:+.2f} -> {target:+.2f} m: trials on different grids '
+                f'{sorted(grids)}'
+            )
+        data = np.stack([samples for _, _, samples in members])
+        data[:, :, 0] -= data[:, :1, 0]
+        sets.append(TrialSet(
+            condition=name,
+            start=start,
+            target=target,
+            dt=members[0][1].dt,
+            data=data,
+            trials=tuple(trial.index for _, trial, _ in members),
+            sources=tuple(sorted({source for source, _, _ in members})),
+        ))
+    return sets
