@@ -1,0 +1,259 @@
+"""The rclpy side of ``hvroc replay``: a node that republishes a bag's raw CDR on its timing.
+
+The node only publishes, so nothing spins it: the timing loop runs in the calling thread, with
+no executor thread competing for the GIL, and publishes from the loop itself. Each topic gets
+the QoS ``ros2 bag play`` would offer (:func:`hvroc_ros.io.qos.playback_qos` of the recorded
+offers) and the recorded bytes are published unchanged (``Publisher.publish(bytes)``).
+
+Reading happens in the same loop, one message ahead: the next message (and, at the end of a
+pass, the start of the next pass) is fetched in the slack before the current one is due. rosbags
+decompresses and parses a whole MCAP chunk when the replay reaches it: about 1.3 ms for a 0.5 s
+chunk of a 3 kHz bag (our recorder closes a chunk every 0.5 s) [measured here]; when messages are
+denser than that, the one after a chunk boundary is late, and the report counts it.
+"""
+
+import signal
+import threading
+import time
+from array import array
+from collections.abc import Sequence
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
+
+from hvroc_ros.io.qos import qos_to_rclpy
+from hvroc_ros.replay.schedule import (
+    LATE_THRESHOLD_NS,
+    SPIN_WINDOW_NS,
+    LateStats,
+    ReplayOptions,
+    ReplayReport,
+    Schedule,
+    check_start_offset,
+    timeline,
+    wait_until,
+)
+from hvroc_ros.replay.source import BagSource
+
+MATCH_POLL_S = 0.01  # period [s] of the matched-subscription check during the delay
+ACK_TIMEOUT_S = 1.0  # longest wait [s] at the end for reliable subscribers to acknowledge
+
+
+class BagPlayer(Node):
+    """Node that republishes the selected topics of a bag with their recorded timing.
+
+    Parameters
+    ----------
+    source : BagSource
+        The checked bag and its topics.
+    options : ReplayOptions
+        Rate, start offset, loop, delay.
+    node_name : str
+        Node name.
+    spin_ns : int
+        Final stretch [ns] before each deadline that is busy-waited instead of slept.
+    late_threshold_ns : int
+        Lateness [ns] from which a message counts as late in the report.
+    **node_kwargs
+        Passed to :class:`rclpy.node.Node` (``namespace``, ``context``, ...).
+
+    Raises
+    ------
+    ReplayError
+        If the start offset is past the end of the bag.
+    """
+
+    def __init__(
+        self,
+        source: BagSource,
+        options: ReplayOptions | None = None,
+        *,
+        node_name: str = 'hvroc_replay',
+        spin_ns: int = SPIN_WINDOW_NS,
+        late_threshold_ns: int = LATE_THRESHOLD_NS,
+        **node_kwargs: object,
+    ) -> None:
+        options = options or ReplayOptions()
+        check_start_offset(options.start_offset_s, source.duration_ns)
+        node_kwargs.setdefault('start_parameter_services', False)
+        super().__init__(node_name, **node_kwargs)
+        self._source = source
+        self._options = options
+        self._schedule = Schedule.for_bag(source.start_ns, options.rate, options.start_offset_s)
+        self._spin_ns = int(spin_ns)
+        self._late_threshold_ns = int(late_threshold_ns)
+        self._stop_requested = False
+        self._replay_publishers = {
+            topic.name: self.create_publisher(topic.msg_class, topic.name, qos_to_rclpy(topic.qos))
+            for topic in source.topics
+        }
+        described = ', '.join(
+            f'{topic.name} [{topic.msgtype}, {topic.qos.reliability.name.lower()}, '
+            f'{topic.qos.durability.name.lower()}]'
+            for topic in source.topics
+        )
+        self.get_logger().debug(f'replaying {source.path} at {options.rate:g}x: {described}')
+
+    @property
+    def topics(self) -> tuple[str, ...]:
+        """Topics this node publishes."""
+        return tuple(self._replay_publishers)
+
+    def request_stop(self) -> None:
+        """Ask :meth:`play` to stop before its next message (safe from a signal handler)."""
+        self._stop_requested = True
+
+    def _keep_going(self) -> bool:
+        return not self._stop_requested and self.context.ok()
+
+    def wait_for_subscribers(self, timeout_s: float) -> bool:
+        """Wait until every publisher has a matched subscription, at most ``timeout_s`` [s].
+
+        Returns
+        -------
+        bool
+            True if all publishers are matched; False on timeout or ROS shutdown.
+        """
+        deadline = time.monotonic() + timeout_s
+        while self._keep_going():
+            if all(pub.get_subscription_count() > 0 for pub in self._replay_publishers.values()):
+                return True
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            time.sleep(min(MATCH_POLL_S, remaining))
+        return False
+
+    def play(self) -> ReplayReport:
+        """Replay the bag (once, or until stopped with ``loop``); block; return the report.
+
+        Deadlines are absolute (replay start plus scaled bag time), so a late message does not
+        delay the ones after it. :meth:`request_stop`, a ROS shutdown (rclpy's SIGINT and
+        SIGTERM handlers) or a KeyboardInterrupt ends the replay early, and the report then
+        says ``interrupted``. A KeyboardInterrupt raised just after a publish leaves that
+        message out of the counts; :func:`replay_bag` turns SIGINT into :meth:`request_stop`.
+        """
+        keep_going = self._keep_going
+        options, schedule = self._options, self._schedule
+        publishers = self._replay_publishers
+        counts = dict.fromkeys(publishers, 0)
+        lateness = array('q')
+        first = last = None  # (deadline, sent) of the first and last message [ns]
+        passes, interrupted = 0, False
+        try:
+            if options.delay_s > 0:
+                self.wait_for_subscribers(options.delay_s)
+            with self._source.open() as bag:
+                messages = timeline(
+                    lambda: bag.messages(schedule.origin_ns), schedule, loop=options.loop
+                )
+                # Open the bag and decode its first chunk before the clock starts.
+                upcoming = next(messages, None) if keep_going() else None
+                start = time.monotonic_ns()
+                while upcoming is not None:
+                    due, pass_index, topic, data = upcoming
+                    # Read one message ahead, in the slack before this deadline; so the next
+                    # pass is opened before the last message of this one is due.
+                    upcoming = next(messages, None)
+                    deadline = start + due
+                    sent = wait_until(deadline, spin_ns=self._spin_ns, keep_going=keep_going)
+                    if sent is None:
+                        break
+                    publishers[topic].publish(data)
+                    counts[topic] += 1
+                    lateness.append(sent - deadline)
+                    last = (deadline, sent)
+                    if first is None:
+                        first = last
+                    if upcoming is None or upcoming[1] != pass_index:
+                        passes += 1
+            interrupted = not keep_going()
+        except KeyboardInterrupt:
+            interrupted = True
+        except Exception:
+            if keep_going():
+                raise
+            interrupted = True  # publishing raced a ROS shutdown
+        if keep_going():
+            self._wait_for_acks()
+        return ReplayReport(
+            counts=counts,
+            rate=options.rate,
+            scheduled_ns=0 if first is None else last[0] - first[0],
+            wall_ns=0 if first is None else last[1] - first[1],
+            late=LateStats.from_lateness(lateness, self._late_threshold_ns),
+            loops=passes,
+            interrupted=interrupted,
+            skipped_topics=self._source.skipped,
+        )
+
+    def _wait_for_acks(self) -> None:
+        """Give reliable subscribers up to ``ACK_TIMEOUT_S`` to acknowledge the last messages."""
+        deadline = time.monotonic() + ACK_TIMEOUT_S
+        for pub in self._replay_publishers.values():
+            if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+                continue
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not pub.wait_for_all_acked(Duration(seconds=remaining)):
+                self.get_logger().warning(f'{pub.topic_name}: not all messages acknowledged')
+
+
+def replay_bag(
+    source: BagSource,
+    options: ReplayOptions | None = None,
+    *,
+    args: Sequence[str] | None = None,
+    **player_kwargs: object,
+) -> ReplayReport:
+    """Initialise rclpy, replay ``source`` with a :class:`BagPlayer`, shut down; return the report.
+
+    Parameters
+    ----------
+    source : BagSource
+        The checked bag.
+    options : ReplayOptions, optional
+        Rate, start offset, loop, delay; defaults as ``ros2 bag play``.
+    args : sequence of str, optional
+        Command-line arguments for ``rclpy.init`` (``--ros-args`` remappings and the like).
+    **player_kwargs
+        Passed to :class:`BagPlayer`.
+    """
+    players: list[BagPlayer] = []
+    stop = threading.Event()
+
+    def on_sigint(signum: int, frame: object) -> None:
+        stop.set()  # instead of a KeyboardInterrupt at an arbitrary point
+        for player in players:
+            player.request_stop()
+
+    # Installed before rclpy.init, whose SIGINT handler shuts the context down and chains here.
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, on_sigint) if in_main_thread else None
+    rclpy.init(args=args)
+    player = None
+    try:
+        player = BagPlayer(source, options, **player_kwargs)
+        players.append(player)
+        if stop.is_set():
+            player.request_stop()
+        return player.play()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return ReplayReport(
+            counts=dict.fromkeys((topic.name for topic in source.topics), 0),
+            rate=(options or ReplayOptions()).rate,
+            scheduled_ns=0,
+            wall_ns=0,
+            late=LateStats.from_lateness([]),
+            loops=0,
+            interrupted=True,
+            skipped_topics=source.skipped,
+        )
+    finally:
+        if player is not None:
+            player.destroy_node()
+        rclpy.try_shutdown()
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
