@@ -25,6 +25,11 @@ setup(
     entry_points={
         'console_scripts': [
             'hvroc = hvroc_ros.cli:main',
+            'mass_damper_sim = hvroc_ros.nodes.mass_damper_sim:main',
+            'hvroc_automation = hvroc_ros.nodes.hvroc_automation:main',
+            'task_scheduler = hvroc_ros.nodes.task_scheduler:main',
+            'sim_human = hvroc_ros.nodes.sim_human:main',
+            'recorder = hvroc_ros.nodes.recorder:main',
             'hvroc_display = hvroc_ros.display.node:main',
             'hvroc_questionnaire = hvroc_ros.study.forms:main',
         ],

@@ -4,10 +4,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from hvroc_ros.commands import analyze, identify, simulate, synthesize
+from hvroc_ros.commands import analyze, identify, replay, session, simulate, synthesize
 from hvroc_ros.core.exceptions import HvrocError
 
-SUBCOMMANDS = (simulate, synthesize, analyze, identify)
+SUBCOMMANDS = (simulate, synthesize, session, analyze, identify, replay)
 
 
 def build_parser() -> argparse.ArgumentParser:

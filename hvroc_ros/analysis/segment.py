@@ -15,11 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.io.bag import read_messages
-from hvroc_ros.session.events import EventError, Trial, decode_event, trial_from_event
+from hvroc_ros.session.analysis import load_recording
+from hvroc_ros.session.events import Trial, dt_to_ns
 
-STATE_TOPIC = '/hvroc/state'
-EVENTS_TOPIC = '/hvroc/task/events'
 CHANNELS = ('p', 'v', 'f')
 
 
@@ -60,45 +58,20 @@ class TrialSet:
         return self.target - self.start
 
 
-def _stamp_ns(message: object) -> int:
-    stamp = message.header.stamp  # type: ignore[attr-defined]
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def read_trials(bag: str | Path) -> tuple[list[Trial], dict[int, np.ndarray]]:
     """Return the trials a bag announces and, per trial number, its samples (N, 3), complete only.
 
     A trial whose recording misses any of its samples (the session stopped, a message was lost)
     is left out rather than padded.
     """
-    trials: dict[int, Trial] = {}
-    states: list[tuple[int, np.ndarray]] = []
-    for topic, _, message in read_messages(bag, [STATE_TOPIC, EVENTS_TOPIC]):
-        if topic == EVENTS_TOPIC:
-            try:
-                event = decode_event(message.data)
-            except EventError:
-                continue
-            if event['phase'] in ('announce', 'start'):
-                trial = trial_from_event(event)
-                trials.setdefault(trial.index, trial)
-        else:
-            values = np.array([message.position[0], message.velocity[0], message.effort[0]])
-            states.append((_stamp_ns(message), values))
-    samples: dict[int, dict[int, np.ndarray]] = defaultdict(dict)
-    ordered = sorted(trials.values(), key=lambda trial: trial.due_ns)
-    for stamp, values in states:
-        for trial in ordered:
-            t = trial.sample_index(stamp)
-            if t is not None:
-                samples[trial.index][t] = values
-                break
-    complete = {
-        index: np.stack([found[t] for t in range(trials[index].samples)])
-        for index, found in samples.items()
-        if len(found) == trials[index].samples
-    }
-    return ordered, complete
+    recording = load_recording(bag)
+    complete = {}
+    for trial in recording.trials:
+        dt_ns = dt_to_ns(trial.dt)
+        stamps = [trial.due_ns + t * dt_ns for t in range(trial.samples)]
+        if all(stamp in recording.states for stamp in stamps):
+            complete[trial.index] = np.array([recording.states[stamp] for stamp in stamps])
+    return recording.trials, complete
 
 
 def segment(

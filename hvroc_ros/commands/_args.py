@@ -43,3 +43,25 @@ def transition(value: str) -> tuple[float, float]:
     if start == target:
         raise argparse.ArgumentTypeError(f'start and target are the same: {value!r}')
     return start, target
+
+
+def positive_float(value: str) -> float:
+    """Argparse type: a number > 0."""
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number, got {value!r}') from None
+    if not number > 0:
+        raise argparse.ArgumentTypeError(f'must be > 0, got {number}')
+    return number
+
+
+def seed(value: str) -> int:
+    """Argparse type: a seed in 0 .. 2**31 - 1."""
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected an integer, got {value!r}') from None
+    if not 0 <= number < 2**31:
+        raise argparse.ArgumentTypeError(f'must be in 0 .. 2**31 - 1, got {number}')
+    return number

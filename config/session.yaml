@@ -1,0 +1,72 @@
+# Parameters of the live session graph (hvroc_ros.nodes.*): the ONE place their defaults live.
+# Each node declares these with a ParameterDescriptor (meaning, unit, range) and logs them at
+# startup; `hvroc session` writes a run file with the per-run values (subject, gains, seed, mode,
+# bag path) that is loaded after this one. Write doubles with a decimal point (1.0, not 1).
+/**:
+  ros__parameters:
+    dt: 0.01                      # s, sample time of plant and task (must equal the subject's)
+    seed: 0                       # -, seed of the simulated participant's and the sim's noise
+    condition: human              # human | high | low
+    initial_position: -0.12       # m, where the mass and the first trial start
+
+/**/mass_damper_sim:
+  ros__parameters:
+    mass: 50.0                    # kg, simulated mass m (paper: 50 kg)
+    damping: 75.0                 # kg/s, viscous damping d (paper: 75 kg/s)
+    tau2: 0.04                    # s, force filter of the automation share f_A (seed: tau2)
+    noise_p: 0.0                  # m, sigma_1 per step; set from the subject in --sim-human runs
+    noise_v: 0.0                  # m/s, sigma_2 per step; idem
+    reset_at_trial_start: false   # true in --sim-human runs: each reach starts at rest
+    lockstep: false               # false: wall clock at dt with zero-order hold (a person)
+    lockstep_inputs: [human, automation]
+    lockstep_followers: [task_scheduler, recorder]
+    follower_window: 20           # steps, lockstep lead over a follower (< announce_lead / dt)
+    human_wrench_topic: /hvroc/human/wrench
+    input_timeout: 0.1            # s, realtime: older input = stale = 0 N
+    lockstep_timeout: 2.0         # s, lockstep: longest wait for an answer, then 0 N
+    startup_timeout: 60.0         # s
+    min_subscribers: 4            # sim_human, hvroc_automation, task_scheduler, recorder
+    report_file: ''               # JSON run report; empty: none
+
+/**/sim_human:
+  ros__parameters:
+    subject_file: ''              # empty: config/subject_paper.yaml
+    wrench_topic: /hvroc/human/wrench
+    reset_at_trial_start: true    # relax the muscle filter for each trial's first sample
+    min_subscribers: 2            # mass_damper_sim, recorder
+    startup_timeout: 60.0         # s
+
+/**/hvroc_automation:
+  ros__parameters:
+    subject_file: ''              # empty: config/subject_paper.yaml
+    gains_file: ''                # empty: zero output (condition human)
+    force_limit: 500.0            # N, saturation of u_A (u_A enters f_A; steady f_A = u_A tau2/dt)
+    min_subscribers: 2            # mass_damper_sim, recorder
+    startup_timeout: 60.0         # s
+
+/**/task_scheduler:
+  ros__parameters:
+    sequence_mode: alternate      # alternate (-0.12 <-> +0.12) | paper (75, 17 analysed) | explicit
+    sequence: [0.12, -0.12]       # m, world targets of sequence_mode explicit
+    trials: 150                   # -, reaches in mode alternate (75 analysed)
+    paper_seed: 0                 # -, fixed order of mode paper
+    trial_samples: 100            # -, N of the subject model
+    start_delay: 1.0              # s, first state -> first trial start
+    hold_time: 0.5                # s, a trial's last sample -> next start
+    announce_lead: 0.5            # s, announcement (block starts falling) -> start
+    progress_every: 5             # states between progress reports to a lockstep sim
+    analysed_start: -0.12         # m
+    analysed_target: 0.12         # m
+    min_subscribers: 4            # mass_damper_sim, sim_human, hvroc_automation, recorder
+    startup_timeout: 60.0         # s
+
+/**/recorder:
+  ros__parameters:
+    bag_path: ''                  # bag directory to create; must be set
+    extra_topics: [/rosout, /diagnostics]
+    custom_data: ''               # key=value;key=value (rosbag2 custom_data)
+    flush_interval: 0.5           # s
+    fsync: true
+    compression: zstd             # zstd | lz4 | none
+    discovery_period: 0.5         # s
+    progress_every: 5             # states between progress reports to a lockstep sim

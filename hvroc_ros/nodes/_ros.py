@@ -1,0 +1,205 @@
+"""Topic contract, named QoS profiles, message conversion and spinning for the session nodes.
+
+Topics (world coordinates, SI units; stamps are the nominal step times, see
+:mod:`hvroc_ros.session.events`):
+
+``/hvroc/state`` sensor_msgs/JointState
+    name ['x'], position [p], velocity [v], effort [f = f_H + f_A]; one per step.
+``/hvroc/human/wrench``, ``/hvroc/automation/wrench`` geometry_msgs/WrenchStamped
+    force.x; stamped with the stamp of the state they answer.
+``/hvroc/task/target`` geometry_msgs/PointStamped
+    point.x = active target, on every change (latched).
+``/hvroc/task/events`` std_msgs/String
+    one JSON event per message (latched history).
+``/hvroc/session/progress`` std_msgs/Header (lockstep flow control, not recorded)
+    stamp = newest state a follower (task_scheduler, recorder) has processed, frame_id = its
+    node name; every ``progress_every`` states.
+
+Executor: ``rclpy.experimental.EventsExecutor`` when importable, else the single-threaded one,
+always driven by ``spin_once`` loops (:func:`spin_until`). With rclpy 7.1.6 from PyPI,
+``EventsExecutor.spin()`` ran neither timers nor subscriptions and did not return on shutdown on
+this machine, while ``spin_once`` works [checked here]; a cross-process round trip over it took
+about 0.1 ms against 0.4 ms with the single-threaded executor.
+"""
+
+import os
+import struct
+import time
+from collections.abc import Callable, Iterable
+
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.qos import (
+    QoSDurabilityPolicy,
+    QoSHistoryPolicy,
+    QoSProfile,
+    QoSReliabilityPolicy,
+)
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
+
+STATE_TOPIC = '/hvroc/state'
+HUMAN_WRENCH_TOPIC = '/hvroc/human/wrench'
+AUTOMATION_WRENCH_TOPIC = '/hvroc/automation/wrench'
+TARGET_TOPIC = '/hvroc/task/target'
+EVENTS_TOPIC = '/hvroc/task/events'
+PROGRESS_TOPIC = '/hvroc/session/progress'
+JOINT_NAME = 'x'
+WORLD_FRAME = 'world'
+NS_PER_S = 1_000_000_000
+EXECUTOR_ENV = 'HVROC_EXECUTOR'
+
+CONTRACT_TYPES = {
+    STATE_TOPIC: 'sensor_msgs/msg/JointState',
+    HUMAN_WRENCH_TOPIC: 'geometry_msgs/msg/WrenchStamped',
+    AUTOMATION_WRENCH_TOPIC: 'geometry_msgs/msg/WrenchStamped',
+    TARGET_TOPIC: 'geometry_msgs/msg/PointStamped',
+    EVENTS_TOPIC: 'std_msgs/msg/String',
+}
+
+# State and force streams: one message per step. Reliable, because a lockstep sim waits for
+# every answer and the estimators need every step; the depth (1 s at 100 Hz) is larger than the
+# lead a lockstep sim may take over a follower (follower_window + progress_every steps), so a
+# follower that falls behind catches up without losing a state.
+STREAM_QOS = QoSProfile(
+    history=QoSHistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=QoSReliabilityPolicy.RELIABLE,
+    durability=QoSDurabilityPolicy.VOLATILE,
+)
+# Task events: reliable, with a latched history so a late display or recorder gets them.
+EVENTS_QOS = QoSProfile(
+    history=QoSHistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=QoSReliabilityPolicy.RELIABLE,
+    durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
+)
+# Active target: the newest value, latched.
+LATCHED_QOS = QoSProfile(
+    history=QoSHistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=QoSReliabilityPolicy.RELIABLE,
+    durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
+def make_executor() -> Executor:
+    """Return an EventsExecutor if this rclpy has one, else a SingleThreadedExecutor.
+
+    ``HVROC_EXECUTOR=single`` in the environment forces the single-threaded one (benchmarks).
+    """
+    if os.environ.get(EXECUTOR_ENV, 'events') == 'single':
+        return SingleThreadedExecutor()
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
+def spin_until(
+    executor: Executor,
+    done: Callable[[], bool],
+    *,
+    timeout_s: float | None = None,
+    poll_s: float = 0.1,
+) -> bool:
+    """Spin ``executor`` until ``done()`` or shutdown or the timeout; return ``done()``."""
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    while rclpy.ok() and not done():
+        remaining = poll_s if deadline is None else min(poll_s, deadline - time.monotonic())
+        if remaining <= 0:
+            break
+        executor.spin_once(timeout_sec=remaining)
+    return done()
+
+
+def matched(publishers: Iterable[tuple[object, int]], subscriptions: Iterable[object]) -> bool:
+    """Return whether each publisher has its minimum of subscribers and each subscription one."""
+    return all(pub.get_subscription_count() >= n for pub, n in publishers) and all(
+        sub.get_publisher_count() >= 1 for sub in subscriptions
+    )
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """Return a builtin_interfaces/Time as integer ns."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def cdr_header_stamp_ns(data: bytes) -> int:
+    """Return header.stamp [ns] of a serialised message that starts with a std_msgs/Header.
+
+    CDR: a 4-byte encapsulation header (byte 1: 0 big, 1 little endian), then int32 sec and
+    uint32 nanosec.
+    """
+    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return sec * NS_PER_S + nanosec
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Return integer ns as a builtin_interfaces/Time."""
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def state_message(stamp_ns: int, p: float, v: float, f: float) -> JointState:
+    """Build the ``/hvroc/state`` message."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.name = [JOINT_NAME]
+    msg.position = [float(p)]
+    msg.velocity = [float(v)]
+    msg.effort = [float(f)]
+    return msg
+
+
+def read_state(msg: JointState) -> tuple[int, float, float, float]:
+    """Return (stamp ns, p, v, f) of a state message.
+
+    Raises
+    ------
+    ValueError
+        If position, velocity or effort does not hold exactly one value.
+    """
+    if not (len(msg.position) == len(msg.velocity) == len(msg.effort) == 1):
+        raise ValueError(
+            'state: expected one position, velocity and effort, got '
+            f'{len(msg.position)}, {len(msg.velocity)}, {len(msg.effort)}'
+        )
+    return stamp_to_ns(msg.header.stamp), msg.position[0], msg.velocity[0], msg.effort[0]
+
+
+def wrench_message(stamp_ns: int, force_x: float) -> WrenchStamped:
+    """Build a force message (force.x [N], world frame)."""
+    msg = WrenchStamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.wrench.force.x = float(force_x)
+    return msg
+
+
+def read_wrench(msg: WrenchStamped) -> tuple[int, float]:
+    """Return (stamp ns, force.x) of a force message."""
+    return stamp_to_ns(msg.header.stamp), msg.wrench.force.x
+
+
+def target_message(stamp_ns: int, target: float) -> PointStamped:
+    """Build the active-target message (point.x [m])."""
+    msg = PointStamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.point.x = float(target)
+    return msg
+
+
+def progress_message(stamp_ns: int, node_name: str) -> Header:
+    """Build a follower's progress report."""
+    return Header(stamp=ns_to_stamp(stamp_ns), frame_id=node_name)
+
+
+def event_message(text: str) -> String:
+    """Wrap one JSON event."""
+    return String(data=text)

@@ -1,0 +1,196 @@
+"""hvroc_automation: the HVROC automation acting on the plant through u_A (B_A = e_f).
+
+Loads a gains file (:func:`hvroc_ros.io.gains_file.load_gains`, checked against the subject
+file) or, in condition ``human``, runs with zero output. Follows the trial clock from the task
+scheduler's announcements, estimates the state from the measured p, v with
+:class:`hvroc_ros.core.automation.AutomationAgent` in each reach's displacement frame and answers
+every ``/hvroc/state`` with u_A [N] on ``/hvroc/automation/wrench`` (stamped with the state's
+stamp), saturated at ``force_limit``. The logic is
+:class:`hvroc_ros.session.automation_side.TrialAutomation`.
+
+Refusals, each logged as an error with the output held at 0 N for the whole session: a gains file
+for another subject, dt or horizon, an unreadable file, a file whose ``variability`` is not the
+session's condition, or condition high/low without a file. A non-finite state gives 0 N and
+abandons the trial in progress.
+"""
+
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from hvroc_ros.core.automation import AutomationGains
+from hvroc_ros.core.human import SubjectParameters
+from hvroc_ros.core.plant import build_plant
+from hvroc_ros.io.gains_file import GainsFileError, load_gains
+from hvroc_ros.io.paths import config_file
+from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._ros import (
+    AUTOMATION_WRENCH_TOPIC,
+    EVENTS_QOS,
+    EVENTS_TOPIC,
+    STATE_TOPIC,
+    STREAM_QOS,
+    make_executor,
+    matched,
+    read_state,
+    spin_until,
+    wrench_message,
+)
+from hvroc_ros.session.automation_side import TrialAutomation
+from hvroc_ros.session.events import EventError, TrialClock, decode_event
+from hvroc_ros.session.guards import all_finite
+
+NODE_NAME = 'hvroc_automation'
+DEFAULT_SUBJECT = 'subject_paper.yaml'
+CONDITIONS = ('human', 'high', 'low')
+PARAMETERS = (
+    Param('subject_file', "Subject YAML the gains must have been made for (empty: the paper's)"),
+    Param('gains_file', 'Automation gains (.npz from hvroc synthesize); empty: zero output'),
+    Param('condition', 'Session condition: human (zero output), high or low', choices=CONDITIONS),
+    Param('force_limit', 'Saturation of u_A [N]', 1e-3, 1e6),
+    Param(
+        'min_subscribers', 'Subscribers of the output topic needed before answering [-]', 0, 100
+    ),
+    Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
+)
+
+
+def _select_gains(
+    path: str, subject: SubjectParameters, condition: str
+) -> tuple[AutomationGains | None, str | None, str]:
+    """Return (gains or None, error or None, description) for the configured file."""
+    if condition == 'human':
+        if path:
+            return None, f'condition human: ignoring gains file {path}; output is 0 N', 'none'
+        return None, None, 'none (human-only, output 0 N)'
+    if not path:
+        return None, f'condition {condition} needs a gains file; output is 0 N', 'none'
+    try:
+        loaded = load_gains(path, subject)
+    except GainsFileError as error:
+        return None, f'refusing gains: {error}; output is 0 N', 'refused'
+    variability = loaded.metadata.get('variability')
+    if variability is not None and variability != condition:
+        return (
+            None,
+            (
+                f'refusing gains {path}: made for variability {variability!r}, the '
+                f'session condition is {condition!r}; output is 0 N'
+            ),
+            'refused',
+        )
+    return loaded.gains, None, f'{path} (N {loaded.gains.horizon})'
+
+
+class HvrocAutomation(Node):
+    """The automation node."""
+
+    def __init__(self, **node_kwargs: object) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params = declare_parameters(self, PARAMETERS)
+        log_parameters(self, PARAMETERS, self.params)
+        self.errors = 0
+        self._valid_state = True
+        path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT))
+        subject = load_subject(path).subject
+        gains, problem, description = _select_gains(
+            self.params['gains_file'], subject, self.params['condition']
+        )
+        if problem:
+            self._error(problem)
+        self.get_logger().info(f'subject {path}; gains: {description}')
+        self.side = TrialAutomation(
+            build_plant(subject.plant), gains, TrialClock(subject.dt), self.params['force_limit']
+        )
+        self.pub = self.create_publisher(WrenchStamped, AUTOMATION_WRENCH_TOPIC, STREAM_QOS)
+        self.events_sub = self.create_subscription(
+            String, EVENTS_TOPIC, self._on_event, EVENTS_QOS
+        )
+        self.state_sub = None
+
+    @property
+    def active(self) -> bool:
+        """True if gains are loaded (the output can be non-zero)."""
+        return self.side.gains is not None
+
+    def connect(self, executor: Executor) -> bool:
+        """Subscribe to the state once the output has its subscribers (see docs/session.md)."""
+        needed = self.params['min_subscribers']
+        ok = spin_until(
+            executor,
+            lambda: matched([(self.pub, needed)], []),
+            timeout_s=self.params['startup_timeout'],
+        )
+        if not ok:
+            self._error(
+                f'{self.pub.get_subscription_count()} subscribers of '
+                f'{AUTOMATION_WRENCH_TOPIC} after {self.params["startup_timeout"]} s '
+                f'(need {needed}); answering anyway'
+            )
+        self.state_sub = self.create_subscription(
+            JointState, STATE_TOPIC, self._on_state, STREAM_QOS
+        )
+        return ok
+
+    def _error(self, text: str) -> None:
+        self.errors += 1
+        self.get_logger().error(text)
+
+    def _on_event(self, msg: String) -> None:
+        try:
+            problem = self.side.clock.add(decode_event(msg.data))
+        except EventError as error:
+            problem = f'task event ignored: {error}'
+        if problem:
+            self._error(problem)
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            stamp_ns, p, v, _ = read_state(msg)
+        except ValueError as error:
+            self._error(f'state ignored: {error}')
+            return
+        valid = all_finite(p, v)
+        u_A = self.side.on_state(stamp_ns, p, v) if valid else self.side.abandon(stamp_ns)
+        if valid != self._valid_state:
+            self._valid_state = valid
+            if valid:
+                self.get_logger().info(f'state finite again at {stamp_ns} ns')
+            else:
+                self._error(
+                    f'state stamped {stamp_ns} ns is not finite ({p}, {v}); output 0 N '
+                    'and no assistance for the rest of this trial'
+                )
+        for issue in self.side.issues:
+            self._error(issue)
+        for warning in self.side.warnings:
+            self.get_logger().warning(warning)
+        self.side.issues.clear()
+        self.side.warnings.clear()
+        self.pub.publish(wrench_message(stamp_ns, u_A))
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the node (``ros2 run hvroc_ros hvroc_automation``)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = HvrocAutomation()
+        executor = make_executor()
+        executor.add_node(node)
+        node.connect(executor)
+        spin_until(executor, lambda: False)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

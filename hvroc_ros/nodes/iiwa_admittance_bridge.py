@@ -1,0 +1,308 @@
+"""iiwa_admittance_bridge: the arm as the handle of the simulated mass (Pinocchio, least squares).
+
+Two paths, each one callback (:class:`hvroc_ros.session.robot_side.Bridge` holds the logic):
+
+force (``joint_states_topic`` -> ``human_wrench_topic``)
+    Each joint state (q, effort = external joint torques tau) gives the flange wrench by least
+    squares, F = argmin ||J(q)^T F - tau|| with a singularity guard (``sigma_min_threshold``) and
+    a dead band (default 0: unbiased); its component along the task axis is published as the
+    human force on the mass (geometry_msgs/WrenchStamped force.x [N], frame ``world``, the
+    contract mass_damper_sim reads), **stamped with the joint state's stamp**. A refused
+    estimate (near a singularity), a joint state that cannot be read or is not finite: 0 N is
+    published with that stamp (safe: the mass coasts down under its damping) and an error is
+    logged (throttled); never a crash.
+position (``state_topic`` -> ``command_topic``)
+    Each ``/hvroc/state`` (position[0] = p, world metres) gives the IK target s = p (clamped to
+    +-``axis_limit``) on the horizontal task axis through the flange at the start pose, with the
+    start pose's orientation; the joint solution (warm-started from the previous one, posture =
+    start pose) is the joint position command (std_msgs/Float64MultiArray, model joint order).
+    If the IK does not converge the previous command is held (error, throttled).
+
+When the command is sent (``command_on``):
+
+``joint_states`` (default)
+    in reply to each joint state, just before the force, the newest command. In a session with
+    iiwa_sim this makes the robot chain deterministic in lockstep: for step k, sim_human's force
+    (stamp k) reaches iiwa_sim, which answers at q_(k-1) (the arm at p_(k-1)); the bridge sends
+    the command for p_k and then the force stamped k; the arm executes that command before
+    force k+1 (which needs two more hops: the sim's step and sim_human's answer). So the joint
+    state of step k is sampled with the flange where the previous command put it, exactly one
+    step behind the mass, every run the same. With a real driver this adds up to one driver
+    cycle of latency.
+``state``
+    on each ``/hvroc/state`` at once: the least latency (one hop plus the IK), the choice for a
+    real driver. With iiwa_sim the command and sim_human's force for the same state race to the
+    arm, so the joint state of step k shows the flange at p_k or p_(k-1) depending on the run.
+
+Timing. The force path adds no step of delay: the force for step k leaves the bridge stamped k,
+so a lockstep mass_damper_sim integrates the human's own force for step k (recovered to ~1e-12
+N without noise). In realtime the sim uses the newest force (zero-order hold); the robot chain
+adds two DDS hops and one wrench estimate between sim_human and the sim (median ~0.3 ms on
+this VM, bench/bench_bridge_latency.py), far below the 10 ms step. The flange follows the mass
+with a zero-order hold of p between states, one IK (and, in ``joint_states`` mode, up to one
+driver cycle) behind.
+
+Facing a real driver (lbr-stack/lbr_fri_ros2_stack, namespace ``/lbr``): commands on
+``/lbr/forward_position_controller/commands`` (position_controllers/JointGroupPositionController,
+Float64MultiArray, joints lbr_A1..lbr_A7), joint states on ``/lbr/joint_states``. There the
+effort field is the *measured* joint torque; the external torque is
+``/lbr/lbr_state`` (lbr_fri_idl/LBRState.external_torque), so an adapter must republish it as
+JointState.effort (or the estimated_ft_sensor wrench on ``/lbr/force_torque_broadcaster/wrench``
+is used instead). Its base frame is ``lbr_link_0``, the flange ``lbr_link_ee``, as here. A
+real arm must be at the start pose before the first state: commands are not rate limited here.
+
+Startup order (docs/session.md): the joint state subscription exists from the start (joint
+states only arrive once iiwa_sim has its subscribers); ``/hvroc/state`` is subscribed to only
+once the force has ``min_wrench_subscribers`` (mass_damper_sim, recorder) and the command
+``min_command_subscribers`` (iiwa_sim, recorder).
+
+Parameter defaults: ``config/robot.yaml`` (see :func:`hvroc_ros.nodes.iiwa_sim.robot_defaults`).
+"""
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._ros import (
+    STREAM_QOS,
+    make_executor,
+    matched,
+    read_state,
+    spin_until,
+    stamp_to_ns,
+    wrench_message,
+)
+from hvroc_ros.nodes.iiwa_sim import ROBOT_PARAMETERS, robot_defaults
+from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis
+from hvroc_ros.session.robot_side import (
+    Bridge,
+    BridgeSettings,
+    Command,
+    CycleTimes,
+    JointOrder,
+    LogThrottle,
+    load_robot,
+    start_configuration,
+    unit_direction,
+)
+
+NODE_NAME = 'iiwa_admittance_bridge'
+COMMAND_ON = ('joint_states', 'state')
+PARAMETERS = (
+    *ROBOT_PARAMETERS,
+    Param('state_topic', 'State of the simulated mass (sensor_msgs/JointState, position[0] = '
+          'p [m])'),
+    Param('human_wrench_topic', 'Human force on the mass (WrenchStamped force.x [N])'),
+    Param('command_on', 'Send the command in reply to each joint state (deterministic lockstep '
+          'with iiwa_sim) or on each state (least latency, real driver)', choices=COMMAND_ON),
+    Param('sigma_min_threshold', 'Refuse the wrench when the smallest singular value of the '
+          'flange Jacobian is <= this [-]', 0.0, 10.0),
+    Param('force_dead_band', 'Dead band of each force component [N] (0: unbiased)', 0.0, 100.0),
+    Param('torque_dead_band', 'Dead band of each moment component [Nm] (0: unbiased)',
+          0.0, 100.0),
+    Param('axis_limit', 'Largest |s| the flange is sent to along the task axis [m]', 1e-3, 2.0),
+    Param('ik_max_iterations', 'Newton steps of the IK per state, at most [-]', 1, 1000),
+    Param('ik_tolerance', 'IK converged when position [m] and orientation [rad] errors are <= '
+          'this', 1e-14, 1e-2),
+    Param('min_wrench_subscribers', 'Subscribers of the human force needed before following '
+          'the state [-]', 0, 100),
+    Param('min_command_subscribers', 'Subscribers of the command needed before following the '
+          'state [-]', 0, 100),
+    Param('report_file', 'Write a JSON report (tracking error, refusals, cycle times) here at '
+          'shutdown; empty: none'),
+)
+
+
+class IiwaAdmittanceBridge(Node):
+    """The admittance bridge node; call :meth:`connect` with its executor, then spin."""
+
+    def __init__(self, **node_kwargs: object) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params = declare_parameters(self, PARAMETERS, defaults=robot_defaults(NODE_NAME))
+        log_parameters(self, PARAMETERS, self.params)
+        prm = self.params
+        robot = load_robot(prm['robot'], prm['urdf_file'])
+        q0 = start_configuration(robot, prm['start_positions'],
+                                 sigma_min_threshold=prm['sigma_min_threshold'])
+        axis = horizontal_task_axis(robot, robot.create_data(), q0,
+                                    unit_direction(prm['task_direction']))
+        tolerance = prm['ik_tolerance']
+        settings = BridgeSettings(
+            sigma_min_threshold=prm['sigma_min_threshold'],
+            force_dead_band=prm['force_dead_band'],
+            torque_dead_band=prm['torque_dead_band'],
+            axis_limit=prm['axis_limit'],
+            ik=IKSettings(max_iterations=prm['ik_max_iterations'],
+                          position_tolerance=tolerance, orientation_tolerance=tolerance),
+        )
+        self.bridge = Bridge(robot, axis, q_start=q0, settings=settings)
+        self.order = JointOrder(robot.joint_names)
+        self.on_joint_states = prm['command_on'] == 'joint_states'
+        self.errors = 0
+        self.throttle = LogThrottle(prm['log_throttle'])
+        self.forces = 0
+        self.newest_state_ns: int | None = None
+        self.stale_targets = 0  # joint states stamped after the newest state (lockstep: 0)
+        self._refusing = False
+        self.state_times = CycleTimes()
+        self.joint_state_times = CycleTimes()
+        self.get_logger().info(
+            f'{robot.name}: flange {robot.ee_frame}, task axis through '
+            f'{np.round(axis.origin, 6).tolist()} m along {axis.direction.tolist()}, commands '
+            f'on each {prm["command_on"].replace("_", " ")}')
+        self.wrench_pub = self.create_publisher(WrenchStamped, prm['human_wrench_topic'],
+                                                STREAM_QOS)
+        self.command_pub = self.create_publisher(Float64MultiArray, prm['command_topic'],
+                                                 STREAM_QOS)
+        self.joint_states_sub = self.create_subscription(
+            JointState, prm['joint_states_topic'], self._on_joint_state, STREAM_QOS)
+        self.state_sub = None
+
+    def connect(self, executor: Executor) -> bool:
+        """Follow the mass once the force and the command have their subscribers."""
+        prm = self.params
+        outputs = [(self.wrench_pub, prm['min_wrench_subscribers']),
+                   (self.command_pub, prm['min_command_subscribers'])]
+        ok = spin_until(executor, lambda: matched(outputs, []),
+                        timeout_s=prm['startup_timeout'])
+        if not ok:
+            self._error(f'{self.wrench_pub.get_subscription_count()} subscribers of '
+                        f'{prm["human_wrench_topic"]} (need {prm["min_wrench_subscribers"]}), '
+                        f'{self.command_pub.get_subscription_count()} of {prm["command_topic"]} '
+                        f'(need {prm["min_command_subscribers"]}) after '
+                        f'{prm["startup_timeout"]} s; following anyway')
+        self.state_sub = self.create_subscription(JointState, prm['state_topic'],
+                                                  self._on_state, STREAM_QOS)
+        return ok
+
+    # -- callbacks ---------------------------------------------------------------------------
+
+    def _error(self, text: str, *, kind: str = '') -> None:
+        """Log an error; errors of one ``kind`` at most once per ``log_throttle``."""
+        self.errors += 1
+        held = self.throttle.admit(kind, time.monotonic()) if kind else 0
+        if held is not None:
+            self.get_logger().error(text + (f' ({held} more since the last report)' if held
+                                            else ''))
+
+    def _send(self, command: Command | None) -> None:
+        if command is not None:
+            self.command_pub.publish(Float64MultiArray(data=command.q.tolist()))
+
+    def _on_state(self, msg: JointState) -> None:
+        start = time.perf_counter_ns()
+        try:
+            stamp_ns, p, _, _ = read_state(msg)
+        except ValueError as error:
+            self._error(f'state ignored: {error}', kind='state')
+            return
+        if not math.isfinite(p):
+            self._error(f'state stamped {stamp_ns} ns: position {p} not finite; holding the '
+                        'command', kind='state')
+            return
+        self.newest_state_ns = stamp_ns
+        command = self.bridge.on_state(p)
+        if command.held:
+            self._error(f'IK did not converge for s = {p:.6f} m in {command.iterations} '
+                        'steps; holding the previous command', kind='ik')
+        elif command.clamped:
+            if self.throttle.admit('clamped', time.monotonic()) is not None:
+                self.get_logger().warning(
+                    f'mass at p = {p:.4f} m beyond axis_limit {self.params["axis_limit"]} m; '
+                    'flange held at the limit')
+        if not self.on_joint_states:
+            self._send(self.bridge.take_command())
+        self.state_times.record(time.perf_counter_ns() - start)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        start = time.perf_counter_ns()
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self.newest_state_ns is not None and stamp_ns > self.newest_state_ns:
+            self.stale_targets += 1
+        if self.on_joint_states:
+            self._send(self.bridge.take_command())
+        force = 0.0
+        try:
+            q = self.order.take(msg.name, msg.position, 'positions')
+            tau = self.order.take(msg.name, msg.effort, 'efforts')
+            result = self.bridge.on_joint_state(q, tau)
+        except HvrocError as error:
+            self._error(f'joint state stamped {stamp_ns} ns unusable ({error}); publishing 0 N',
+                        kind='joint_state')
+        else:
+            force = result.force
+            if not result.estimate.valid:
+                self._refusing = True
+                self._error(f'wrench refused: {result.estimate.reason}; publishing 0 N',
+                            kind='refused')
+            elif self._refusing:
+                self._refusing = False
+                self.get_logger().info(
+                    f'wrench estimate valid again (sigma_min {result.estimate.sigma_min:.3g})')
+        self.wrench_pub.publish(wrench_message(stamp_ns, force))
+        self.forces += 1
+        self.joint_state_times.record(time.perf_counter_ns() - start)
+
+    # -- report ------------------------------------------------------------------------------
+
+    def report(self) -> dict:
+        """Return the run report: counts, tracking error [m, rad], callback times [us]."""
+        bridge = self.bridge
+        return {
+            'forces': self.forces,
+            'refusals': bridge.refusals,
+            'ik_failures': bridge.ik_failures,
+            'clamped': bridge.clamped,
+            'errors': self.errors,
+            'stale_targets': self.stale_targets,
+            'command_on': self.params['command_on'],
+            'tracking': bridge.stats.summary(),
+            'state_callback': self.state_times.summary(),
+            'joint_state_callback': self.joint_state_times.summary(),
+        }
+
+    def write_report(self) -> None:
+        """Log the report and write it to ``report_file`` if set."""
+        report = self.report()
+        tracking = report['tracking']
+        self.get_logger().info(
+            f'{report["forces"]} forces, {report["refusals"]} refused, {report["ik_failures"]} '
+            f'IK failures; tracking along max {tracking["along_max"]:.3g} m, rms '
+            f'{tracking["along_rms"]:.3g} m, across max {tracking["orthogonal_max"]:.3g} m, '
+            f'orientation max {tracking["orientation_max"]:.3g} rad')
+        if self.params['report_file']:
+            Path(self.params['report_file']).write_text(json.dumps(report, indent=2) + '\n')
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the node (``ros2 run hvroc_ros iiwa_admittance_bridge``)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = IiwaAdmittanceBridge()
+        executor = make_executor()
+        executor.add_node(node)
+        node.connect(executor)
+        spin_until(executor, lambda: False)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.write_report()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

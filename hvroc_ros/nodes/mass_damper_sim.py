@@ -1,0 +1,361 @@
+"""mass_damper_sim: the experimental system, a 1-D mass-damper stepped at dt in world coordinates.
+
+Subscribes to the human force (``human_wrench_topic``, default ``/hvroc/human/wrench``), the
+automation input (``/hvroc/automation/wrench``, u_A of the force filter) and the task events;
+publishes ``/hvroc/state`` once per step. The plant model is
+:class:`hvroc_ros.session.plant_side.SplitForcePlant` (f = f_H + f_A, process noise on p and v
+only in simulated-participant sessions).
+
+Modes
+-----
+lockstep
+    The state stamped k+1 is published only after every input in ``lockstep_inputs`` has
+    answered the state stamped k (matched by stamp); same seed, same recording; faster than real
+    time. An answer missing for ``lockstep_timeout`` counts as 0 N and is logged as an error.
+    Flow control: the sim never runs more than ``follower_window`` steps ahead of the
+    ``lockstep_followers`` (task scheduler, recorder), which report their progress on
+    ``/hvroc/session/progress``; so announcements stay ahead of their steps and the recorder's
+    queue stays short.
+realtime
+    Steps on the wall clock every dt with the newest inputs (zero-order hold), as with a person.
+    An input older than ``input_timeout`` counts as 0 N and is logged as an error. The loop is
+    the only Python thread of this process; late steps are caught up back to back and counted.
+
+A NaN or infinite force is never integrated: it counts as 0 N for that step, with an error log.
+The node stops after the step the scheduler announced as ``finished``.
+"""
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
+
+from hvroc_ros.core.plant import PlantParameters, build_plant
+from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._ros import (
+    AUTOMATION_WRENCH_TOPIC,
+    EVENTS_QOS,
+    EVENTS_TOPIC,
+    PROGRESS_TOPIC,
+    STATE_TOPIC,
+    STREAM_QOS,
+    make_executor,
+    matched,
+    read_wrench,
+    spin_until,
+    stamp_to_ns,
+    state_message,
+)
+from hvroc_ros.session.events import EventError, TrialClock, decode_event, dt_to_ns
+from hvroc_ros.session.guards import FollowerWindow, InputGuard, Reading
+from hvroc_ros.session.plant_side import SplitForcePlant
+from hvroc_ros.session.timing import LoopTimer
+
+NODE_NAME = 'mass_damper_sim'
+RNG_STREAM = 1  # np.random.default_rng([seed, RNG_STREAM]); the simulated participant uses 2
+INPUTS = ('human', 'automation')
+PARAMETERS = (
+    Param('dt', 'Sample time of the plant [s]', 1e-4, 0.1),
+    Param('mass', 'Simulated mass m [kg]', 1e-3, 1e4),
+    Param('damping', 'Viscous damping d [kg/s]', 0.0, 1e5),
+    Param('tau2', 'Force filter time constant of the automation share f_A [s]', 1e-4, 10.0),
+    Param('noise_p', 'Process noise std on p per step, sigma_1 [m] (0: none)', 0.0, 1.0),
+    Param('noise_v', 'Process noise std on v per step, sigma_2 [m/s] (0: none)', 0.0, 10.0),
+    Param('seed', 'Seed of the process noise generator [-]', 0, 2**31 - 1),
+    Param('initial_position', 'World position of the mass at start [m]', -1.0, 1.0),
+    Param(
+        'reset_at_trial_start',
+        'Put the mass at rest on the start target at each trial start '
+        '(simulated-participant sessions: every reach starts at rest, as the model assumes)',
+    ),
+    Param(
+        'lockstep',
+        'Step only when every lockstep input has answered (true) or on the wall '
+        'clock with zero-order hold (false)',
+    ),
+    Param('lockstep_inputs', 'Inputs a lockstep step waits for: human, automation', item_type=str),
+    Param(
+        'lockstep_followers',
+        'Nodes (by name) the lockstep sim never runs far ahead of: '
+        'they report progress on /hvroc/session/progress',
+        item_type=str,
+    ),
+    Param(
+        'follower_window',
+        'Lockstep: largest lead over a follower [steps]; keep it below '
+        "the scheduler's announce_lead and the stream depth (100)",
+        1,
+        90,
+    ),
+    Param('human_wrench_topic', 'Topic of the human force on the handle (WrenchStamped)'),
+    Param(
+        'input_timeout',
+        'Realtime: age after which an input is stale and counts as 0 N [s]',
+        1e-3,
+        10.0,
+    ),
+    Param(
+        'lockstep_timeout',
+        'Lockstep: wait for an answer at most this long, then 0 N [s]',
+        1e-3,
+        60.0,
+    ),
+    Param('startup_timeout', 'Wait at most this long for the graph to connect [s]', 0.1, 600.0),
+    Param(
+        'min_subscribers', 'Subscribers of /hvroc/state needed before the first step [-]', 0, 100
+    ),
+    Param('report_file', 'Write a JSON run report (steps, rates, timing) here; empty: none'),
+)
+
+
+class MassDamperSim(Node):
+    """The simulated mass-damper node; call :meth:`run` with the executor it was added to."""
+
+    def __init__(self, **node_kwargs: object) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params = declare_parameters(self, PARAMETERS)
+        log_parameters(self, PARAMETERS, self.params)
+        prm = self.params
+        unknown = sorted(set(prm['lockstep_inputs']) - set(INPUTS))
+        if unknown:
+            raise ValueError(f'lockstep_inputs: unknown {unknown}; known {list(INPUTS)}')
+        noise = (prm['noise_p'], prm['noise_v'])
+        plant = build_plant(
+            PlantParameters(
+                dt=prm['dt'], mass=prm['mass'], damping=prm['damping'], tau2=prm['tau2']
+            )
+        )
+        rng = np.random.default_rng([prm['seed'], RNG_STREAM]) if any(noise) else None
+        self.plant = SplitForcePlant(plant, prm['initial_position'], noise, rng)
+        self.noisy = any(noise)
+        self.dt_ns = dt_to_ns(prm['dt'])
+        self.trial_clock = TrialClock(prm['dt'])
+        self.inputs = {
+            'human': InputGuard('human force', round(prm['input_timeout'] * 1e9)),
+            'automation': InputGuard('automation input', round(prm['input_timeout'] * 1e9)),
+        }
+        self.followers = FollowerWindow(
+            prm['lockstep_followers'], prm['follower_window'] * self.dt_ns
+        )
+        self.errors = 0
+        self.late_inputs = dict.fromkeys(INPUTS, 0)
+        self.step_index = 0
+        self.epoch_ns = 0
+        self.loop_timer = LoopTimer(self.dt_ns)
+        self.state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_QOS)
+        self.input_subs = [
+            self.create_subscription(
+                WrenchStamped,
+                prm['human_wrench_topic'],
+                lambda msg: self._on_input('human', msg),
+                STREAM_QOS,
+            ),
+            self.create_subscription(
+                WrenchStamped,
+                AUTOMATION_WRENCH_TOPIC,
+                lambda msg: self._on_input('automation', msg),
+                STREAM_QOS,
+            ),
+        ]
+        self.events_sub = self.create_subscription(
+            String, EVENTS_TOPIC, self._on_event, EVENTS_QOS
+        )
+        self.progress_sub = self.create_subscription(
+            Header,
+            PROGRESS_TOPIC,
+            lambda msg: self.followers.report(msg.frame_id, stamp_to_ns(msg.stamp)),
+            STREAM_QOS,
+        )
+
+    # -- callbacks ---------------------------------------------------------------------------
+
+    def _on_input(self, name: str, msg: WrenchStamped) -> None:
+        # A non-finite value is latched as 0 N and reported when the step uses it (_advance).
+        stamp_ns, force = read_wrench(msg)
+        self.inputs[name].receive(force, stamp_ns, time.monotonic_ns())
+
+    def _on_event(self, msg: String) -> None:
+        try:
+            problem = self.trial_clock.add(decode_event(msg.data))
+        except EventError as error:
+            problem = f'task event ignored: {error}'
+        if problem:
+            self._error(problem)
+
+    def _error(self, text: str) -> None:
+        self.errors += 1
+        self.get_logger().error(text)
+
+    # -- stepping ----------------------------------------------------------------------------
+
+    @property
+    def stamp_ns(self) -> int:
+        """Stamp of the current state [ns]."""
+        return self.epoch_ns + self.step_index * self.dt_ns
+
+    def _publish(self) -> None:
+        self.trial_clock.observe(self.stamp_ns)
+        plant = self.plant
+        self.state_pub.publish(state_message(self.stamp_ns, plant.p, plant.v, plant.effort))
+
+    def _advance(self, readings: dict[str, Reading]) -> None:
+        for name, reading in readings.items():
+            report = self.inputs[name].report(reading)
+            if report and reading.ok:
+                self.get_logger().info(report)
+            elif report:
+                self._error(report)
+        where = self.trial_clock.locate(self.stamp_ns)
+        noisy = self.noisy and where is not None and where.t < where.trial.samples - 1
+        self.plant.step(readings['automation'].value, readings['human'].value, noisy=noisy)
+        self.step_index += 1
+        starting = self.trial_clock.starting_at(self.stamp_ns)
+        if starting is not None and self.params['reset_at_trial_start']:
+            self.plant.reset(starting.start)
+        self._publish()
+
+    def _wait_for_graph(self, executor: Executor) -> bool:
+        publishers = [(self.state_pub, self.params['min_subscribers'])]
+        subscriptions = [self.events_sub, *self.input_subs]
+        followers = len(self.followers.progress) if self.params['lockstep'] else 0
+
+        def ready() -> bool:
+            return (
+                matched(publishers, subscriptions)
+                and self.progress_sub.get_publisher_count() >= followers
+            )
+
+        return spin_until(executor, ready, timeout_s=self.params['startup_timeout'])
+
+    def run(self, executor: Executor) -> bool:
+        """Wait for the graph, then step until the session is finished; True if it finished."""
+        if not self._wait_for_graph(executor):
+            self._error(
+                f'graph not connected after {self.params["startup_timeout"]} s: '
+                f'{self.state_pub.get_subscription_count()} subscribers of {STATE_TOPIC} '
+                f'(need {self.params["min_subscribers"]}), publishers '
+                f'{[s.get_publisher_count() for s in self.input_subs]} of the inputs, '
+                f'{self.events_sub.get_publisher_count()} of {EVENTS_TOPIC}'
+            )
+            return False
+        lockstep = self.params['lockstep']
+        self.epoch_ns = 0 if lockstep else self.get_clock().now().nanoseconds
+        self.get_logger().info(
+            f'starting ({"lockstep" if lockstep else "realtime"}), epoch {self.epoch_ns} ns'
+        )
+        started = time.monotonic()
+        self._publish()
+        finished = self._run_lockstep(executor) if lockstep else self._run_realtime(executor)
+        wall = time.monotonic() - started
+        self._report(finished, wall)
+        return finished
+
+    def _run_lockstep(self, executor: Executor) -> bool:
+        waited = [self.inputs[name] for name in self.params['lockstep_inputs']]
+        timeout_ns = round(self.params['lockstep_timeout'] * 1e9)
+        while rclpy.ok():
+            stamp = self.stamp_ns
+            deadline = time.monotonic_ns() + timeout_ns
+            while rclpy.ok() and not all(g.has_answer(stamp) for g in waited):
+                remaining = deadline - time.monotonic_ns()
+                if remaining <= 0:
+                    break
+                executor.spin_once(timeout_sec=remaining / 1e9)
+            if self.trial_clock.is_finished(stamp):
+                return True
+            self._wait_for_followers(
+                executor, stamp + self.dt_ns, time.monotonic_ns() + timeout_ns
+            )
+            now = time.monotonic_ns()
+            self._advance(
+                {
+                    name: guard.matching(stamp) if guard in waited else guard.hold(now)
+                    for name, guard in self.inputs.items()
+                }
+            )
+        return False
+
+    def _wait_for_followers(self, executor: Executor, next_stamp: int, deadline: int) -> None:
+        """Hold the next state while a follower is more than the window behind."""
+        while rclpy.ok() and self.followers.lagging(next_stamp, self.epoch_ns):
+            remaining = deadline - time.monotonic_ns()
+            if remaining <= 0:
+                lagging = self.followers.lagging(next_stamp, self.epoch_ns)
+                self.followers.drop(lagging)
+                self._error(
+                    f'lockstep followers {lagging} more than '
+                    f'{self.params["follower_window"]} steps behind for '
+                    f'{self.params["lockstep_timeout"]} s; no longer waiting for them'
+                )
+                return
+            executor.spin_once(timeout_sec=remaining / 1e9)
+
+    def _run_realtime(self, executor: Executor) -> bool:
+        deadline = time.monotonic_ns() + self.dt_ns
+        while rclpy.ok():
+            if self.trial_clock.is_finished(self.stamp_ns):
+                return True
+            now = time.monotonic_ns()
+            if now < deadline:
+                executor.spin_once(timeout_sec=(deadline - now) / 1e9)
+                continue
+            self.loop_timer.record(now, deadline)
+            for name, guard in self.inputs.items():  # not the answer to the newest state
+                self.late_inputs[name] += guard.stamp_ns != self.stamp_ns
+            self._advance({name: guard.hold(now) for name, guard in self.inputs.items()})
+            deadline += self.dt_ns
+        return False
+
+    def _report(self, finished: bool, wall_s: float) -> None:
+        steps = self.step_index
+        report = {
+            'mode': 'lockstep' if self.params['lockstep'] else 'realtime',
+            'finished': finished,
+            'steps': steps,
+            'wall_s': wall_s,
+            'steps_per_s': steps / wall_s if wall_s > 0 else 0.0,
+            'errors': self.errors,
+            'dt': self.params['dt'],
+        }
+        if not self.params['lockstep']:
+            report['timing'] = self.loop_timer.stats().as_dict()
+            report['late_inputs'] = self.late_inputs
+        self.get_logger().info(
+            f'{"finished" if finished else "stopped"}: {steps} steps in {wall_s:.2f} s '
+            f'({report["steps_per_s"]:.0f} steps/s), {self.errors} errors'
+        )
+        if self.params['report_file']:
+            path = Path(self.params['report_file'])
+            path.write_text(json.dumps(report, indent=2) + '\n')
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the node (``ros2 run hvroc_ros mass_damper_sim``)."""
+    rclpy.init(args=args)
+    node = None
+    finished = False
+    try:
+        node = MassDamperSim()
+        executor = make_executor()
+        executor.add_node(node)
+        finished = node.run(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if not finished:
+        sys.exit(1)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,197 @@
+"""recorder: records the session as a rosbag2 bag (Jazzy metadata v9, MCAP) of raw CDR bytes.
+
+Subscribes with ``raw=True`` to every contract topic (:data:`hvroc_ros.nodes._ros.CONTRACT_TYPES`)
+from startup, and to each of ``extra_topics`` (e.g. ``/rosout``, so that logged errors are in
+the bag) as soon as the graph shows a publisher for it. A topic is registered in the bag with the
+QoS its publishers offer (read from the graph at its first message) and every message is handed
+to :class:`hvroc_ros.io.bag.BagWriter` as (topic, receive time [ns], bytes); the writer closes a
+chunk at least every ``flush_interval`` so a crash loses little. The bag is finished on shutdown.
+
+Every ``progress_every`` states it reports the newest recorded state stamp on
+``/hvroc/session/progress`` so that a lockstep sim never runs far ahead of it.
+
+Subscriptions ask for reliable delivery with a deep history (``RECORD_DEPTH``) so a short stall
+of this process drops nothing; latched topics (events, target, rosout) also get their history.
+"""
+
+import importlib
+import sys
+import time
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+from std_msgs.msg import Header
+
+from hvroc_ros.io.bag import BagError, BagWriter
+from hvroc_ros.io.qos import qos_from_rclpy, qos_to_rclpy, subscription_qos
+from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._ros import (
+    CONTRACT_TYPES,
+    EVENTS_TOPIC,
+    PROGRESS_TOPIC,
+    STATE_TOPIC,
+    STREAM_QOS,
+    TARGET_TOPIC,
+    cdr_header_stamp_ns,
+    make_executor,
+    progress_message,
+    spin_until,
+)
+
+NODE_NAME = 'recorder'
+RECORD_DEPTH = 1000
+COMPRESSIONS = ('zstd', 'lz4', 'none')
+LATCHED_TOPICS = (EVENTS_TOPIC, TARGET_TOPIC, '/rosout')
+PARAMETERS = (
+    Param('bag_path', 'Bag directory to create (must not exist)'),
+    Param('extra_topics', 'Topics recorded in addition to the contract topics', item_type=str),
+    Param('custom_data', 'key=value pairs separated by ; stored as rosbag2 custom_data'),
+    Param('flush_interval', 'Close the chunk in progress at least this often [s]', 0.01, 60.0),
+    Param('fsync', 'fsync the bag after each timed flush (power-loss safety)'),
+    Param('compression', 'MCAP chunk compression', choices=COMPRESSIONS),
+    Param(
+        'progress_every', 'Report progress to a lockstep sim every this many states [-]', 1, 100000
+    ),
+    Param(
+        'discovery_period', 'Look for publishers of the extra topics this often [s]', 0.01, 60.0
+    ),
+)
+
+
+def message_class(msgtype: str) -> type:
+    """Import the Python class of ``pkg/msg/Type``."""
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def record_qos(*, latched: bool) -> QoSProfile:
+    """Return the recorder's request for a contract topic."""
+    return QoSProfile(
+        history=QoSHistoryPolicy.KEEP_LAST,
+        depth=RECORD_DEPTH,
+        reliability=QoSReliabilityPolicy.RELIABLE,
+        durability=(
+            QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE
+        ),
+    )
+
+
+def _custom_data(text: str) -> dict[str, str]:
+    out = {}
+    for pair in filter(None, text.split(';')):
+        key, sep, value = pair.partition('=')
+        if not sep or not key:
+            raise ValueError(f'custom_data: expected key=value, got {pair!r}')
+        out[key] = value
+    return out
+
+
+class Recorder(Node):
+    """The recorder node; the bag is open from construction until :meth:`destroy_node`."""
+
+    def __init__(self, **node_kwargs: object) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params = declare_parameters(self, PARAMETERS)
+        log_parameters(self, PARAMETERS, self.params)
+        if not self.params['bag_path']:
+            raise BagError('bag_path: not set')
+        self.writer = BagWriter(
+            self.params['bag_path'],
+            flush_interval=self.params['flush_interval'],
+            fsync=self.params['fsync'],
+            compression=self.params['compression'],
+            custom_data=_custom_data(self.params['custom_data']),
+        )
+        self.writer.open()
+        self.types: dict[str, str] = {}
+        self._registered: set[str] = set()
+        self._record_subs: list[Any] = []
+        self.errors = 0
+        self._states = 0
+        self.progress_pub = self.create_publisher(Header, PROGRESS_TOPIC, STREAM_QOS)
+        for topic, msgtype in CONTRACT_TYPES.items():
+            self._subscribe(topic, msgtype, record_qos(latched=topic in LATCHED_TOPICS))
+        self._pending = [t for t in self.params['extra_topics'] if t not in CONTRACT_TYPES]
+        self._discovery = self.create_timer(self.params['discovery_period'], self._discover)
+        self._discover()
+
+    def _subscribe(self, topic: str, msgtype: str, qos: QoSProfile) -> None:
+        self.types[topic] = msgtype
+        self._record_subs.append(
+            self.create_subscription(
+                message_class(msgtype),
+                topic,
+                lambda data: self._on_message(topic, data),
+                qos,
+                raw=True,
+            )
+        )
+        self.get_logger().info(f'recording {topic} [{msgtype}]')
+
+    def _discover(self) -> None:
+        for topic in list(self._pending):
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            self._pending.remove(topic)
+            offers = [qos_from_rclpy(info.qos_profile) for info in infos]
+            request = qos_to_rclpy(subscription_qos(offers))
+            request.depth = RECORD_DEPTH
+            self._subscribe(topic, infos[0].topic_type, request)
+        if not self._pending:
+            self._discovery.cancel()
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        received = time.time_ns()
+        try:
+            if topic not in self._registered:
+                offers = [info.qos_profile for info in self.get_publishers_info_by_topic(topic)]
+                self.writer.add_connection(topic, self.types[topic], offered_qos=offers)
+                self._registered.add(topic)
+            self.writer.write(topic, received, data)
+            if topic == STATE_TOPIC:
+                self._report_progress(data)
+        except BagError as error:
+            self.errors += 1
+            self.get_logger().error(f'{topic}: not recorded: {error}', throttle_duration_sec=1.0)
+
+    def _report_progress(self, data: bytes) -> None:
+        self._states += 1
+        if self._states % self.params['progress_every'] == 0:
+            self.progress_pub.publish(progress_message(cdr_header_stamp_ns(data), NODE_NAME))
+
+    def destroy_node(self) -> None:
+        """Finish the bag, then destroy the node."""
+        try:
+            self.writer.close()
+            line = f'bag {self.params["bag_path"]}: {self.writer.message_count} messages'
+            if rclpy.ok():
+                self.get_logger().info(line)
+            else:  # after shutdown the logger cannot reach /rosout any more
+                print(f'[recorder] {line}', file=sys.stderr)
+        finally:
+            super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the node (``ros2 run hvroc_ros recorder --ros-args -p bag_path:=DIR``)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = Recorder()
+        executor = make_executor()
+        executor.add_node(node)
+        spin_until(executor, lambda: False)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,164 @@
+"""sim_human: the headless simulated participant (the subject file's LQS human).
+
+Subscribes to ``/hvroc/state`` and the task events; answers every state with the participant's
+force on the handle for the next step, stamped with the state's stamp, on ``wrench_topic``
+(default ``/hvroc/human/wrench``; a simulated robot can sit in between later). The logic,
+perception noise, estimator, controller and muscle filter with their noise, is
+:class:`hvroc_ros.session.human_side.HumanSide`; the random stream is seeded.
+
+A state with a non-finite value is not answered from: the participant relaxes its force
+(0 N), an error is logged, and the trial in progress is abandoned (passive until the next).
+"""
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from hvroc_ros.core.human import solve_human
+from hvroc_ros.io.paths import config_file
+from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._ros import (
+    EVENTS_QOS,
+    EVENTS_TOPIC,
+    STATE_TOPIC,
+    STREAM_QOS,
+    make_executor,
+    matched,
+    read_state,
+    spin_until,
+    wrench_message,
+)
+from hvroc_ros.session.events import EventError, TrialClock, decode_event
+from hvroc_ros.session.guards import all_finite
+from hvroc_ros.session.human_side import HumanSide, SimulatedParticipant
+
+NODE_NAME = 'sim_human'
+RNG_STREAM = 2
+DEFAULT_SUBJECT = 'subject_paper.yaml'
+PARAMETERS = (
+    Param('subject_file', "Subject YAML of the simulated participant (empty: the paper's)"),
+    Param('seed', "Seed of the participant's noise generator [-]", 0, 2**31 - 1),
+    Param('wrench_topic', "Topic the participant's force is published on (WrenchStamped)"),
+    Param(
+        'reset_at_trial_start',
+        'Relax the muscle filter (f_H = g = 0) for the first sample of '
+        'each trial, as the model assumes every reach starts at rest',
+    ),
+    Param('min_subscribers', 'Subscribers of the force topic needed before answering [-]', 0, 100),
+    Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
+)
+
+
+class SimHuman(Node):
+    """The simulated participant node."""
+
+    def __init__(self, **node_kwargs: object) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params = declare_parameters(self, PARAMETERS)
+        log_parameters(self, PARAMETERS, self.params)
+        path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT))
+        subject = load_subject(path).subject
+        model = solve_human(subject)
+        self.get_logger().info(
+            f'subject {path}: dt {subject.dt} s, N {subject.horizon}, '
+            f'LQS solved in {model.solution.iterations} iterations'
+        )
+        rng = np.random.default_rng([self.params['seed'], RNG_STREAM])
+        self.side = HumanSide(
+            SimulatedParticipant(model, rng),
+            TrialClock(subject.dt),
+            reset_at_start=self.params['reset_at_trial_start'],
+        )
+        self.errors = 0
+        self._valid_state = True
+        self.pub = self.create_publisher(WrenchStamped, self.params['wrench_topic'], STREAM_QOS)
+        self.events_sub = self.create_subscription(
+            String, EVENTS_TOPIC, self._on_event, EVENTS_QOS
+        )
+        self.state_sub = None
+
+    def connect(self, executor: rclpy.executors.Executor) -> bool:
+        """Subscribe to the state once the force has its subscribers (see docs/session.md)."""
+        needed = self.params['min_subscribers']
+        ok = spin_until(
+            executor,
+            lambda: matched([(self.pub, needed)], []),
+            timeout_s=self.params['startup_timeout'],
+        )
+        if not ok:
+            self._error(
+                f'{self.pub.get_subscription_count()} subscribers of '
+                f'{self.params["wrench_topic"]} after {self.params["startup_timeout"]} s '
+                f'(need {self.params["min_subscribers"]}); answering anyway'
+            )
+        self.state_sub = self.create_subscription(
+            JointState, STATE_TOPIC, self._on_state, STREAM_QOS
+        )
+        return ok
+
+    def _error(self, text: str) -> None:
+        self.errors += 1
+        self.get_logger().error(text)
+
+    def _drain_issues(self) -> None:
+        for issue in self.side.issues:
+            self._error(issue)
+        self.side.issues.clear()
+
+    def _on_event(self, msg: String) -> None:
+        try:
+            problem = self.side.clock.add(decode_event(msg.data))
+        except EventError as error:
+            problem = f'task event ignored: {error}'
+        if problem:
+            self._error(problem)
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            stamp_ns, p, v, f = read_state(msg)
+        except ValueError as error:
+            self._error(f'state ignored: {error}')
+            return
+        valid = all_finite(p, v, f)
+        if valid:
+            force = self.side.on_state(stamp_ns, p, v, f)
+        else:
+            force = self.side.abandon(stamp_ns)
+        if valid != self._valid_state:
+            self._valid_state = valid
+            if valid:
+                self.get_logger().info(f'state finite again at {stamp_ns} ns')
+            else:
+                self._error(
+                    f'state stamped {stamp_ns} ns is not finite ({p}, {v}, {f}); '
+                    'relaxing (0 N) and abandoning the trial'
+                )
+        self._drain_issues()
+        self.pub.publish(wrench_message(stamp_ns, force))
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the node (``ros2 run hvroc_ros sim_human``)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimHuman()
+        executor = make_executor()
+        executor.add_node(node)
+        node.connect(executor)
+        spin_until(executor, lambda: False)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,108 @@
+"""Loop timing: statistics of a periodic loop and a bare Python loop to compare against (pure).
+
+A step is released at its deadline ``t0 + k * period`` and starts ``lateness`` later. A deadline
+miss is a step that starts a full period or more late, i.e. after the next step's deadline (its
+slot was lost; the loop catches up by running the late steps back to back).
+"""
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LoopStats:
+    """Summary of one periodic loop; times in ms.
+
+    Attributes
+    ----------
+    period_ms : float
+        Nominal period.
+    steps : int
+    period_median_ms, period_p99_ms, period_max_ms : float
+        Of the intervals between consecutive step starts.
+    lateness_median_ms, lateness_p99_ms, lateness_max_ms : float
+        Of the step starts after their deadlines.
+    misses : int
+        Steps started one period or more after their deadline.
+    """
+
+    period_ms: float
+    steps: int
+    period_median_ms: float
+    period_p99_ms: float
+    period_max_ms: float
+    lateness_median_ms: float
+    lateness_p99_ms: float
+    lateness_max_ms: float
+    misses: int
+
+    def as_dict(self) -> dict[str, float]:
+        """Return the fields as a JSON-ready dict."""
+        return asdict(self)
+
+
+class LoopTimer:
+    """Collects the start time and deadline of each step (preallocated, no allocation per step).
+
+    Parameters
+    ----------
+    period_ns : int
+    capacity : int
+        Steps kept; later steps are counted in ``steps`` but not in the statistics.
+    """
+
+    def __init__(self, period_ns: int, capacity: int = 1_000_000) -> None:
+        self.period_ns = int(period_ns)
+        self._starts = np.zeros(capacity, dtype=np.int64)
+        self._deadlines = np.zeros(capacity, dtype=np.int64)
+        self.steps = 0
+
+    def record(self, start_ns: int, deadline_ns: int) -> None:
+        """Note one step that started at ``start_ns`` for the deadline ``deadline_ns``."""
+        if self.steps < self._starts.shape[0]:
+            self._starts[self.steps] = start_ns
+            self._deadlines[self.steps] = deadline_ns
+        self.steps += 1
+
+    def stats(self) -> LoopStats:
+        """Return the statistics of the steps recorded so far."""
+        n = min(self.steps, self._starts.shape[0])
+        return loop_stats(self._starts[:n], self._deadlines[:n], self.period_ns)
+
+
+def loop_stats(starts_ns: np.ndarray, deadlines_ns: np.ndarray, period_ns: int) -> LoopStats:
+    """Return :class:`LoopStats` from step start times and deadlines [ns] (equal sizes)."""
+    starts = np.asarray(starts_ns, dtype=np.int64)
+    lateness = (starts - np.asarray(deadlines_ns, dtype=np.int64)) / 1e6
+    periods = np.diff(starts) / 1e6
+    if periods.size == 0:
+        periods = np.zeros(1)
+    if lateness.size == 0:
+        lateness = np.zeros(1)
+    return LoopStats(
+        period_ms=period_ns / 1e6,
+        steps=int(starts.size),
+        period_median_ms=float(np.median(periods)),
+        period_p99_ms=float(np.percentile(periods, 99)),
+        period_max_ms=float(periods.max()),
+        lateness_median_ms=float(np.median(lateness)),
+        lateness_p99_ms=float(np.percentile(lateness, 99)),
+        lateness_max_ms=float(lateness.max()),
+        misses=int(np.count_nonzero(lateness >= period_ns / 1e6)),
+    )
+
+
+def bare_loop(period_s: float, steps: int) -> LoopStats:
+    """Run an empty periodic loop (``time.sleep`` to absolute deadlines) as the baseline."""
+    period_ns = round(period_s * 1e9)
+    timer = LoopTimer(period_ns, steps)
+    deadline = time.monotonic_ns() + period_ns
+    for _ in range(steps):
+        remaining = deadline - time.monotonic_ns()
+        if remaining > 0:
+            time.sleep(remaining / 1e9)
+        timer.record(time.monotonic_ns(), deadline)
+        deadline += period_ns
+    return timer.stats()
