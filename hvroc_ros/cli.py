@@ -4,10 +4,18 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from hvroc_ros.commands import analyze, identify, replay, session, simulate, synthesize
+from hvroc_ros.commands import (
+    analyze,
+    identify,
+    replay,
+    session,
+    simulate,
+    study,
+    synthesize,
+)
 from hvroc_ros.core.exceptions import HvrocError
 
-SUBCOMMANDS = (simulate, synthesize, session, analyze, identify, replay)
+SUBCOMMANDS = (study, session, simulate, synthesize, identify, analyze, replay)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -48,6 +48,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
         help="subject YAML (default: the paper's subject)",
     )
     parser.add_argument(
+        '--model',
+        type=existing_file,
+        metavar='FILE',
+        help='subject YAML the gains were synthesised for (default: --subject)',
+    )
+    parser.add_argument(
         '--trials',
         type=positive_int,
         metavar='N',
@@ -134,6 +140,7 @@ def spec_from_args(args: argparse.Namespace) -> SessionSpec:
         order=args.order,
         gains=args.gains,
         subject=args.subject,
+        model=args.model,
         sim_human=args.sim_human,
         trials=args.trials,
         seed=args.seed,

@@ -101,7 +101,8 @@ def _check_index(value: int, name: str) -> int:
     return value
 
 
-def _make_private_dir(path: Path) -> None:
+def make_private_dir(path: Path) -> None:
+    """Create ``path`` (its parent must exist) readable by its owner only; accept it if present."""
     try:
         path.mkdir(mode=DIR_MODE)
     except FileExistsError:
@@ -135,7 +136,8 @@ def sha256_file(path: str | os.PathLike, *, block_size: int = 1 << 20) -> str:
     return digest.hexdigest()
 
 
-def _write_json_atomic(path: Path, content: Mapping[str, Any]) -> None:
+def write_json_atomic(path: Path, content: Mapping[str, Any]) -> None:
+    """Write ``content`` as JSON to ``path`` (mode 0o600) via a synced temporary file."""
     tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp')
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, FILE_MODE)
     try:
@@ -196,7 +198,7 @@ def update_session(
         content = read_session(directory)
         updated = copy.deepcopy(content)
         change(updated)
-        _write_json_atomic(directory / SIDECAR, updated)
+        write_json_atomic(directory / SIDECAR, updated)
     return updated
 
 
@@ -252,7 +254,7 @@ def open_session(
         'gains_sha256': sha256_file(gains_path) if gains_path is not None else None,
     }
     for path in (Path(root), directory.parent, directory):
-        _make_private_dir(path)
+        make_private_dir(path)
     with _locked(directory):
         if (directory / SIDECAR).exists():
             existing = read_session(directory)
@@ -272,7 +274,7 @@ def open_session(
             'runs': [],
             **dict(extra or {}),
         }
-        _write_json_atomic(directory / SIDECAR, content)
+        write_json_atomic(directory / SIDECAR, content)
     return directory
 
 

@@ -24,6 +24,7 @@ told otherwise (``discovery``, or the ``HVROC_DISCOVERY_RANGE`` environment vari
 ``ROS_DOMAIN_ID`` is taken from the environment.
 """
 
+import ctypes
 import json
 import os
 import signal
@@ -58,6 +59,7 @@ STOP_ORDER = ('sim_human', 'hvroc_automation', 'task_scheduler')
 DRAIN_S = 0.5  # after the sim's last step, before the recorder is stopped
 STOP_TIMEOUT_S = 10.0
 POLL_S = 0.05
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 class SessionError(HvrocError, RuntimeError):
@@ -83,7 +85,10 @@ class SessionSpec:
     gains : Path, optional
         Gains file; required for high / low, refused for human.
     subject : Path, optional
-        Subject file (default: the paper's subject).
+        Subject file of the simulated participant and the grid (default: the paper's subject).
+    model : Path, optional
+        Subject file the automation's gains were synthesised for, e.g. a participant's
+        identified model while the simulated participant is the true one (default: ``subject``).
     sim_human : bool
         Start the simulated participant (else an external node publishes the human force).
     trials : int, optional
@@ -106,6 +111,7 @@ class SessionSpec:
     order: str | None = None
     gains: Path | None = None
     subject: Path | None = None
+    model: Path | None = None
     sim_human: bool = True
     trials: int | None = None
     seed: int = 0
@@ -142,6 +148,11 @@ class SessionResult:
     exit_codes: dict[str, int]
 
 
+def model_path(spec: SessionSpec) -> Path:
+    """Return the subject file the automation loads (``spec.model``, else the subject)."""
+    return (spec.model or spec.subject or config_file(DEFAULT_SUBJECT)).resolve()
+
+
 def check_spec(spec: SessionSpec) -> Path:
     """Validate a spec before anything is started; return the subject file path.
 
@@ -163,8 +174,14 @@ def check_spec(spec: SessionSpec) -> Path:
         raise SessionError(f'discovery: expected one of {sorted(DISCOVERY_RANGES)} or inherit')
     subject_path = (spec.subject or config_file(DEFAULT_SUBJECT)).resolve()
     subject = load_subject(subject_path).subject
+    model = load_subject(model_path(spec)).subject
+    if (model.dt, model.horizon) != (subject.dt, subject.horizon):
+        raise SessionError(
+            f'the automation model runs at dt {model.dt} s, N {model.horizon} but the session '
+            f'at dt {subject.dt} s, N {subject.horizon}'
+        )
     if spec.gains is not None:
-        loaded = load_gains(spec.gains, subject)  # GainsFileError names the mismatch
+        loaded = load_gains(spec.gains, model)  # GainsFileError names the mismatch
         variability = loaded.metadata.get('variability')
         if variability is not None and variability != spec.condition:
             raise SessionError(
@@ -193,7 +210,7 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
         },
         '/**/sim_human': {'subject_file': str(subject_path)},
         '/**/hvroc_automation': {
-            'subject_file': str(subject_path),
+            'subject_file': str(model_path(spec)),
             'gains_file': str(spec.gains.resolve()) if spec.gains else '',
         },
         '/**/task_scheduler': {'trial_samples': subject.horizon, 'min_subscribers': 3 + human},
@@ -238,6 +255,16 @@ def _environment(spec: SessionSpec) -> dict[str, str]:
     return env
 
 
+def _die_with_parent() -> None:
+    """In a node process before exec: get SIGTERM when the runner dies (Linux prctl).
+
+    The nodes run in sessions of their own (so a terminal's Ctrl-C reaches the runner only, which
+    stops them in order); without this, a runner killed with SIGKILL would leave them running.
+    """
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 class _Graph:
     """The node processes of one run, started and stopped by pid."""
 
@@ -264,6 +291,7 @@ class _Graph:
             stderr=subprocess.STDOUT,
             env=self.env,
             start_new_session=True,
+            preexec_fn=_die_with_parent if sys.platform == 'linux' else None,
         )
 
     def exited(self) -> dict[str, int]:

@@ -1,0 +1,164 @@
+"""File-level workflows shared by the ``hvroc`` subcommands and the study procedure.
+
+Each step reads its inputs from files and writes its outputs atomically, so that a study can stop
+between any two steps and resume: bags -> identified subject file, subject file -> gains file.
+"""
+
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hvroc_ros.analysis.segment import segment
+from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.core.human import solve_human
+from hvroc_ros.core.hvroc import HvrocResult, synthesize
+from hvroc_ros.core.isoc import IdentificationResult, identify, trial_moments
+from hvroc_ros.core.metrics import time_to_target
+from hvroc_ros.core.plant import P_REF, P
+from hvroc_ros.io.figures import plot_trials
+from hvroc_ros.io.gains_file import save_gains
+from hvroc_ros.io.hvroc_config import load_hvroc_settings
+from hvroc_ros.io.paths import config_file
+from hvroc_ros.io.session_layout import sha256_file
+from hvroc_ros.io.subject_file import load_subject, save_subject
+
+PAPER_TRANSITION = (-0.12, 0.12)
+
+
+class IdentifyError(HvrocError, ValueError):
+    """The bags cannot be identified from (another grid, too short trials, ...)."""
+
+
+def _bag_hashes(bags: list[Path]) -> dict[str, str]:
+    return {
+        str(mcap): sha256_file(mcap) for bag in bags for mcap in sorted(Path(bag).glob('*.mcap'))
+    }
+
+
+def identify_from_bags(
+    bags: list[Path],
+    out: Path,
+    *,
+    start_file: Path | None = None,
+    transition: tuple[float, float] = PAPER_TRANSITION,
+    horizon: int | None = None,
+    plot: Path | None = None,
+    report: Callable[[str], None] = print,
+) -> IdentificationResult:
+    """Identify the LQS model from the human-only trials of ``bags`` and write it to ``out``.
+
+    Writes the subject file (with an ``identification`` block: fit quality, poorly identifiable
+    parameters, flat directions, bag hashes, trial count) and a data-vs-model figure (``plot``,
+    default ``out`` with ``.png``). Nothing is written if any check or the fit fails.
+
+    Raises
+    ------
+    SegmentationError, IdentifyError, ParameterError
+        No human-only trials of ``transition``, another dt, fewer than 5 trials, ...
+    """
+    start = load_subject(start_file or config_file('subject_paper.yaml')).subject
+    trials = segment(bags, condition='human', transition=transition)[0]
+    if abs(trials.dt - start.dt) > 1e-12:
+        raise IdentifyError(
+            f'the bags are sampled at dt = {trials.dt} s but the start model at {start.dt} s'
+        )
+    samples = trials.data.shape[1]
+    N = horizon or samples
+    if N > samples:
+        raise IdentifyError(f'--horizon {N}: the trials have only {samples} samples')
+    start = replace(start, horizon=N, reach=trials.reach)
+    data = trial_moments(trials.data[:, :N])
+    report(
+        f'identifying from {data.n_trials} human-only trials {trials.start:+.2f} -> '
+        f'{trials.target:+.2f} m, N = {N}, dt = {trials.dt} s'
+    )
+
+    def progress(entry: dict[str, Any]) -> None:
+        report(
+            f'  outer {entry["outer"]} {entry["step"]:5s} objective {entry["objective"]:.6g} '
+            f'({entry["seconds"]:.1f} s)'
+        )
+
+    started = time.perf_counter()
+    result = identify(data, start, progress=progress)
+    elapsed = time.perf_counter() - started
+    metadata = {
+        'identification': {
+            'method': 'bi-level ISOC (alternating cost/noise steps, joint polish), hvroc_ros',
+            'trials': data.n_trials,
+            'transition': [trials.start, trials.target],
+            'bags': _bag_hashes(bags),
+            'mean_rmse': result.mean_rmse,
+            'var_relative_rmse': result.var_relative_rmse,
+            'poorly_identifiable': result.poorly_identifiable,
+            'log10_standard_error': result.log10_standard_error,
+            'flat_directions': result.flat_directions,
+            'evaluations': result.evaluations,
+            'seconds': round(elapsed, 2),
+        }
+    }
+    plot = plot or out.with_suffix('.png')
+    model = solve_human(result.subject).moments
+    plot_trials(
+        plot,
+        np.arange(N) * trials.dt,
+        trials.data[:, :N, 0],
+        title=f'human-only trials and the identified model ({data.n_trials} trials)',
+        model={'mean': {'p': model.mean[:, 0]}, 'var': {'p': model.cov[:, 0, 0]}},
+    )
+    save_subject(out, result.subject, metadata)
+    report(
+        f'mean RMSE p {1e3 * result.mean_rmse["p"]:.2f} mm, variance relative RMSE p '
+        f'{result.var_relative_rmse["p"]:.3f}; poorly identifiable: '
+        f'{", ".join(result.poorly_identifiable) or "none"}; {elapsed:.1f} s; '
+        f'wrote {out} and {plot}'
+    )
+    return result
+
+
+def synthesize_to_file(
+    subject_file: Path,
+    variability: str,
+    out: Path,
+    *,
+    config: Path | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> tuple[HvrocResult, dict[str, Any]]:
+    """Synthesise HVROC gains for a subject file and write the gains file ``out``.
+
+    Returns
+    -------
+    result : HvrocResult
+    metadata : dict
+        What the gains file records besides the arrays (weights, objective, ratios, settings,
+        time to target, wall time).
+    """
+    subject = load_subject(subject_file).subject
+    settings = load_hvroc_settings(config or config_file('hvroc.yaml'), variability, overrides)
+    started = time.perf_counter()
+    model = solve_human(subject)
+    result = synthesize(model, settings)
+    elapsed = time.perf_counter() - started
+    reach = model.problem.x0[P_REF]
+    metadata = {
+        'variability': variability,
+        'weights_log10': result.log10_weights.tolist(),
+        'weights_names': ['q_p', 'q_v', 'q_pN', 'q_vN'],
+        'r_A': 1.0,
+        'objective': result.objective,
+        'ratios': result.ratios.__dict__,
+        'time_to_target': time_to_target(result.moments.mean[:, P], reach, subject.dt),
+        'settings': {
+            name: (value.tolist() if hasattr(value, 'tolist') else value)
+            for name, value in settings.__dict__.items()
+        },
+        'subject_file': str(subject_file),
+        'evaluations': result.evaluations,
+        'seconds': elapsed,
+    }
+    save_gains(out, result.gains, subject, metadata)
+    return result, metadata

@@ -1,0 +1,128 @@
+"""`hvroc study --sim-human` end to end, and killed mid-way then resumed.
+
+Real processes throughout: the study command, one process per node over DDS, bags, the
+identification, the synthesis, the questionnaires and the report.
+"""
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hvroc_ros.io.bag import bag_info
+from hvroc_ros.study.forms import read_answers
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+ARGS = ['--sim-human', '--trials', '24', '--assisted-trials', '12', '--seed', '3']
+
+
+def study_command(out, participant):
+    return [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', participant,
+            '--out', str(out), *ARGS]
+
+
+def state(out, participant):
+    path = Path(out) / f'sub-{participant}' / 'study.json'
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def sha(path):
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def check_complete(root, order):
+    steps = state(root.parent, root.name[4:])['steps']
+    assert all(step.get('done') for step in steps.values())
+    assert len(steps) == 9
+    report = Path(steps['report']['report'])
+    html = report.read_text()
+    for text in ('Fig. 2a', 'Fig. 2b', 'Peak variance', 'Raw NASA-TLX', 'simulated'):
+        assert text in html
+    for condition in order:
+        answers = sorted(root.glob(f'ses-*/beh/*cond-{condition}_beh.json'))
+        assert len(answers) == 1, answers
+        assert read_answers(answers[0]).simulated
+    assert (root / 'model' / 'subject_identified.yaml').is_file()
+    assert {p.name for p in (root / 'model').glob('gains_*.npz')} == {
+        'gains_high.npz', 'gains_low.npz'}
+    return steps
+
+
+def test_study_completes_with_every_output(tmp_path):
+    result = subprocess.run(study_command(tmp_path, 'P07'), capture_output=True, text=True,
+                            timeout=900)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert 'assisted order high then low' in result.stdout
+    root = tmp_path / 'sub-P07'
+    steps = check_complete(root, ('high', 'low'))
+    assert Path(steps['block_1']['bag']).parent.name == 'ses-02'
+    for name in ('human_block', 'block_1', 'block_2'):
+        info = bag_info(steps[name]['bag'])
+        assert not info.needs_repair and info.message_count > 1000
+    assert os.stat(root).st_mode & 0o777 == 0o700
+
+
+def test_study_killed_mid_way_resumes_without_loss_or_duplication(tmp_path):
+    process = subprocess.Popen(study_command(tmp_path, 'P04'), stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 600
+    killed_in = None
+    while time.monotonic() < deadline and process.poll() is None:
+        current = state(tmp_path, 'P04')
+        block = (current or {}).get('steps', {}).get('block_1', {})
+        if block.get('started') and not block.get('done'):
+            time.sleep(1.0)  # inside the first assisted block's recording
+            killed_in = [name for name, s in state(tmp_path, 'P04')['steps'].items()
+                         if not s.get('done')]
+            process.send_signal(signal.SIGKILL)
+            break
+        time.sleep(0.05)
+    process.wait(timeout=30)
+    assert killed_in, 'the study finished before it could be killed'
+    before = state(tmp_path, 'P04')
+    assert before['order'] == ['low', 'high']
+    root = tmp_path / 'sub-P04'
+    human_bag = Path(before['steps']['human_block']['bag'])
+    human_hash = sha(next(human_bag.glob('*.mcap')))
+    runs_before = sorted(p.name for p in root.glob('ses-*/run-*') if p.is_dir())
+    time.sleep(1.0)  # the orphaned nodes get SIGTERM from the kernel and exit
+
+    resumed = subprocess.run(study_command(tmp_path, 'P04'), capture_output=True, text=True,
+                             timeout=900)
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    assert 'resuming the study of P04: done human_block, identification' in resumed.stdout
+    assert 'was interrupted; doing it again' in resumed.stdout
+    after = state(tmp_path, 'P04')
+    assert after['order'] == before['order'] and after['hashes'] == before['hashes']
+    steps = check_complete(root, ('low', 'high'))
+    # Nothing done before the kill was redone or overwritten.
+    assert sha(next(human_bag.glob('*.mcap'))) == human_hash
+    assert steps['human_block'] == before['steps']['human_block']
+    assert steps['identification'] == before['steps']['identification']
+    # The interrupted block's run is kept; the block was recorded again as the next run.
+    runs_after = sorted(p.name for p in root.glob('ses-*/run-*') if p.is_dir())
+    assert set(runs_before) <= set(runs_after)
+    session_2 = json.loads((root / 'ses-02' / 'session.json').read_text())
+    statuses = [run.get('status') for run in session_2['runs']]
+    assert Path(steps['block_1']['bag']).name == 'run-02', statuses
+    assert 'interrupted' in statuses
+
+
+def test_resume_with_other_settings_is_refused(tmp_path):
+    first = subprocess.Popen(study_command(tmp_path, 'P05'), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while state(tmp_path, 'P05') is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    first.send_signal(signal.SIGKILL)
+    first.wait(timeout=30)
+    other = [*study_command(tmp_path, 'P05')[:-1], '4']  # another seed
+    result = subprocess.run(other, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert 'was started with other settings' in result.stderr
