@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# Set up .venv and run the main job. Extra arguments go to the main job.
+# Set up .venv and run the main job: a headless simulated-participant study (human-only block,
+# identification, HVROC synthesis, two assisted blocks, questionnaires, report). Extra arguments
+# go to `hvroc study`. Runs on its own DDS domain, localhost only.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 bash "$root/tools/setup_venv.sh"
 cd "$root"
-out=${HVROC_OUT:-out}
-mkdir -p "$out"
-.venv/bin/hvroc simulate --json "$out/simulate_human.json" "$@"
-.venv/bin/hvroc simulate "$@"
+export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$((RANDOM % 100 + 1))}
+export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+out=${HVROC_OUT:-out/study}
+.venv/bin/hvroc study --participant P01 --sim-human --out "$out" "$@"

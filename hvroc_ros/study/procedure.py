@@ -226,6 +226,7 @@ class Study:
         bags += [Path(steps[f'block_{i}']['bag']) for i in (1, 2)]
         sets = segment(bags, transition=PAPER_TRANSITION)
         analysis = write_session_analysis(sets, self.report_dir)
+        write_json_atomic(self.report_dir / 'metrics.json', analysis)
         metrics = {name: next(iter(by.values())) for name, by in analysis['conditions'].items()}
         comparison = next(name for name in analysis['figures'] if name.startswith('fig2b'))
         questionnaires = {
@@ -257,7 +258,7 @@ class Study:
             questionnaires=questionnaires,
             reproducibility=reproducibility,
         )
-        return {'report': str(path)}
+        return {'report': str(path), 'metrics': str(self.report_dir / 'metrics.json')}
 
     def run(self) -> Path:
         """Do every step not done yet; return the report's path."""
