@@ -63,7 +63,7 @@
 /**/recorder:
   ros__parameters:
     bag_path: ''                  # bag directory to create; must be set
-    extra_topics: [/rosout, /diagnostics]
+    extra_topics: [/rosout, /diagnostics, /hvroc/display/flip]
     custom_data: ''               # key=value;key=value (rosbag2 custom_data)
     flush_interval: 0.5           # s
     fsync: true

@@ -11,6 +11,7 @@ from hvroc_ros.session.runner import (
     CONDITIONS,
     DISCOVERY_ENV,
     DISCOVERY_RANGES,
+    DISPLAY_MODES,
     SessionSpec,
 )
 from hvroc_ros.session.runner import run_session as run_graph
@@ -110,6 +111,11 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
         f'${DISCOVERY_ENV} sets the default',
     )
     parser.add_argument(
+        '--display',
+        choices=DISPLAY_MODES,
+        help='also start the falling-block display (headless renders off-screen)',
+    )
+    parser.add_argument(
         '--timeout', type=positive_float, metavar='S', help='give up after S seconds of wall time'
     )
     return parser
@@ -147,6 +153,7 @@ def spec_from_args(args: argparse.Namespace) -> SessionSpec:
         lockstep=lockstep,
         discovery=args.discovery,
         timeout_s=args.timeout,
+        display=args.display,
     )
 
 

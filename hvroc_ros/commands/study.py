@@ -6,6 +6,7 @@ from functools import partial
 from pathlib import Path
 
 from hvroc_ros.commands._args import existing_file, positive_int, seed
+from hvroc_ros.session.runner import DISPLAY_MODES
 from hvroc_ros.study.procedure import Study, StudySpec
 
 
@@ -30,6 +31,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--seed', type=seed, default=0, metavar='S')
     parser.add_argument('--subject', type=existing_file, default=None,
                         help='the simulated participant\'s parameters (default: the paper\'s)')
+    parser.add_argument('--display', choices=DISPLAY_MODES, default=None,
+                        help='start the falling-block display in every block')
     parser.set_defaults(run=run)
 
 
@@ -43,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
         assisted_trials=args.assisted_trials,
         seed=args.seed,
         subject=args.subject,
+        display=args.display,
     )
     study = Study(spec, stdin=sys.stdin, stdout=sys.stdout, report=partial(print, flush=True))
     report = study.run()

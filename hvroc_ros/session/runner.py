@@ -55,7 +55,10 @@ DISCOVERY_RANGES = {
 }
 DISCOVERY_ENV = 'HVROC_DISCOVERY_RANGE'
 DEFAULT_SUBJECT = 'subject_paper.yaml'
-STOP_ORDER = ('sim_human', 'hvroc_automation', 'task_scheduler')
+STOP_ORDER = ('display', 'sim_human', 'hvroc_automation', 'task_scheduler')
+DISPLAY_MODES = ('headless', 'windowed', 'fullscreen')
+# Nodes whose module is not hvroc_ros.nodes.<name>.
+NODE_MODULES = {'display': 'hvroc_ros.display.node'}
 DRAIN_S = 0.5  # after the sim's last step, before the recorder is stopped
 STOP_TIMEOUT_S = 10.0
 POLL_S = 0.05
@@ -102,6 +105,9 @@ class SessionSpec:
         More node parameters, ``{node: {name: value}}`` (``'/**'`` for all nodes).
     timeout_s : float, optional
         Give up after this long (wall clock).
+    display : str, optional
+        Also start the falling-block display in this mode (``headless``, ``windowed``,
+        ``fullscreen``); its frame flips are recorded on ``/hvroc/display/flip``.
     """
 
     participant: str
@@ -119,6 +125,7 @@ class SessionSpec:
     discovery: str | None = None
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     timeout_s: float | None = None
+    display: str | None = None
 
 
 @dataclass(frozen=True)
@@ -170,6 +177,8 @@ def check_spec(spec: SessionSpec) -> Path:
         raise SessionError(f'condition {spec.condition} needs --gains FILE')
     if spec.lockstep and not spec.sim_human:
         raise SessionError('--lockstep needs --sim-human (a person cannot wait for the sim)')
+    if spec.display not in (None, *DISPLAY_MODES):
+        raise SessionError(f'display: expected one of {DISPLAY_MODES}, got {spec.display!r}')
     if spec.discovery not in (None, 'inherit', *DISCOVERY_RANGES):
         raise SessionError(f'discovery: expected one of {sorted(DISCOVERY_RANGES)} or inherit')
     subject_path = (spec.subject or config_file(DEFAULT_SUBJECT)).resolve()
@@ -223,6 +232,8 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     }
     if spec.trials is not None:
         params['/**/task_scheduler']['trials'] = spec.trials
+    if spec.display is not None:
+        params['/**/display'] = {'mode': spec.display}
     for node, values in spec.overrides.items():
         key = node if node.startswith('/') else f'/**/{node}'
         params.setdefault(key, {}).update(values)
@@ -282,7 +293,7 @@ class _Graph:
             [
                 sys.executable,
                 '-m',
-                f'hvroc_ros.nodes.{name}',
+                NODE_MODULES.get(name, f'hvroc_ros.nodes.{name}'),
                 '--ros-args',
                 '--params-file',
                 str(self.params_file),
@@ -378,6 +389,7 @@ def run_session(spec: SessionSpec) -> SessionResult:
     }
     nodes = ['recorder', 'task_scheduler', 'hvroc_automation']
     nodes += ['sim_human'] if spec.sim_human else []
+    nodes += ['display'] if spec.display else []
     nodes += ['mass_damper_sim']
     failure = ''
     try:

@@ -70,6 +70,9 @@ class StudySpec:
     seed : int
     subject : Path, optional
         The simulated participant's parameters (default: the paper's subject).
+    display : str, optional
+        Start the falling-block display in every block (``windowed`` or ``fullscreen`` with a
+        person, ``headless`` to record its frame flips without a screen).
     """
 
     participant: str
@@ -79,6 +82,7 @@ class StudySpec:
     assisted_trials: int | None = None
     seed: int = 0
     subject: Path | None = None
+    display: str | None = None
 
 
 def condition_order(participant: str) -> tuple[str, str]:
@@ -181,6 +185,7 @@ class Study:
             trials=trials,
             seed=self.spec.seed + session,
             lockstep=self.spec.sim_human,
+            display=self.spec.display,
         ))
         self.say(result.summary)
         if not result.ok:
