@@ -30,7 +30,8 @@ from collections.abc import Callable, Iterable
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, WrenchStamped
-from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.qos import (
     QoSDurabilityPolicy,
     QoSHistoryPolicy,
@@ -203,3 +204,41 @@ def progress_message(stamp_ns: int, node_name: str) -> Header:
 def event_message(text: str) -> String:
     """Wrap one JSON event."""
     return String(data=text)
+
+
+def spin_forever(node: Node, executor: Executor) -> bool:
+    """Drive a node until shutdown."""
+    spin_until(executor, lambda: False)
+    return True
+
+
+def spin_connected(node: Node, executor: Executor) -> bool:
+    """Let a session node subscribe once its outputs are matched (``node.connect``), then spin."""
+    node.connect(executor)  # type: ignore[attr-defined]
+    return spin_forever(node, executor)
+
+
+def run_node(
+    factory: Callable[[], Node],
+    args: list[str] | None = None,
+    drive: Callable[[Node, Executor], bool] = spin_connected,
+) -> bool:
+    """Run one node in the ros2/demos Jazzy form: init, build, drive, destroy, try_shutdown.
+
+    Returns what ``drive`` returned (False if interrupted before it did).
+    """
+    rclpy.init(args=args)
+    node = None
+    result = False
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+        result = drive(node, executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return result

@@ -14,9 +14,8 @@ session's condition, or condition high/low without a file. A non-finite state gi
 abandons the trial in progress.
 """
 
-import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -34,9 +33,9 @@ from hvroc_ros.nodes._ros import (
     EVENTS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
-    make_executor,
     matched,
     read_state,
+    run_node,
     spin_until,
     wrench_message,
 )
@@ -176,20 +175,7 @@ class HvrocAutomation(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node (``ros2 run hvroc_ros hvroc_automation``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = HvrocAutomation()
-        executor = make_executor()
-        executor.add_node(node)
-        node.connect(executor)
-        spin_until(executor, lambda: False)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(HvrocAutomation, args)
 
 
 if __name__ == '__main__':

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
@@ -47,9 +47,9 @@ from hvroc_ros.nodes._ros import (
     PROGRESS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
-    make_executor,
     matched,
     read_wrench,
+    run_node,
     spin_until,
     stamp_to_ns,
     state_message,
@@ -338,22 +338,8 @@ class MassDamperSim(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node (``ros2 run hvroc_ros mass_damper_sim``)."""
-    rclpy.init(args=args)
-    node = None
-    finished = False
-    try:
-        node = MassDamperSim()
-        executor = make_executor()
-        executor.add_node(node)
-        finished = node.run(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if not finished:
+    """Run the node (``ros2 run hvroc_ros mass_damper_sim``); exit 1 if it did not finish."""
+    if not run_node(MassDamperSim, args, lambda node, executor: node.run(executor)):
         sys.exit(1)
 
 

@@ -20,7 +20,6 @@ import time
 from typing import Any
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from std_msgs.msg import Header
@@ -36,9 +35,9 @@ from hvroc_ros.nodes._ros import (
     STREAM_QOS,
     TARGET_TOPIC,
     cdr_header_stamp_ns,
-    make_executor,
     progress_message,
-    spin_until,
+    run_node,
+    spin_forever,
 )
 
 NODE_NAME = 'recorder'
@@ -178,19 +177,7 @@ class Recorder(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node (``ros2 run hvroc_ros recorder --ros-args -p bag_path:=DIR``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = Recorder()
-        executor = make_executor()
-        executor.add_node(node)
-        spin_until(executor, lambda: False)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(Recorder, args, spin_forever)
 
 
 if __name__ == '__main__':

@@ -13,7 +13,6 @@ A state with a non-finite value is not answered from: the participant relaxes it
 import numpy as np
 import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -27,9 +26,9 @@ from hvroc_ros.nodes._ros import (
     EVENTS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
-    make_executor,
     matched,
     read_state,
+    run_node,
     spin_until,
     wrench_message,
 )
@@ -144,20 +143,7 @@ class SimHuman(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node (``ros2 run hvroc_ros sim_human``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimHuman()
-        executor = make_executor()
-        executor.add_node(node)
-        node.connect(executor)
-        spin_until(executor, lambda: False)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SimHuman, args)
 
 
 if __name__ == '__main__':

@@ -14,9 +14,8 @@ world targets in ``sequence``). Reaches from ``analysed_start`` to ``analysed_ta
 marked analysed.
 """
 
-import rclpy
 from geometry_msgs.msg import PointStamped
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
@@ -31,10 +30,10 @@ from hvroc_ros.nodes._ros import (
     STREAM_QOS,
     TARGET_TOPIC,
     event_message,
-    make_executor,
     matched,
     progress_message,
     read_state,
+    run_node,
     spin_until,
     target_message,
 )
@@ -174,20 +173,7 @@ class TaskScheduler(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node (``ros2 run hvroc_ros task_scheduler``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TaskScheduler()
-        executor = make_executor()
-        executor.add_node(node)
-        node.connect(executor)
-        spin_until(executor, lambda: False)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(TaskScheduler, args)
 
 
 if __name__ == '__main__':
