@@ -12,6 +12,7 @@ acting on the transition t -> t+1.
 """
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -152,46 +153,29 @@ def _solve_right(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         return np.linalg.pinv(matrix) @ rhs
 
 
-@dataclass(frozen=True)
-class _Stack:
-    """The arrays of several LQS problems of one structure, stacked on a leading batch axis."""
-
-    A: np.ndarray
-    B: np.ndarray
-    H: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    Q: np.ndarray
-    R: np.ndarray
-    Omega_xi: np.ndarray
-    Omega_omega: np.ndarray
-    Omega_eta: np.ndarray
-    x0: np.ndarray
-    Sigma0: np.ndarray
-
-    @classmethod
-    def of(cls, problems: 'list[LQSProblem]') -> '_Stack':
-        first = problems[0]
-        for index, problem in enumerate(problems[1:], start=1):
-            for name in cls.__dataclass_fields__:
-                if getattr(problem, name).shape != getattr(first, name).shape:
-                    raise DimensionError(
-                        f'problems[{index}].{name}: shape {getattr(problem, name).shape} differs '
-                        f'from problems[0].{name} {getattr(first, name).shape}'
-                    )
-        return cls(**{
-            name: np.stack([getattr(problem, name) for problem in problems])
-            for name in cls.__dataclass_fields__
-        })
+def _stack(problems: list[LQSProblem]) -> SimpleNamespace:
+    """Stack the arrays of several problems of one structure on a leading batch axis."""
+    first = problems[0]
+    for index, problem in enumerate(problems[1:], start=1):
+        for name in LQSProblem.__dataclass_fields__:
+            if getattr(problem, name).shape != getattr(first, name).shape:
+                raise DimensionError(
+                    f'problems[{index}].{name}: shape {getattr(problem, name).shape} differs '
+                    f'from problems[0].{name} {getattr(first, name).shape}'
+                )
+    return SimpleNamespace(**{
+        name: np.stack([getattr(problem, name) for problem in problems])
+        for name in LQSProblem.__dataclass_fields__
+    })
 
 
-def _controller_pass(P: _Stack, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _controller_pass(P: SimpleNamespace, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Optimal control gains for fixed filters (algorithms.md section 2.2), for a stack.
 
     Parameters
     ----------
-    P : _Stack
-        b problems.
+    P : SimpleNamespace
+        The stacked arrays of b problems (:func:`_stack`).
     K : (b, N-1, n, k) ndarray
         Filter gains.
 
@@ -232,13 +216,13 @@ def _controller_pass(P: _Stack, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return L, cost
 
 
-def _filter_pass(P: _Stack, L: np.ndarray) -> np.ndarray:
+def _filter_pass(P: SimpleNamespace, L: np.ndarray) -> np.ndarray:
     """Optimal non-adaptive filter gains for fixed controls (algorithms.md section 2.3).
 
     Parameters
     ----------
-    P : _Stack
-        b problems.
+    P : SimpleNamespace
+        The stacked arrays of b problems (:func:`_stack`).
     L : (b, N-1, m, n) ndarray
         Control gains.
 
@@ -307,7 +291,7 @@ def solve_lqs_batch(
     """
     if not problems:
         return []
-    P = _Stack.of(list(problems))
+    P = _stack(list(problems))
     batch, steps = len(problems), problems[0].horizon - 1
     m, n = P.B.shape[2], P.A.shape[1]
     if initial_filter is None:

@@ -123,21 +123,7 @@ def sample_human_trials(
     -------
     Trajectories
     """
-    steps = L.shape[0]
-    n, m = problem.B.shape
-    agent = LQSAgent(problem, L, K, rng, n_trials)
-    x = np.empty((steps + 1, n, n_trials))
-    xhat = np.empty_like(x)
-    u = np.empty((steps, m, n_trials))
-    x[0] = problem.x0[:, np.newaxis] + _gaussian(problem.Sigma0, n_trials, rng)
-    xhat[0] = agent.xhat
-    for t in range(steps):
-        u[t] = agent.command(t)
-        y = agent.sense(x[t])
-        x[t + 1] = problem.A @ x[t] + problem.B @ u[t] + process_noise(problem, u[t], rng)
-        agent.observe(t, y, u[t])
-        xhat[t + 1] = agent.xhat
-    return Trajectories(x, xhat, u)
+    return _sample(problem, L, K, n_trials, rng, None, None)
 
 
 def sample_coupled_trials(
@@ -168,11 +154,26 @@ def sample_coupled_trials(
     Trajectories
         ``u`` holds the human's commands; the automation's are not kept.
     """
+    return _sample(problem, L, K, n_trials, rng, plant, gains)
+
+
+def _sample(
+    problem: LQSProblem,
+    L: np.ndarray,
+    K: np.ndarray,
+    n_trials: int,
+    rng: np.random.Generator,
+    plant: Plant | None,
+    gains: AutomationGains | None,
+) -> Trajectories:
+    """Sample trials from the raw equations; with ``gains`` the automation acts through B_A."""
     steps = L.shape[0]
     n, m = problem.B.shape
     human = LQSAgent(problem, L, K, rng, n_trials)
-    automation = AutomationAgent(plant, gains, n_trials)
-    automation.reset(problem.x0)
+    automation = None
+    if gains is not None:
+        automation = AutomationAgent(plant, gains, n_trials)
+        automation.reset(problem.x0)
     x = np.empty((steps + 1, n, n_trials))
     xhat = np.empty_like(x)
     u = np.empty((steps, m, n_trials))
@@ -180,15 +181,12 @@ def sample_coupled_trials(
     xhat[0] = human.xhat
     for t in range(steps):
         u[t] = human.command(t)
-        u_A = automation.command(t)
         y = human.sense(x[t])
-        automation.observe(t, plant.H_A @ x[t], u_A)
-        x[t + 1] = (
-            problem.A @ x[t]
-            + problem.B @ u[t]
-            + plant.B_A @ u_A
-            + process_noise(problem, u[t], rng)
-        )
+        x[t + 1] = problem.A @ x[t] + problem.B @ u[t] + process_noise(problem, u[t], rng)
+        if automation is not None:
+            u_A = automation.command(t)
+            automation.observe(t, plant.H_A @ x[t], u_A)
+            x[t + 1] += plant.B_A @ u_A
         human.observe(t, y, u[t])
         xhat[t + 1] = human.xhat
     return Trajectories(x, xhat, u)
