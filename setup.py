@@ -30,6 +30,8 @@ setup(
             'task_scheduler = hvroc_ros.nodes.task_scheduler:main',
             'sim_human = hvroc_ros.nodes.sim_human:main',
             'recorder = hvroc_ros.nodes.recorder:main',
+            'iiwa_sim = hvroc_ros.nodes.iiwa_sim:main',
+            'iiwa_admittance_bridge = hvroc_ros.nodes.iiwa_admittance_bridge:main',
             'hvroc_display = hvroc_ros.display.node:main',
             'hvroc_questionnaire = hvroc_ros.study.forms:main',
         ],

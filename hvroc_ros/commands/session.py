@@ -111,6 +111,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
         f'${DISCOVERY_ENV} sets the default',
     )
     parser.add_argument(
+        '--no-robot',
+        dest='robot',
+        action='store_false',
+        help='with --sim-human: apply the force to the sim directly, not through the simulated '
+        'iiwa and the admittance bridge (for debugging)',
+    )
+    parser.add_argument(
         '--display',
         choices=DISPLAY_MODES,
         help='also start the falling-block display (headless renders off-screen)',
@@ -153,6 +160,7 @@ def spec_from_args(args: argparse.Namespace) -> SessionSpec:
         lockstep=lockstep,
         discovery=args.discovery,
         timeout_s=args.timeout,
+        robot=args.robot,
         display=args.display,
     )
 

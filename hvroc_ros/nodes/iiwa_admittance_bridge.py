@@ -25,10 +25,13 @@ When the command is sent (``command_on``):
     iiwa_sim this makes the robot chain deterministic in lockstep: for step k, sim_human's force
     (stamp k) reaches iiwa_sim, which answers at q_(k-1) (the arm at p_(k-1)); the bridge sends
     the command for p_k and then the force stamped k; the arm executes that command before
-    force k+1 (which needs two more hops: the sim's step and sim_human's answer). So the joint
-    state of step k is sampled with the flange where the previous command put it, exactly one
-    step behind the mass, every run the same. With a real driver this adds up to one driver
-    cycle of latency.
+    force k+1, which is only published once force k has made its round trip (sim, sim_human),
+    and which iiwa_sim would take after the command even if both were queued (see "Ordering
+    under load"). (Sent after the force, the command was overtaken once in 150 steps by a test
+    harness that answers instantly.) So the joint state of step k is sampled with the flange
+    where the previous command put it, exactly one step behind the mass, the same in every run
+    (test/robot_nodes: bit for bit). With a real driver this adds up to one driver cycle of
+    latency.
 ``state``
     on each ``/hvroc/state`` at once: the least latency (one hop plus the IK), the choice for a
     real driver. With iiwa_sim the command and sim_human's force for the same state race to the
@@ -36,11 +39,14 @@ When the command is sent (``command_on``):
 
 Timing. The force path adds no step of delay: the force for step k leaves the bridge stamped k,
 so a lockstep mass_damper_sim integrates the human's own force for step k (recovered to ~1e-12
-N without noise). In realtime the sim uses the newest force (zero-order hold); the robot chain
-adds two DDS hops and one wrench estimate between sim_human and the sim (median ~0.3 ms on
-this VM, bench/bench_bridge_latency.py), far below the 10 ms step. The flange follows the mass
-with a zero-order hold of p between states, one IK (and, in ``joint_states`` mode, up to one
-driver cycle) behind.
+N without noise). In lockstep it costs wall time: about 1 ms per step on this 2-core VM (a
+4-reach session ran at ~600 instead of ~1300 steps/s). In realtime the sim uses the newest
+force (zero-order hold); the robot chain adds two DDS hops, iiwa_sim's torques and the
+bridge's estimate between sim_human and the sim: about 0.55 ms at the median and 0.75 ms at
+p99 on a quiet machine, a few ms at p99 under load (bench/bench_bridge_latency.py), against a
+10 ms step; a force that misses its step is held over to the next. The flange follows the
+mass with a zero-order hold of p between states, one IK (~0.2 ms) and one hop behind (and, in
+``joint_states`` mode, up to one driver cycle).
 
 Facing a real driver (lbr-stack/lbr_fri_ros2_stack, namespace ``/lbr``): commands on
 ``/lbr/forward_position_controller/commands`` (position_controllers/JointGroupPositionController,
@@ -48,13 +54,23 @@ Float64MultiArray, joints lbr_A1..lbr_A7), joint states on ``/lbr/joint_states``
 effort field is the *measured* joint torque; the external torque is
 ``/lbr/lbr_state`` (lbr_fri_idl/LBRState.external_torque), so an adapter must republish it as
 JointState.effort (or the estimated_ft_sensor wrench on ``/lbr/force_torque_broadcaster/wrench``
-is used instead). Its base frame is ``lbr_link_0``, the flange ``lbr_link_ee``, as here. A
-real arm must be at the start pose before the first state: commands are not rate limited here.
+is used instead). Its base frame is ``lbr_link_0``, the flange ``lbr_link_ee``, as here.
+Commands are not rate limited here: iiwa_sim limits them to its joint velocities (the start of
+a session, s = 0 -> p_0 = -0.12 m, takes ~15 steps), but a real arm must already be at the
+pose of the first state.
 
-Startup order (docs/session.md): the joint state subscription exists from the start (joint
-states only arrive once iiwa_sim has its subscribers); ``/hvroc/state`` is subscribed to only
-once the force has ``min_wrench_subscribers`` (mass_damper_sim, recorder) and the command
-``min_command_subscribers`` (iiwa_sim, recorder).
+Startup order (docs/session.md): ``/hvroc/state`` and then the joint states are subscribed to
+only once the force has ``min_wrench_subscribers`` (mass_damper_sim, recorder) and the command
+``min_command_subscribers`` (iiwa_sim, recorder); iiwa_sim waits for the bridge's joint state
+subscription before it takes forces, so nothing is lost and nothing deadlocks.
+
+Ordering under load. The lockstep determinism above rests on message order, and DDS orders
+messages per topic only. When callbacks queue up (a stall of the process), rclpy 7.1.6's
+executors take the ready subscriptions in their creation order, not in arrival order [checked
+here, EventsExecutor and SingleThreadedExecutor]. So the bridge creates its state subscription
+before its joint state one (state k is handled before joint state k), and iiwa_sim its command
+subscription before its wrench one (command k-1 is executed before force k). A joint state
+stamped after the newest state is counted (``stale_targets`` in the report; 0 in lockstep).
 
 Parameter defaults: ``config/robot.yaml`` (see :func:`hvroc_ros.nodes.iiwa_sim.robot_defaults`).
 """
@@ -101,26 +117,50 @@ NODE_NAME = 'iiwa_admittance_bridge'
 COMMAND_ON = ('joint_states', 'state')
 PARAMETERS = (
     *ROBOT_PARAMETERS,
-    Param('state_topic', 'State of the simulated mass (sensor_msgs/JointState, position[0] = '
-          'p [m])'),
+    Param(
+        'state_topic', 'State of the simulated mass (sensor_msgs/JointState, position[0] = p [m])'
+    ),
     Param('human_wrench_topic', 'Human force on the mass (WrenchStamped force.x [N])'),
-    Param('command_on', 'Send the command in reply to each joint state (deterministic lockstep '
-          'with iiwa_sim) or on each state (least latency, real driver)', choices=COMMAND_ON),
-    Param('sigma_min_threshold', 'Refuse the wrench when the smallest singular value of the '
-          'flange Jacobian is <= this [-]', 0.0, 10.0),
+    Param(
+        'command_on',
+        'Send the command in reply to each joint state (deterministic lockstep '
+        'with iiwa_sim) or on each state (least latency, real driver)',
+        choices=COMMAND_ON,
+    ),
+    Param(
+        'sigma_min_threshold',
+        'Refuse the wrench when the smallest singular value of the flange Jacobian is <= this [-]',
+        0.0,
+        10.0,
+    ),
     Param('force_dead_band', 'Dead band of each force component [N] (0: unbiased)', 0.0, 100.0),
-    Param('torque_dead_band', 'Dead band of each moment component [Nm] (0: unbiased)',
-          0.0, 100.0),
+    Param('torque_dead_band', 'Dead band of each moment component [Nm] (0: unbiased)', 0.0, 100.0),
     Param('axis_limit', 'Largest |s| the flange is sent to along the task axis [m]', 1e-3, 2.0),
     Param('ik_max_iterations', 'Newton steps of the IK per state, at most [-]', 1, 1000),
-    Param('ik_tolerance', 'IK converged when position [m] and orientation [rad] errors are <= '
-          'this', 1e-14, 1e-2),
-    Param('min_wrench_subscribers', 'Subscribers of the human force needed before following '
-          'the state [-]', 0, 100),
-    Param('min_command_subscribers', 'Subscribers of the command needed before following the '
-          'state [-]', 0, 100),
-    Param('report_file', 'Write a JSON report (tracking error, refusals, cycle times) here at '
-          'shutdown; empty: none'),
+    Param(
+        'ik_tolerance',
+        'IK converged when position [m] and orientation [rad] errors are <= this',
+        1e-14,
+        1e-2,
+    ),
+    Param(
+        'min_wrench_subscribers',
+        'Subscribers of the human force needed before following the state [-]',
+        0,
+        100,
+    ),
+    Param(
+        'min_command_subscribers',
+        'Subscribers of the command needed before following the state [-]',
+        0,
+        100,
+    ),
+    Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
+    Param(
+        'report_file',
+        'Write a JSON report (tracking error, refusals, cycle times) here at '
+        'shutdown; empty: none',
+    ),
 )
 
 
@@ -133,18 +173,23 @@ class IiwaAdmittanceBridge(Node):
         log_parameters(self, PARAMETERS, self.params)
         prm = self.params
         robot = load_robot(prm['robot'], prm['urdf_file'])
-        q0 = start_configuration(robot, prm['start_positions'],
-                                 sigma_min_threshold=prm['sigma_min_threshold'])
-        axis = horizontal_task_axis(robot, robot.create_data(), q0,
-                                    unit_direction(prm['task_direction']))
+        q0 = start_configuration(
+            robot, prm['start_positions'], sigma_min_threshold=prm['sigma_min_threshold']
+        )
+        axis = horizontal_task_axis(
+            robot, robot.create_data(), q0, unit_direction(prm['task_direction'])
+        )
         tolerance = prm['ik_tolerance']
         settings = BridgeSettings(
             sigma_min_threshold=prm['sigma_min_threshold'],
             force_dead_band=prm['force_dead_band'],
             torque_dead_band=prm['torque_dead_band'],
             axis_limit=prm['axis_limit'],
-            ik=IKSettings(max_iterations=prm['ik_max_iterations'],
-                          position_tolerance=tolerance, orientation_tolerance=tolerance),
+            ik=IKSettings(
+                max_iterations=prm['ik_max_iterations'],
+                position_tolerance=tolerance,
+                orientation_tolerance=tolerance,
+            ),
         )
         self.bridge = Bridge(robot, axis, q_start=q0, settings=settings)
         self.order = JointOrder(robot.joint_names)
@@ -155,35 +200,46 @@ class IiwaAdmittanceBridge(Node):
         self.newest_state_ns: int | None = None
         self.stale_targets = 0  # joint states stamped after the newest state (lockstep: 0)
         self._refusing = False
-        self.state_times = CycleTimes()
-        self.joint_state_times = CycleTimes()
+        # Callback durations: wall clock, and CPU time of this thread (without preemption).
+        self.times = {name: (CycleTimes(), CycleTimes()) for name in ('state', 'joint_state')}
         self.get_logger().info(
             f'{robot.name}: flange {robot.ee_frame}, task axis through '
             f'{np.round(axis.origin, 6).tolist()} m along {axis.direction.tolist()}, commands '
-            f'on each {prm["command_on"].replace("_", " ")}')
-        self.wrench_pub = self.create_publisher(WrenchStamped, prm['human_wrench_topic'],
-                                                STREAM_QOS)
-        self.command_pub = self.create_publisher(Float64MultiArray, prm['command_topic'],
-                                                 STREAM_QOS)
-        self.joint_states_sub = self.create_subscription(
-            JointState, prm['joint_states_topic'], self._on_joint_state, STREAM_QOS)
+            f'on each {prm["command_on"].replace("_", " ")}'
+        )
+        self.wrench_pub = self.create_publisher(
+            WrenchStamped, prm['human_wrench_topic'], STREAM_QOS
+        )
+        self.command_pub = self.create_publisher(
+            Float64MultiArray, prm['command_topic'], STREAM_QOS
+        )
         self.state_sub = None
+        self.joint_states_sub = None
 
     def connect(self, executor: Executor) -> bool:
         """Follow the mass once the force and the command have their subscribers."""
         prm = self.params
-        outputs = [(self.wrench_pub, prm['min_wrench_subscribers']),
-                   (self.command_pub, prm['min_command_subscribers'])]
-        ok = spin_until(executor, lambda: matched(outputs, []),
-                        timeout_s=prm['startup_timeout'])
+        outputs = [
+            (self.wrench_pub, prm['min_wrench_subscribers']),
+            (self.command_pub, prm['min_command_subscribers']),
+        ]
+        ok = spin_until(executor, lambda: matched(outputs, []), timeout_s=prm['startup_timeout'])
         if not ok:
-            self._error(f'{self.wrench_pub.get_subscription_count()} subscribers of '
-                        f'{prm["human_wrench_topic"]} (need {prm["min_wrench_subscribers"]}), '
-                        f'{self.command_pub.get_subscription_count()} of {prm["command_topic"]} '
-                        f'(need {prm["min_command_subscribers"]}) after '
-                        f'{prm["startup_timeout"]} s; following anyway')
-        self.state_sub = self.create_subscription(JointState, prm['state_topic'],
-                                                  self._on_state, STREAM_QOS)
+            self._error(
+                f'{self.wrench_pub.get_subscription_count()} subscribers of '
+                f'{prm["human_wrench_topic"]} (need {prm["min_wrench_subscribers"]}), '
+                f'{self.command_pub.get_subscription_count()} of {prm["command_topic"]} '
+                f'(need {prm["min_command_subscribers"]}) after '
+                f'{prm["startup_timeout"]} s; following anyway'
+            )
+        # The state first: with a backlog, rclpy's executors take ready subscriptions in creation
+        # order, so a state is handled before the joint state that answers it.
+        self.state_sub = self.create_subscription(
+            JointState, prm['state_topic'], self._on_state, STREAM_QOS
+        )
+        self.joint_states_sub = self.create_subscription(
+            JointState, prm['joint_states_topic'], self._on_joint_state, STREAM_QOS
+        )
         return ok
 
     # -- callbacks ---------------------------------------------------------------------------
@@ -193,71 +249,93 @@ class IiwaAdmittanceBridge(Node):
         self.errors += 1
         held = self.throttle.admit(kind, time.monotonic()) if kind else 0
         if held is not None:
-            self.get_logger().error(text + (f' ({held} more since the last report)' if held
-                                            else ''))
+            self.get_logger().error(
+                text + (f' ({held} more since the last report)' if held else '')
+            )
 
     def _send(self, command: Command | None) -> None:
         if command is not None:
             self.command_pub.publish(Float64MultiArray(data=command.q.tolist()))
 
+    def _timed(self, name: str, wall_ns: int, cpu_ns: int) -> None:
+        wall, cpu = self.times[name]
+        wall.record(time.perf_counter_ns() - wall_ns)
+        cpu.record(time.thread_time_ns() - cpu_ns)
+
     def _on_state(self, msg: JointState) -> None:
-        start = time.perf_counter_ns()
+        wall_ns, cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
         try:
             stamp_ns, p, _, _ = read_state(msg)
         except ValueError as error:
             self._error(f'state ignored: {error}', kind='state')
             return
         if not math.isfinite(p):
-            self._error(f'state stamped {stamp_ns} ns: position {p} not finite; holding the '
-                        'command', kind='state')
+            self._error(
+                f'state stamped {stamp_ns} ns: position {p} not finite; holding the command',
+                kind='state',
+            )
             return
         self.newest_state_ns = stamp_ns
         command = self.bridge.on_state(p)
         if command.held:
-            self._error(f'IK did not converge for s = {p:.6f} m in {command.iterations} '
-                        'steps; holding the previous command', kind='ik')
+            self._error(
+                f'IK did not converge for s = {p:.6f} m in {command.iterations} '
+                'steps; holding the previous command',
+                kind='ik',
+            )
         elif command.clamped:
             if self.throttle.admit('clamped', time.monotonic()) is not None:
                 self.get_logger().warning(
                     f'mass at p = {p:.4f} m beyond axis_limit {self.params["axis_limit"]} m; '
-                    'flange held at the limit')
+                    'flange held at the limit'
+                )
         if not self.on_joint_states:
             self._send(self.bridge.take_command())
-        self.state_times.record(time.perf_counter_ns() - start)
+        self._timed('state', wall_ns, cpu_ns)
 
     def _on_joint_state(self, msg: JointState) -> None:
-        start = time.perf_counter_ns()
+        wall_ns, cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        if self.newest_state_ns is not None and stamp_ns > self.newest_state_ns:
-            self.stale_targets += 1
-        if self.on_joint_states:
-            self._send(self.bridge.take_command())
-        force = 0.0
+        force, q, problem, estimate = 0.0, None, '', None
         try:
             q = self.order.take(msg.name, msg.position, 'positions')
             tau = self.order.take(msg.name, msg.effort, 'efforts')
             result = self.bridge.on_joint_state(q, tau)
         except HvrocError as error:
-            self._error(f'joint state stamped {stamp_ns} ns unusable ({error}); publishing 0 N',
-                        kind='joint_state')
+            q, problem = None, f'joint state stamped {stamp_ns} ns unusable ({error})'
         else:
-            force = result.force
-            if not result.estimate.valid:
-                self._refusing = True
-                self._error(f'wrench refused: {result.estimate.reason}; publishing 0 N',
-                            kind='refused')
-            elif self._refusing:
-                self._refusing = False
-                self.get_logger().info(
-                    f'wrench estimate valid again (sigma_min {result.estimate.sigma_min:.3g})')
+            force, estimate = result.force, result.estimate
+        if q is not None:
+            self.bridge.track(q)  # against the command executed so far
+        if self.on_joint_states:
+            # Before the force: the next force follows it causally, so the arm gets the
+            # command first even if the two sim steps in between were instantaneous.
+            self._send(self.bridge.take_command())
         self.wrench_pub.publish(wrench_message(stamp_ns, force))
         self.forces += 1
-        self.joint_state_times.record(time.perf_counter_ns() - start)
+        if self.newest_state_ns is not None and stamp_ns > self.newest_state_ns:
+            self.stale_targets += 1
+        if problem:
+            self._error(f'{problem}; publishing 0 N', kind='joint_state')
+        elif not estimate.valid:
+            self._refusing = True
+            self._error(f'wrench refused: {estimate.reason}; publishing 0 N', kind='refused')
+        elif self._refusing:
+            self._refusing = False
+            self.get_logger().info(
+                f'wrench estimate valid again (sigma_min {estimate.sigma_min:.3g})'
+            )
+        self._timed('joint_state', wall_ns, cpu_ns)
 
     # -- report ------------------------------------------------------------------------------
 
     def report(self) -> dict:
-        """Return the run report: counts, tracking error [m, rad], callback times [us]."""
+        """Return the run report: counts, tracking error [m, rad], callback times [us].
+
+        ``state_callback`` is the IK (and the command in ``command_on: state``),
+        ``joint_state_callback`` the wrench estimate and the force (and the command in
+        ``command_on: joint_states``), each as wall-clock and thread CPU time.
+        """
         bridge = self.bridge
         return {
             'forces': self.forces,
@@ -268,8 +346,10 @@ class IiwaAdmittanceBridge(Node):
             'stale_targets': self.stale_targets,
             'command_on': self.params['command_on'],
             'tracking': bridge.stats.summary(),
-            'state_callback': self.state_times.summary(),
-            'joint_state_callback': self.joint_state_times.summary(),
+            **{
+                f'{name}_callback': {'wall': wall.summary(), 'cpu': cpu.summary()}
+                for name, (wall, cpu) in self.times.items()
+            },
         }
 
     def write_report(self) -> None:
@@ -280,7 +360,8 @@ class IiwaAdmittanceBridge(Node):
             f'{report["forces"]} forces, {report["refusals"]} refused, {report["ik_failures"]} '
             f'IK failures; tracking along max {tracking["along_max"]:.3g} m, rms '
             f'{tracking["along_rms"]:.3g} m, across max {tracking["orthogonal_max"]:.3g} m, '
-            f'orientation max {tracking["orientation_max"]:.3g} rad')
+            f'orientation max {tracking["orientation_max"]:.3g} rad'
+        )
         if self.params['report_file']:
             Path(self.params['report_file']).write_text(json.dumps(report, indent=2) + '\n')
 

@@ -25,7 +25,9 @@ pose must not be singular (it is refused at startup).
 
 Startup order (docs/session.md): the command subscription exists from the start; the applied
 wrench is subscribed to only once ``joint_states_topic`` has ``min_subscribers`` (the bridge and
-the recorder), so no joint state is lost.
+the recorder), so no joint state is lost. Creating the command subscription first also makes a
+backlog of callbacks run commands before wrenches (rclpy takes ready subscriptions in creation
+order), so the command a joint state answered is executed before the next wrench.
 
 Parameter defaults live in ``config/robot.yaml`` (and ``dt`` / ``seed`` in the ``/**`` block of
 ``config/session.yaml``); :func:`robot_defaults` merges them. The specs shared with the bridge
@@ -64,32 +66,53 @@ RNG_STREAM = 3  # np.random.default_rng([seed, RNG_STREAM]); mass_damper_sim 1, 
 
 # Parameters both robot nodes declare (one value in the /** block of config/robot.yaml).
 ROBOT_PARAMETERS = (
-    Param('robot', 'Arm model: iiwa14 (shipped KUKA LBR iiwa 14 R820) or an arm of '
-          'example-robot-data', choices=ROBOT_CHOICES),
-    Param('urdf_file', 'iiwa14 only: URDF loaded instead of the shipped urdf/iiwa14.urdf '
-          '(empty: shipped)'),
-    Param('start_positions', 'Start pose, model joint order [rad] (empty: the robot\'s bent '
-          'start pose); a singular pose is refused', item_type=float),
-    Param('task_direction', 'Task axis in the robot base frame, horizontal (normalised) [-]',
-          item_type=float),
-    Param('joint_states_topic', 'Joint states of the arm (sensor_msgs/JointState, effort = '
-          'external joint torques [Nm])'),
+    Param(
+        'robot',
+        'Arm model: iiwa14 (shipped KUKA LBR iiwa 14 R820) or an arm of example-robot-data',
+        choices=ROBOT_CHOICES,
+    ),
+    Param(
+        'urdf_file',
+        'iiwa14 only: URDF loaded instead of the shipped urdf/iiwa14.urdf (empty: shipped)',
+    ),
+    Param(
+        'start_positions',
+        "Start pose, model joint order [rad] (empty: the robot's bent "
+        'start pose); a singular pose is refused',
+        item_type=float,
+    ),
+    Param(
+        'task_direction',
+        'Task axis in the robot base frame, horizontal (normalised) [-]',
+        item_type=float,
+    ),
+    Param(
+        'joint_states_topic',
+        'Joint states of the arm (sensor_msgs/JointState, effort = external joint torques [Nm])',
+    ),
     Param('command_topic', 'Joint position commands [rad] (std_msgs/Float64MultiArray)'),
-    Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
-    Param('log_throttle', 'A repeated error is logged at most once per this period [s]',
-          0.0, 3600.0),
+    Param(
+        'log_throttle', 'A repeated error is logged at most once per this period [s]', 0.0, 3600.0
+    ),
 )
 PARAMETERS = (
     *ROBOT_PARAMETERS,
-    Param('dt', 'Control cycle: each command is executed for this long (the session dt) [s]',
-          1e-4, 0.1),
+    Param(
+        'dt',
+        'Control cycle: each command is executed for this long (the session dt) [s]',
+        1e-4,
+        0.1,
+    ),
     Param('seed', 'Seed of the torque noise generator [-]', 0, 2**31 - 1),
     Param('applied_wrench_topic', 'Wrench the person applies to the flange (WrenchStamped)'),
     Param('task_frame', 'frame_id of 1-D wrenches: force.x along the task axis [N]'),
-    Param('torque_noise_std', 'Std of the white noise on each external joint torque [Nm]',
-          0.0, 100.0),
-    Param('min_subscribers', 'Subscribers of the joint states needed before answering [-]',
-          0, 100),
+    Param(
+        'torque_noise_std', 'Std of the white noise on each external joint torque [Nm]', 0.0, 100.0
+    ),
+    Param(
+        'min_subscribers', 'Subscribers of the joint states needed before answering [-]', 0, 100
+    ),
+    Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
 )
 
 
@@ -99,8 +122,7 @@ def robot_defaults(node_name: str) -> dict[str, Any]:
     The ``/**`` block of ``config/session.yaml`` (dt, seed, ...), then the ``/**`` and
     ``/**/<node_name>`` blocks of ``config/robot.yaml``.
     """
-    return {**node_defaults(node_name),
-            **node_defaults(node_name, str(config_file(ROBOT_CONFIG)))}
+    return {**node_defaults(node_name), **node_defaults(node_name, str(config_file(ROBOT_CONFIG)))}
 
 
 class IiwaSim(Node):
@@ -115,8 +137,9 @@ class IiwaSim(Node):
         q0 = start_configuration(robot, prm['start_positions'])
         noisy = prm['torque_noise_std'] > 0
         rng = np.random.default_rng([prm['seed'], RNG_STREAM]) if noisy else None
-        self.sim = RobotSim(robot, prm['dt'], q0=q0, torque_noise_std=prm['torque_noise_std'],
-                            rng=rng)
+        self.sim = RobotSim(
+            robot, prm['dt'], q0=q0, torque_noise_std=prm['torque_noise_std'], rng=rng
+        )
         self.direction = unit_direction(prm['task_direction'])
         self.base_frame = base_frame(robot)
         self.joint_names = list(robot.joint_names)
@@ -126,24 +149,33 @@ class IiwaSim(Node):
         self.get_logger().info(
             f'{robot.name}: {robot.nq} joints {self.joint_names}, flange {robot.ee_frame}, base '
             f'{self.base_frame}, start q = {np.round(q0, 6).tolist()} rad, task axis '
-            f'{self.direction.tolist()}')
-        self.joint_states_pub = self.create_publisher(JointState, prm['joint_states_topic'],
-                                                      STREAM_QOS)
+            f'{self.direction.tolist()}'
+        )
+        self.joint_states_pub = self.create_publisher(
+            JointState, prm['joint_states_topic'], STREAM_QOS
+        )
         self.command_sub = self.create_subscription(
-            Float64MultiArray, prm['command_topic'], self._on_command, STREAM_QOS)
+            Float64MultiArray, prm['command_topic'], self._on_command, STREAM_QOS
+        )
         self.wrench_sub = None
 
     def connect(self, executor: Executor) -> bool:
         """Subscribe to the applied wrench once the joint states have their subscribers."""
         needed = self.params['min_subscribers']
-        ok = spin_until(executor, lambda: matched([(self.joint_states_pub, needed)], []),
-                        timeout_s=self.params['startup_timeout'])
+        ok = spin_until(
+            executor,
+            lambda: matched([(self.joint_states_pub, needed)], []),
+            timeout_s=self.params['startup_timeout'],
+        )
         if not ok:
-            self._error(f'{self.joint_states_pub.get_subscription_count()} subscribers of '
-                        f'{self.params["joint_states_topic"]} after '
-                        f'{self.params["startup_timeout"]} s (need {needed}); answering anyway')
+            self._error(
+                f'{self.joint_states_pub.get_subscription_count()} subscribers of '
+                f'{self.params["joint_states_topic"]} after '
+                f'{self.params["startup_timeout"]} s (need {needed}); answering anyway'
+            )
         self.wrench_sub = self.create_subscription(
-            WrenchStamped, self.params['applied_wrench_topic'], self._on_wrench, STREAM_QOS)
+            WrenchStamped, self.params['applied_wrench_topic'], self._on_wrench, STREAM_QOS
+        )
         return ok
 
     def _error(self, text: str, *, kind: str = '') -> None:
@@ -151,21 +183,30 @@ class IiwaSim(Node):
         self.errors += 1
         held = self.throttle.admit(kind, time.monotonic()) if kind else 0
         if held is not None:
-            self.get_logger().error(text + (f' ({held} more since the last report)' if held
-                                            else ''))
+            self.get_logger().error(
+                text + (f' ({held} more since the last report)' if held else '')
+            )
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
             self.sim.follow(msg.data)
         except HvrocError as error:
-            self._error(f'command ignored ({len(msg.data)} values for {len(self.joint_names)} '
-                        f'joints): {error}', kind='command')
+            self._error(
+                f'command ignored ({len(msg.data)} values for {len(self.joint_names)} '
+                f'joints): {error}',
+                kind='command',
+            )
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         force, torque = msg.wrench.force, msg.wrench.torque
         applied = applied_wrench(
-            msg.header.frame_id, (force.x, force.y, force.z), (torque.x, torque.y, torque.z),
-            task_frame=self.params['task_frame'], base=self.base_frame, direction=self.direction)
+            msg.header.frame_id,
+            (force.x, force.y, force.z),
+            (torque.x, torque.y, torque.z),
+            task_frame=self.params['task_frame'],
+            base=self.base_frame,
+            direction=self.direction,
+        )
         if applied.problem:
             self._error(f'applied wrench counts as none: {applied.problem}', kind='wrench')
         state = JointState()

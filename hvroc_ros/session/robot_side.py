@@ -135,15 +135,19 @@ def start_configuration(
     ParameterError
         Not finite, outside the joint limits, or singular.
     """
-    q = robot.q_start.copy() if len(positions) == 0 else robot.check_configuration(
-        positions, 'start_positions')
+    q = (
+        robot.q_start.copy()
+        if len(positions) == 0
+        else robot.check_configuration(positions, 'start_positions')
+    )
     if np.any(q < robot.q_min) or np.any(q > robot.q_max):
         raise ParameterError(f'start_positions: outside the joint limits of {robot.name}: {q}')
     sigma = flange_sigma_min(robot, robot.create_data(), q)
     if sigma <= sigma_min_threshold:
         raise ParameterError(
             f'start_positions: singular start pose of {robot.name} (smallest singular value of '
-            f'the flange Jacobian {sigma:.3g} <= {sigma_min_threshold:.3g}); use a bent pose')
+            f'the flange Jacobian {sigma:.3g} <= {sigma_min_threshold:.3g}); use a bent pose'
+        )
     return q
 
 
@@ -221,12 +225,14 @@ def applied_wrench(
             return AppliedWrench(
                 np.zeros(WRENCH_SIZE),
                 f'frame {task_frame!r} carries force.x along the task axis only, got '
-                f'{values.tolist()}')
+                f'{values.tolist()}',
+            )
         return AppliedWrench(np.concatenate([values[0] * direction, np.zeros(3)]))
     if frame_id == base:
         return AppliedWrench(values)
     return AppliedWrench(
-        np.zeros(WRENCH_SIZE), f'unknown frame {frame_id!r} (expected {task_frame!r} or {base!r})')
+        np.zeros(WRENCH_SIZE), f'unknown frame {frame_id!r} (expected {task_frame!r} or {base!r})'
+    )
 
 
 # -- the simulated arm ------------------------------------------------------------------------
@@ -313,7 +319,8 @@ class RobotSim:
             If the wrench is not a finite (6,) vector.
         """
         return joint_torques_from_wrench(
-            self.robot, self.data, self._q, wrench, noise_std=self.noise_std, rng=self.rng)
+            self.robot, self.data, self._q, wrench, noise_std=self.noise_std, rng=self.rng
+        )
 
 
 # -- joint state plumbing ---------------------------------------------------------------------
@@ -491,8 +498,7 @@ class TrackingStats:
         out: dict[str, float] = {'count': self.count}
         for name in self.FIELDS:
             out[f'{name}_max'] = self._max[name]
-            out[f'{name}_rms'] = (np.sqrt(self._sum_sq[name] / self.count) if self.count
-                                  else 0.0)
+            out[f'{name}_rms'] = np.sqrt(self._sum_sq[name] / self.count) if self.count else 0.0
         return out
 
 
@@ -505,12 +511,10 @@ class BridgeForce:
     force : float
         Force on the mass along the task axis [N]; 0 if the estimate was refused.
     estimate : WrenchEstimate
-    tracking : TrackingError
     """
 
     force: float
     estimate: WrenchEstimate
-    tracking: TrackingError
 
 
 class Bridge:
@@ -529,9 +533,9 @@ class Bridge:
     -----
     Commands: :meth:`on_state` computes the command for a mass position (warm-started from the
     previous solution; if the IK does not converge the previous command is held), and
-    :meth:`take_command` hands out the newest one and makes it the tracking reference, so the
-    tracking error of :meth:`on_joint_state` is measured against the command the robot was last
-    sent (s = 0, the start pose, before the first).
+    :meth:`take_command` hands out the newest one and makes it the tracking reference, so
+    :meth:`track` measures a joint state against the command the robot was last sent (s = 0,
+    the start pose, before the first). :meth:`on_joint_state` is the force path alone.
     """
 
     def __init__(
@@ -547,10 +551,14 @@ class Bridge:
         self.robot = robot
         self.axis = axis
         self.settings = settings or BridgeSettings()
-        self.q_start = (robot.q_start.copy() if q_start is None
-                        else robot.check_configuration(q_start, 'q_start').copy())
+        self.q_start = (
+            robot.q_start.copy()
+            if q_start is None
+            else robot.check_configuration(q_start, 'q_start').copy()
+        )
         self.data = robot.create_data()
-        self._dead_band = self.settings.dead_band
+        dead_band = self.settings.dead_band
+        self._dead_band = dead_band if np.any(dead_band > 0) else 0.0  # scalar: faster check
         self._q_ik = self.q_start.copy()
         self.latest: Command | None = None
         self.sent: Command | None = None
@@ -571,8 +579,15 @@ class Bridge:
         s = float(np.clip(p, -limit, limit))
         clamped = s != p
         self.clamped += clamped
-        result = track_axis(self.robot, self.data, self._q_ik, self.axis, s,
-                            q_posture=self.q_start, settings=self.settings.ik)
+        result = track_axis(
+            self.robot,
+            self.data,
+            self._q_ik,
+            self.axis,
+            s,
+            q_posture=self.q_start,
+            settings=self.settings.ik,
+        )
         if result.converged:
             self._q_ik = result.q
             command = Command(result.q.copy(), s, float(p), clamped, False, result.iterations)
@@ -580,8 +595,13 @@ class Bridge:
             self.ik_failures += 1
             previous = self.latest
             command = Command(
-                self._q_ik.copy(), 0.0 if previous is None else previous.s, float(p), clamped,
-                True, result.iterations)
+                self._q_ik.copy(),
+                0.0 if previous is None else previous.s,
+                float(p),
+                clamped,
+                True,
+                result.iterations,
+            )
         self.latest = command
         return command
 
@@ -613,17 +633,36 @@ class Bridge:
         """
         q = self.robot.check_configuration(q)
         estimate = estimate_wrench(
-            self.robot, self.data, q, tau,
-            sigma_min_threshold=self.settings.sigma_min_threshold, dead_band=self._dead_band)
+            self.robot,
+            self.data,
+            q,
+            tau,
+            sigma_min_threshold=self.settings.sigma_min_threshold,
+            dead_band=self._dead_band,
+        )
         if estimate.valid:
             force = float(estimate.wrench[:3] @ self.axis.direction)
         else:
             force = 0.0
             self.refusals += 1
+        return BridgeForce(force, estimate)
+
+    def track(self, q: object) -> TrackingError:
+        """Return (and add to ``stats``) the tracking error of the measured q (nq,) [rad].
+
+        Measured against the target of the command last handed out by `take_command` (the
+        start pose, s = 0, before the first).
+
+        Raises
+        ------
+        DimensionError, ParameterError
+            Wrong shape or non-finite values.
+        """
+        q = self.robot.check_configuration(q)
         s_target = 0.0 if self.sent is None else self.sent.s
-        tracking = tracking_error(self.robot, self.data, q, self.axis, s_target)
-        self.stats.update(tracking)
-        return BridgeForce(force, estimate, tracking)
+        error = tracking_error(self.robot, self.data, q, self.axis, s_target)
+        self.stats.update(error)
+        return error
 
 
 # -- logging and timing ---------------------------------------------------------------------
@@ -676,8 +715,12 @@ class CycleTimes:
 
     def summary(self) -> dict[str, float]:
         """Return count and median / p99 / max [us] (zeros if empty)."""
-        kept = self._ns[:min(self.count, self._ns.shape[0])] / 1e3
+        kept = self._ns[: min(self.count, self._ns.shape[0])] / 1e3
         if kept.size == 0:
             return {'count': 0, 'median_us': 0.0, 'p99_us': 0.0, 'max_us': 0.0}
-        return {'count': self.count, 'median_us': float(np.median(kept)),
-                'p99_us': float(np.percentile(kept, 99)), 'max_us': float(kept.max())}
+        return {
+            'count': self.count,
+            'median_us': float(np.median(kept)),
+            'p99_us': float(np.percentile(kept, 99)),
+            'max_us': float(kept.max()),
+        }

@@ -55,7 +55,15 @@ DISCOVERY_RANGES = {
 }
 DISCOVERY_ENV = 'HVROC_DISCOVERY_RANGE'
 DEFAULT_SUBJECT = 'subject_paper.yaml'
-STOP_ORDER = ('display', 'sim_human', 'hvroc_automation', 'task_scheduler')
+STOP_ORDER = (
+    'display', 'sim_human', 'hvroc_automation', 'task_scheduler', 'iiwa_admittance_bridge',
+    'iiwa_sim',
+)
+ROBOT_NODES = ('iiwa_sim', 'iiwa_admittance_bridge')
+# Topics of the robot chain, recorded besides the contract topics in a robot session.
+ROBOT_TOPICS = (
+    '/iiwa/joint_states', '/iiwa/forward_position_controller/commands', '/iiwa/ee_wrench_applied',
+)
 DISPLAY_MODES = ('headless', 'windowed', 'fullscreen')
 # Nodes whose module is not hvroc_ros.nodes.<name>.
 NODE_MODULES = {'display': 'hvroc_ros.display.node'}
@@ -105,6 +113,10 @@ class SessionSpec:
         More node parameters, ``{node: {name: value}}`` (``'/**'`` for all nodes).
     timeout_s : float, optional
         Give up after this long (wall clock).
+    robot : bool
+        With the simulated participant: route its force through the simulated iiwa and the
+        Pinocchio admittance bridge (``iiwa_sim``, ``iiwa_admittance_bridge``); False keeps the
+        direct path (``--no-robot``, for debugging).
     display : str, optional
         Also start the falling-block display in this mode (``headless``, ``windowed``,
         ``fullscreen``); its frame flips are recorded on ``/hvroc/display/flip``.
@@ -125,6 +137,7 @@ class SessionSpec:
     discovery: str | None = None
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     timeout_s: float | None = None
+    robot: bool = True
     display: str | None = None
 
 
@@ -153,6 +166,17 @@ class SessionResult:
     report: dict
     summary: str
     exit_codes: dict[str, int]
+
+
+def uses_robot(spec: SessionSpec) -> bool:
+    """Whether the simulated participant's force goes through the simulated robot and bridge."""
+    return spec.sim_human and spec.robot
+
+
+def _node_defaults(node: str) -> dict[str, Any]:
+    """Return a node's parameter defaults from the shipped ``config/session.yaml``."""
+    document = yaml.safe_load(config_file('session.yaml').read_text())
+    return document[f'/**/{node}']['ros__parameters']
 
 
 def model_path(spec: SessionSpec) -> Path:
@@ -234,6 +258,15 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
         params['/**/task_scheduler']['trials'] = spec.trials
     if spec.display is not None:
         params['/**/display'] = {'mode': spec.display}
+    if uses_robot(spec):
+        params['/**/sim_human']['wrench_topic'] = '/iiwa/ee_wrench_applied'
+        params['/**/mass_damper_sim']['min_subscribers'] += 1  # the bridge follows the state
+        recorder_defaults = _node_defaults('recorder')
+        params['/**/recorder']['extra_topics'] = [
+            *recorder_defaults['extra_topics'], *ROBOT_TOPICS
+        ]
+        params['/**/iiwa_admittance_bridge'] = {'report_file': str(report.with_name(
+            report.name.replace('_report.json', '_bridge.json')))}
     for node, values in spec.overrides.items():
         key = node if node.startswith('/') else f'/**/{node}'
         params.setdefault(key, {}).update(values)
@@ -389,6 +422,7 @@ def run_session(spec: SessionSpec) -> SessionResult:
     }
     nodes = ['recorder', 'task_scheduler', 'hvroc_automation']
     nodes += ['sim_human'] if spec.sim_human else []
+    nodes += list(ROBOT_NODES) if uses_robot(spec) else []
     nodes += ['display'] if spec.display else []
     nodes += ['mass_damper_sim']
     failure = ''

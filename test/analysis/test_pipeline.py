@@ -34,8 +34,9 @@ def hvroc(*args, check=True):
 
 
 def session(out, condition, trials, seed, *extra):
+    # The direct force path: these tests are about the bags, not the robot chain.
     hvroc('session', '--participant', 'P01', '--condition', condition, '--sim-human',
-          '--trials', trials, '--seed', seed, '--out', out, *extra)
+          '--no-robot', '--trials', trials, '--seed', seed, '--out', out, *extra)
     return sorted(Path(out).glob('sub-P01/ses-*/run-*[0-9]'))[-1]
 
 

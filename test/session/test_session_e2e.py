@@ -107,7 +107,8 @@ def sessions(tmp_path_factory):
     gains = write_test_gains(root / 'low.npz', variability='low')
     runs = {
         'human': SessionSpec(
-            'S01', 'human', root, trials=TRIALS, seed=1, overrides=HOLD, timeout_s=120
+            'S01', 'human', root, trials=TRIALS, seed=1, overrides=HOLD,
+            robot=False, timeout_s=120
         ),
         'repeat': SessionSpec(
             'S01',
@@ -117,6 +118,7 @@ def sessions(tmp_path_factory):
             trials=SHORT_TRIALS,
             seed=1,
             overrides=HOLD,
+            robot=False,
             timeout_s=60,
         ),
         'low': SessionSpec(
@@ -128,6 +130,7 @@ def sessions(tmp_path_factory):
             trials=TRIALS,
             seed=2,
             overrides=HOLD,
+            robot=False,
             timeout_s=120,
         ),
     }
@@ -265,7 +268,8 @@ def test_cli_runs_a_short_session(tmp_path):
 
 def test_realtime_session_runs_on_the_wall_clock(tmp_path):
     spec = SessionSpec(
-        'R01', 'human', tmp_path, trials=2, seed=4, lockstep=False, overrides=HOLD, timeout_s=60
+        'R01', 'human', tmp_path, trials=2, seed=4, lockstep=False, overrides=HOLD,
+            robot=False, timeout_s=60
     )
     result = run_session(spec)
     print(f'\n{result.summary}')

@@ -1,0 +1,49 @@
+# Parameters of the robot nodes (hvroc_ros.nodes.iiwa_sim, hvroc_ros.nodes.iiwa_admittance_bridge):
+# the ONE place their defaults live. dt and seed come from the /** block of config/session.yaml
+# (the session's values; a run file's /** overrides them as for every node). Each node declares
+# these with a ParameterDescriptor (meaning, unit, range) and logs them at startup.
+# Write doubles with a decimal point (1.0, not 1).
+#
+# A real driver instead of iiwa_sim (lbr-stack/lbr_fri_ros2_stack, namespace /lbr):
+#   joint_states_topic: /lbr/joint_states          (but effort there is the MEASURED torque: the
+#                                                   external torque is /lbr/lbr_state, LBRState
+#                                                   .external_torque, and needs an adapter)
+#   command_topic: /lbr/forward_position_controller/commands
+#   command_on: state                              (least latency; see the bridge's docstring)
+
+# Shared by both robot nodes (they must agree on the arm, its start pose and the topics). No
+# session node declares these names, so this block is harmless if the file is loaded for all.
+/**:
+  ros__parameters:
+    robot: iiwa14                 # iiwa14 | panda (example-robot-data)
+    urdf_file: ''                 # iiwa14 only; empty: the shipped urdf/iiwa14.urdf
+    start_positions: []           # rad, model joint order; empty: the bent start pose
+                                  # (iiwa14: A2 45, A4 -90, A6 45 deg; never the straight q = 0)
+    task_direction: [0.0, 1.0, 0.0]  # -, task axis in the robot base frame (horizontal)
+    joint_states_topic: /iiwa/joint_states
+    command_topic: /iiwa/forward_position_controller/commands
+    log_throttle: 1.0             # s, a repeated error is logged at most once per period
+
+/**/iiwa_sim:
+  ros__parameters:
+    applied_wrench_topic: /iiwa/ee_wrench_applied
+    task_frame: world             # frame_id of 1-D wrenches (force.x along the task axis)
+    torque_noise_std: 0.0         # Nm, white noise on each external joint torque (0: none)
+    min_subscribers: 2            # iiwa_admittance_bridge, recorder
+    startup_timeout: 60.0         # s
+
+/**/iiwa_admittance_bridge:
+  ros__parameters:
+    state_topic: /hvroc/state
+    human_wrench_topic: /hvroc/human/wrench
+    command_on: joint_states      # joint_states: deterministic lockstep | state: least latency
+    sigma_min_threshold: 0.05     # -, = hvroc_ros.robot.wrench.DEFAULT_SIGMA_MIN
+    force_dead_band: 0.0          # N, per component (0: unbiased; 2.0 for "feel" only)
+    torque_dead_band: 0.0         # Nm, per component (0: unbiased; 0.5 for "feel" only)
+    axis_limit: 0.3               # m, largest |s| the flange is sent to
+    ik_max_iterations: 20         # -, Newton steps per state
+    ik_tolerance: 1.0e-10         # m and rad
+    min_wrench_subscribers: 2     # mass_damper_sim, recorder
+    min_command_subscribers: 2    # iiwa_sim, recorder
+    startup_timeout: 60.0         # s
+    report_file: ''               # JSON report at shutdown; empty: none
