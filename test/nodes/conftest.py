@@ -8,8 +8,6 @@ localhost discovery come from test/conftest.py.
 import math
 from collections.abc import Callable
 
-import pytest
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import Log
 from rclpy.node import Node
@@ -25,13 +23,12 @@ from hvroc_ros.nodes._ros import (
     HUMAN_WRENCH_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
-    make_executor,
     read_state,
     read_wrench,
-    spin_until,
     state_message,
     wrench_message,
 )
+from test.ros_fixtures import ros, settle  # noqa: F401 (fixtures for this folder)
 
 ROSOUT_QOS = QoSProfile(
     depth=1000,
@@ -106,31 +103,6 @@ class Probe(Node):
 
     def errors(self, node: str) -> list[str]:
         return [msg for name, level, msg in self.logs if name == node and level >= ERROR]
-
-
-def settle(executor, seconds: float) -> None:
-    """Spin for ``seconds`` (to let logs and late messages arrive)."""
-    spin_until(executor, lambda: False, timeout_s=seconds, poll_s=0.02)
-
-
-@pytest.fixture
-def ros():
-    """rclpy initialised for one test, and an executor to add its nodes to."""
-    rclpy.init()
-    executor = make_executor()
-    nodes: list[Node] = []
-
-    def add(node: Node) -> Node:
-        executor.add_node(node)
-        nodes.append(node)
-        return node
-
-    try:
-        yield executor, add
-    finally:
-        for node in reversed(nodes):
-            node.destroy_node()
-        rclpy.try_shutdown()
 
 
 NAN, INF = math.nan, math.inf

@@ -12,14 +12,13 @@ import time
 from pathlib import Path
 
 import pytest
-import rclpy
 import yaml
 from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
-from hvroc_ros.nodes._ros import make_executor, spin_until
+from test.ros_fixtures import ros, settle  # noqa: F401 (fixtures for this folder)
 
 ROSOUT_QOS = QoSProfile(
     depth=1000,
@@ -47,31 +46,6 @@ class LogProbe(Node):
 
     def messages(self, node: str, level: int = ERROR) -> list[str]:
         return [msg for name, lvl, msg in self.logs if name == node and lvl >= level]
-
-
-def settle(executor, seconds: float) -> None:
-    """Spin for ``seconds`` (to let logs and late messages arrive)."""
-    spin_until(executor, lambda: False, timeout_s=seconds, poll_s=0.02)
-
-
-@pytest.fixture
-def ros():
-    """rclpy initialised for one test, and an executor to add its nodes to."""
-    rclpy.init()
-    executor = make_executor()
-    nodes: list[Node] = []
-
-    def add(node: Node) -> Node:
-        executor.add_node(node)
-        nodes.append(node)
-        return node
-
-    try:
-        yield executor, add
-    finally:
-        for node in reversed(nodes):
-            node.destroy_node()
-        rclpy.try_shutdown()
 
 
 class NodeProcesses:
