@@ -1,6 +1,7 @@
 """The session runner and `hvroc session` parser, without starting a graph."""
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -119,7 +120,15 @@ def test_run_parameters_take_the_model_from_the_subject(tmp_path):
     scheduler = params['/**/task_scheduler']['ros__parameters']
     assert shared == {'dt': subject.dt, 'seed': 7, 'condition': 'human'}
     assert (sim['noise_p'], sim['noise_v']) == (subject.sigma[0], subject.sigma[1])
-    assert sim['reset_at_trial_start'] and sim['lockstep'] and sim['min_subscribers'] == 4
+    # The recorder, the scheduler, the participant, the automation and, with the robot in the
+    # loop (the default), the admittance bridge follow the state.
+    assert sim['reset_at_trial_start'] and sim['lockstep'] and sim['min_subscribers'] == 5
+    direct = run_parameters(
+        replace(spec, robot=False), SUBJECT_FILE, tmp_path / 'bag', tmp_path / 'r.json'
+    )
+    assert direct['/**/mass_damper_sim']['ros__parameters']['min_subscribers'] == 4
+    assert params['/**/sim_human']['ros__parameters']['wrench_topic'] == '/iiwa/ee_wrench_applied'
+    assert '/iiwa/joint_states' in params['/**/recorder']['ros__parameters']['extra_topics']
     assert scheduler == {
         'trial_samples': subject.horizon,
         'min_subscribers': 4,
