@@ -124,6 +124,33 @@ def matched(publishers: Iterable[tuple[object, int]], subscriptions: Iterable[ob
     )
 
 
+def wait_for_subscribers(
+    executor: Executor, outputs: Iterable[tuple[object, int, str]], timeout_s: float
+) -> str | None:
+    """Spin until every output has its minimum of subscribers (see docs/session.md, start-up).
+
+    Parameters
+    ----------
+    executor : Executor
+    outputs : iterable of (publisher, minimum, topic name)
+    timeout_s : float
+
+    Returns
+    -------
+    str or None
+        None once matched; on timeout, what is missing, for the caller to log.
+    """
+    outputs = list(outputs)
+    if spin_until(executor, lambda: matched([(p, n) for p, n, _ in outputs], []),
+                  timeout_s=timeout_s):
+        return None
+    counts = ', '.join(
+        f'{publisher.get_subscription_count()} subscribers of {topic} (need {minimum})'
+        for publisher, minimum, topic in outputs
+    )
+    return f'{counts} after {timeout_s} s'
+
+
 def stamp_to_ns(stamp: Time) -> int:
     """Return a builtin_interfaces/Time as integer ns."""
     return stamp.sec * NS_PER_S + stamp.nanosec

@@ -33,10 +33,9 @@ from hvroc_ros.nodes._ros import (
     EVENTS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
-    matched,
     read_state,
     run_node,
-    spin_until,
+    wait_for_subscribers,
     wrench_message,
 )
 from hvroc_ros.session.automation_side import TrialAutomation
@@ -118,22 +117,17 @@ class HvrocAutomation(Node):
 
     def connect(self, executor: Executor) -> bool:
         """Subscribe to the state once the output has its subscribers (see docs/session.md)."""
-        needed = self.params['min_subscribers']
-        ok = spin_until(
+        problem = wait_for_subscribers(
             executor,
-            lambda: matched([(self.pub, needed)], []),
-            timeout_s=self.params['startup_timeout'],
+            [(self.pub, self.params['min_subscribers'], AUTOMATION_WRENCH_TOPIC)],
+            self.params['startup_timeout'],
         )
-        if not ok:
-            self._error(
-                f'{self.pub.get_subscription_count()} subscribers of '
-                f'{AUTOMATION_WRENCH_TOPIC} after {self.params["startup_timeout"]} s '
-                f'(need {needed}); answering anyway'
-            )
+        if problem:
+            self._error(f'{problem}; answering anyway')
         self.state_sub = self.create_subscription(
             JointState, STATE_TOPIC, self._on_state, STREAM_QOS
         )
-        return ok
+        return problem is None
 
     def _error(self, text: str) -> None:
         self.errors += 1

@@ -93,10 +93,10 @@ from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     STREAM_QOS,
     make_executor,
-    matched,
     read_state,
     spin_until,
     stamp_to_ns,
+    wait_for_subscribers,
     wrench_message,
 )
 from hvroc_ros.nodes.iiwa_sim import ROBOT_PARAMETERS, robot_defaults
@@ -219,19 +219,16 @@ class IiwaAdmittanceBridge(Node):
     def connect(self, executor: Executor) -> bool:
         """Follow the mass once the force and the command have their subscribers."""
         prm = self.params
-        outputs = [
-            (self.wrench_pub, prm['min_wrench_subscribers']),
-            (self.command_pub, prm['min_command_subscribers']),
-        ]
-        ok = spin_until(executor, lambda: matched(outputs, []), timeout_s=prm['startup_timeout'])
-        if not ok:
-            self._error(
-                f'{self.wrench_pub.get_subscription_count()} subscribers of '
-                f'{prm["human_wrench_topic"]} (need {prm["min_wrench_subscribers"]}), '
-                f'{self.command_pub.get_subscription_count()} of {prm["command_topic"]} '
-                f'(need {prm["min_command_subscribers"]}) after '
-                f'{prm["startup_timeout"]} s; following anyway'
-            )
+        problem = wait_for_subscribers(
+            executor,
+            [
+                (self.wrench_pub, prm['min_wrench_subscribers'], prm['human_wrench_topic']),
+                (self.command_pub, prm['min_command_subscribers'], prm['command_topic']),
+            ],
+            prm['startup_timeout'],
+        )
+        if problem:
+            self._error(f'{problem}; following anyway')
         # The state first: with a backlog, rclpy's executors take ready subscriptions in creation
         # order, so a state is handled before the joint state that answers it.
         self.state_sub = self.create_subscription(
@@ -240,7 +237,7 @@ class IiwaAdmittanceBridge(Node):
         self.joint_states_sub = self.create_subscription(
             JointState, prm['joint_states_topic'], self._on_joint_state, STREAM_QOS
         )
-        return ok
+        return problem is None
 
     # -- callbacks ---------------------------------------------------------------------------
 

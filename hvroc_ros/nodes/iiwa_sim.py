@@ -48,7 +48,7 @@ from std_msgs.msg import Float64MultiArray
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters, node_defaults
-from hvroc_ros.nodes._ros import STREAM_QOS, make_executor, matched, spin_until
+from hvroc_ros.nodes._ros import STREAM_QOS, make_executor, spin_until, wait_for_subscribers
 from hvroc_ros.session.robot_side import (
     ROBOT_CHOICES,
     LogThrottle,
@@ -161,22 +161,18 @@ class IiwaSim(Node):
 
     def connect(self, executor: Executor) -> bool:
         """Subscribe to the applied wrench once the joint states have their subscribers."""
-        needed = self.params['min_subscribers']
-        ok = spin_until(
+        problem = wait_for_subscribers(
             executor,
-            lambda: matched([(self.joint_states_pub, needed)], []),
-            timeout_s=self.params['startup_timeout'],
+            [(self.joint_states_pub, self.params['min_subscribers'],
+              self.params['joint_states_topic'])],
+            self.params['startup_timeout'],
         )
-        if not ok:
-            self._error(
-                f'{self.joint_states_pub.get_subscription_count()} subscribers of '
-                f'{self.params["joint_states_topic"]} after '
-                f'{self.params["startup_timeout"]} s (need {needed}); answering anyway'
-            )
+        if problem:
+            self._error(f'{problem}; answering anyway')
         self.wrench_sub = self.create_subscription(
             WrenchStamped, self.params['applied_wrench_topic'], self._on_wrench, STREAM_QOS
         )
-        return ok
+        return problem is None
 
     def _error(self, text: str, *, kind: str = '') -> None:
         """Log an error; errors of one ``kind`` at most once per ``log_throttle``."""

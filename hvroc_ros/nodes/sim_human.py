@@ -26,10 +26,9 @@ from hvroc_ros.nodes._ros import (
     EVENTS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
-    matched,
     read_state,
     run_node,
-    spin_until,
+    wait_for_subscribers,
     wrench_message,
 )
 from hvroc_ros.session.events import EventError, TrialClock, decode_event
@@ -83,22 +82,17 @@ class SimHuman(Node):
 
     def connect(self, executor: rclpy.executors.Executor) -> bool:
         """Subscribe to the state once the force has its subscribers (see docs/session.md)."""
-        needed = self.params['min_subscribers']
-        ok = spin_until(
+        problem = wait_for_subscribers(
             executor,
-            lambda: matched([(self.pub, needed)], []),
-            timeout_s=self.params['startup_timeout'],
+            [(self.pub, self.params['min_subscribers'], self.params['wrench_topic'])],
+            self.params['startup_timeout'],
         )
-        if not ok:
-            self._error(
-                f'{self.pub.get_subscription_count()} subscribers of '
-                f'{self.params["wrench_topic"]} after {self.params["startup_timeout"]} s '
-                f'(need {self.params["min_subscribers"]}); answering anyway'
-            )
+        if problem:
+            self._error(f'{problem}; answering anyway')
         self.state_sub = self.create_subscription(
             JointState, STATE_TOPIC, self._on_state, STREAM_QOS
         )
-        return ok
+        return problem is None
 
     def _error(self, text: str) -> None:
         self.errors += 1

@@ -30,12 +30,11 @@ from hvroc_ros.nodes._ros import (
     STREAM_QOS,
     TARGET_TOPIC,
     event_message,
-    matched,
     progress_message,
     read_state,
     run_node,
-    spin_until,
     target_message,
+    wait_for_subscribers,
 )
 from hvroc_ros.session.events import encode_event
 from hvroc_ros.session.schedule import (
@@ -129,21 +128,17 @@ class TaskScheduler(Node):
 
     def connect(self, executor: Executor) -> bool:
         """Follow the state once the events have their subscribers (see docs/session.md)."""
-        needed = self.params['min_subscribers']
-        ok = spin_until(
+        problem = wait_for_subscribers(
             executor,
-            lambda: matched([(self.events_pub, needed)], []),
-            timeout_s=self.params['startup_timeout'],
+            [(self.events_pub, self.params['min_subscribers'], EVENTS_TOPIC)],
+            self.params['startup_timeout'],
         )
-        if not ok:
-            self.get_logger().error(
-                f'{self.events_pub.get_subscription_count()} subscribers of {EVENTS_TOPIC} after '
-                f'{self.params["startup_timeout"]} s (need {needed}); starting anyway'
-            )
+        if problem:
+            self.get_logger().error(f'{problem}; starting anyway')
         self.state_sub = self.create_subscription(
             JointState, STATE_TOPIC, self._on_state, STREAM_QOS
         )
-        return ok
+        return problem is None
 
     def _on_state(self, msg: JointState) -> None:
         try:
