@@ -47,9 +47,8 @@ from hvroc_ros.display.scene import (
     build_scene,
     prune_blocks,
 )
+from hvroc_ros.nodes._ros import EVENTS_TOPIC, STATE_TOPIC
 
-STATE_TOPIC = '/hvroc/state'
-EVENTS_TOPIC = '/hvroc/task/events'
 FLIP_TOPIC = '/hvroc/display/flip'
 
 # Only the newest state matters for drawing (study_notes §3.2).

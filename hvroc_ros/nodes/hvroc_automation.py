@@ -39,7 +39,7 @@ from hvroc_ros.nodes._ros import (
     wrench_message,
 )
 from hvroc_ros.session.automation_side import TrialAutomation
-from hvroc_ros.session.events import EventError, TrialClock, decode_event
+from hvroc_ros.session.events import TrialClock, take_event
 from hvroc_ros.session.guards import all_finite
 
 NODE_NAME = 'hvroc_automation'
@@ -134,10 +134,7 @@ class HvrocAutomation(Node):
         self.get_logger().error(text)
 
     def _on_event(self, msg: String) -> None:
-        try:
-            problem = self.side.clock.add(decode_event(msg.data))
-        except EventError as error:
-            problem = f'task event ignored: {error}'
+        problem = take_event(self.side.clock, msg.data)
         if problem:
             self._error(problem)
 

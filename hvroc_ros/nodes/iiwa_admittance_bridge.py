@@ -81,9 +81,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -92,9 +91,8 @@ from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     STREAM_QOS,
-    make_executor,
     read_state,
-    spin_until,
+    run_node,
     stamp_to_ns,
     wait_for_subscribers,
     wrench_message,
@@ -349,6 +347,11 @@ class IiwaAdmittanceBridge(Node):
             },
         }
 
+    def destroy_node(self) -> None:
+        """Write the run report (however the node stops), then destroy the node."""
+        self.write_report()
+        super().destroy_node()
+
     def write_report(self) -> None:
         """Log the report and write it to ``report_file`` if set."""
         report = self.report()
@@ -365,21 +368,7 @@ class IiwaAdmittanceBridge(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node (``ros2 run hvroc_ros iiwa_admittance_bridge``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = IiwaAdmittanceBridge()
-        executor = make_executor()
-        executor.add_node(node)
-        node.connect(executor)
-        spin_until(executor, lambda: False)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.write_report()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(IiwaAdmittanceBridge, args)
 
 
 if __name__ == '__main__':

@@ -38,9 +38,8 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -48,7 +47,11 @@ from std_msgs.msg import Float64MultiArray
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters, node_defaults
-from hvroc_ros.nodes._ros import STREAM_QOS, make_executor, spin_until, wait_for_subscribers
+from hvroc_ros.nodes._ros import (
+    STREAM_QOS,
+    run_node,
+    wait_for_subscribers,
+)
 from hvroc_ros.session.robot_side import (
     ROBOT_CHOICES,
     LogThrottle,
@@ -217,20 +220,7 @@ class IiwaSim(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node (``ros2 run hvroc_ros iiwa_sim``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = IiwaSim()
-        executor = make_executor()
-        executor.add_node(node)
-        node.connect(executor)
-        spin_until(executor, lambda: False)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(IiwaSim, args)
 
 
 if __name__ == '__main__':

@@ -31,7 +31,7 @@ from hvroc_ros.nodes._ros import (
     wait_for_subscribers,
     wrench_message,
 )
-from hvroc_ros.session.events import EventError, TrialClock, decode_event
+from hvroc_ros.session.events import TrialClock, take_event
 from hvroc_ros.session.guards import all_finite
 from hvroc_ros.session.human_side import HumanSide, SimulatedParticipant
 
@@ -104,10 +104,7 @@ class SimHuman(Node):
         self.side.issues.clear()
 
     def _on_event(self, msg: String) -> None:
-        try:
-            problem = self.side.clock.add(decode_event(msg.data))
-        except EventError as error:
-            problem = f'task event ignored: {error}'
+        problem = take_event(self.side.clock, msg.data)
         if problem:
             self._error(problem)
 

@@ -245,3 +245,11 @@ class TrialClock:
     def is_finished(self, stamp_ns: int) -> bool:
         """Return whether ``stamp_ns`` has reached the announced last step of the session."""
         return self.finished_ns is not None and stamp_ns >= self.finished_ns
+
+
+def take_event(clock: TrialClock, text: str) -> str | None:
+    """Decode one event message into ``clock``; return a problem to log, or None."""
+    try:
+        return clock.add(decode_event(text))
+    except EventError as error:
+        return f'task event ignored: {error}'
