@@ -1,4 +1,4 @@
-"""Benchmark: identification wall time on 17 and 100 trials (the paper's count and a large block).
+"""Benchmark: identification wall time and recovery on 17, 100, 300 and 5000 trials.
 
 Trials come from the simulated human with the paper's subject (seeded); the start is every
 parameter x3 or /3. The baseline is one cold LQS solve timed in the same run, so the figure can be
@@ -11,13 +11,20 @@ import time
 import numpy as np
 
 from hvroc_ros.core.human import human_problem, solve_human
-from hvroc_ros.core.isoc import identify, parameters_to_vector, trial_moments, vector_to_parameters
+from hvroc_ros.core.isoc import (
+    PARAMETER_NAMES,
+    identify,
+    parameters_to_vector,
+    trial_moments,
+    vector_to_parameters,
+)
 from hvroc_ros.core.lqs import solve_lqs
 from hvroc_ros.core.montecarlo import sample_human_trials
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
 
 PERTURBATION = np.log10(3.0) * np.array([1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1])
+IDENTIFIABLE = ('Q_N[v]', 'Q_N[f]', 'R', 'sigma_1', 'sigma_5', 'sigma_8')
 
 
 def main():
@@ -28,7 +35,7 @@ def main():
     solve_s = time.perf_counter() - started
     print(f'cores: {os.cpu_count()}; one cold LQS solve: {1e3 * solve_s:.1f} ms')
     start = vector_to_parameters(parameters_to_vector(truth) + PERTURBATION, truth)
-    for n_trials in (17, 100):
+    for n_trials in (17, 100, 300, 5000):
         sampled = sample_human_trials(
             model.problem, model.solution.L, model.solution.K, n_trials,
             np.random.default_rng(n_trials),
@@ -46,6 +53,12 @@ def main():
             f'{result.evaluations} model evaluations, {len(result.history)} steps; vs the true '
             f'model: mean RMSE {1e3 * mean_rmse:.2f} mm, variance relative RMSE {var_rmse:.3f}'
         )
+        ratio = 10 ** (parameters_to_vector(result.subject) - parameters_to_vector(truth))
+        se = result.log10_standard_error
+        print('      identified / true (+- standard error): ' + ', '.join(
+            f'{name} {ratio[PARAMETER_NAMES.index(name)]:.2f} (x/ {10 ** se[name]:.2f})'
+            for name in IDENTIFIABLE
+        ))
 
 
 if __name__ == '__main__':

@@ -88,7 +88,10 @@ def identify_from_bags(
     elapsed = time.perf_counter() - started
     metadata = {
         'identification': {
-            'method': 'bi-level ISOC (alternating cost/noise steps, joint polish), hvroc_ros',
+            'method': (
+                'bi-level ISOC (alternating cost/noise steps, then the trajectory '
+                'quasi-likelihood by Fisher scoring), hvroc_ros'
+            ),
             'trials': data.n_trials,
             'transition': [trials.start, trials.target],
             'bags': _bag_hashes(bags),

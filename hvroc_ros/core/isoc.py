@@ -4,7 +4,11 @@ A reconstruction of Karg et al.'s bi-level scheme (algorithms.md section 4.2). T
 the LQS solve and the exact moments; the upper level alternates a cost step (match the mean
 trajectories) and a noise step (match the variance trajectories, relative residuals), each in log10
 space inside a box, each started from the best of a quasi-random batch around the current estimate
-(the global start) and refined by L-BFGS-B with batched finite-difference gradients.
+(the global start) and refined by L-BFGS-B with batched finite-difference gradients. A last step
+refines all parameters together on the Gaussian quasi-likelihood of whole trajectories, whose
+covariance across time the exact moments also give: means and variances sample by sample leave
+Q_N[f] and sigma_5 trading off against the other force and sensory noises, the covariance across
+time separates them.
 
 Parameters identified (12, in this order): log10 of Q_N[v], Q_N[f], R (cost; Q_N[p - p_ref] is
 fixed to 1, Q_N[g] and Q_N[p_ref] to 0) and of sigma_1..sigma_9 (noise).
@@ -15,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 import scipy.stats
 
@@ -22,7 +27,13 @@ from hvroc_ros.core._validate import as_array
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.core.human import SubjectParameters, human_problem
 from hvroc_ros.core.lqs import solve_lqs_batch
-from hvroc_ros.core.moments import human_loop, propagate_moments_batch
+from hvroc_ros.core.moments import (
+    LinearStochasticSystem,
+    Moments,
+    cross_covariance_batch,
+    human_loop,
+    propagate_moments_batch,
+)
 from hvroc_ros.core.plant import STATE_NAMES, build_plant
 
 PARAMETER_NAMES = (
@@ -37,21 +48,28 @@ MIN_TRIALS = 5
 
 @dataclass(frozen=True)
 class TrialMoments:
-    """Sample mean and variance of recorded trials on the model grid.
+    """Sample mean and variance of recorded trials on the model grid, and the trials.
 
     Attributes
     ----------
     mean, var : (N, c) ndarray
         Per sample and channel (ddof = 1 variance).
-    n_trials : int
+    trials : (M, N, c) ndarray
+        The trials themselves: the trajectory likelihood needs how samples vary together, its
+        standard errors how each trial scores.
     channels : tuple of str
         State names of the columns, from 'p', 'v', 'f'.
     """
 
     mean: np.ndarray
     var: np.ndarray
-    n_trials: int
+    trials: np.ndarray
     channels: tuple[str, ...] = ('p', 'v', 'f')
+
+    @property
+    def n_trials(self) -> int:
+        """Number of trials M."""
+        return self.trials.shape[0]
 
 
 def trial_moments(
@@ -69,7 +87,7 @@ def trial_moments(
         raise ParameterError(
             f'trials: identification needs at least {MIN_TRIALS} trials, got {data.shape[0]}'
         )
-    return TrialMoments(data.mean(axis=0), data.var(axis=0, ddof=1), data.shape[0], channels)
+    return TrialMoments(data.mean(axis=0), data.var(axis=0, ddof=1), data, channels)
 
 
 @dataclass(frozen=True)
@@ -115,15 +133,16 @@ class IdentificationResult:
     var_relative_rmse : dict
         RMSE of (model var - data var) / data var per channel (samples with data var > 0).
     poorly_identifiable : list of str
-        Parameters whose log10 standard error (Gauss-Newton, from the data's sampling noise)
-        exceeds log10(1.25), i.e. worse than +-25 %.
+        Parameters whose log10 standard error exceeds log10(1.25), i.e. worse than +-25 %.
     log10_standard_error : dict
-        Those standard errors per parameter.
+        Standard errors of the log10 parameters per parameter: the sandwich estimate of the
+        trajectory quasi-likelihood (Fisher information and the trials' own score spread, so it
+        holds for the heavy tails the multiplicative noise gives the trials).
     flat_directions : list of dict
-        Eigenvectors of the Gauss-Newton Hessian with eigenvalue below 1e-6 of the largest:
+        Eigenvectors of that Fisher information with eigenvalue below 1e-6 of the largest:
         ``{'eigenvalue': ..., 'loadings': {name: weight}}``.
     history : list of dict
-        One entry per step: outer, step ('cost', 'noise', 'joint'), objective, seconds.
+        One entry per step: outer, step ('cost', 'noise', 'trajectory'), objective, seconds.
     evaluations : int
         Model evaluations (LQS solves).
     """
@@ -164,17 +183,17 @@ class _Model:
         self.evaluations = 0
         self._warm_filter: np.ndarray | None = None
 
-    def __call__(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return mean, var (b, N, c) for log10 parameter rows thetas (b, 12)."""
+    def _solve(self, thetas: np.ndarray) -> tuple[list[LinearStochasticSystem], list[Moments]]:
         problems = [
             human_problem(vector_to_parameters(theta, self.template), self.plant)
             for theta in np.atleast_2d(thetas)
         ]
         # Far from the optimum some problems settle slowly; their last iterate is good enough to
         # steer the search, and the final model is re-solved at the solver's default tolerance.
+        # At rtol 1e-13 the likelihood of 2000 trials repeats to about 1e-4 nats (1e-3 at 1e-10).
         solutions = solve_lqs_batch(
             problems,
-            rtol=1e-10,
+            rtol=1e-13,
             max_iterations=60,
             raise_on_failure=False,
             initial_filter=self._warm_filter,
@@ -185,10 +204,20 @@ class _Model:
             human_loop(problem, solution.L, solution.K)
             for problem, solution in zip(problems, solutions, strict=True)
         ]
-        moments = propagate_moments_batch(systems)
+        return systems, propagate_moments_batch(systems)
+
+    def __call__(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return mean, var (b, N, c) for log10 parameter rows thetas (b, 12)."""
+        _, moments = self._solve(thetas)
         mean = np.stack([m.mean[:, self.columns] for m in moments])
         var = np.stack([m.cov[:, self.columns, self.columns] for m in moments])
         return mean, var
+
+    def trajectory(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return mean (b, N, c) and covariance across time (b, N, c, N, c) for thetas (b, 12)."""
+        systems, moments = self._solve(thetas)
+        mean = np.stack([m.mean[:, self.columns] for m in moments])
+        return mean, cross_covariance_batch(systems, moments, self.columns)
 
 
 def _mean_objective(mean: np.ndarray, data: TrialMoments) -> np.ndarray:
@@ -205,19 +234,141 @@ def _var_objective(var: np.ndarray, data: TrialMoments) -> np.ndarray:
     return np.mean(relative**2, axis=1)
 
 
-def _scaled_residuals(mean: np.ndarray, var: np.ndarray, data: TrialMoments) -> np.ndarray:
-    """Residuals (b, r) scaled to unit sampling variance, on samples with data var > 0.
+class _TrajectoryLikelihood:
+    """Gaussian quasi-likelihood of the recorded trajectories under the model's exact moments.
 
-    Mean residuals are divided by the standard error of the sample mean, variance residuals by
-    that of the sample variance, var * sqrt(2 / (M - 1)) (Gaussian data).
+    Over the samples with data variance > 0, each scaled by the data's standard deviation so the
+    covariance stays well conditioned (a constant shift of the likelihood). Minus the
+    log-likelihood of n trials is n (log det S + tr(S^-1 (C + d d'))) / 2 up to a constant, with
+    model covariance S, data covariance C (ddof = 0) and mean error d. It is kept in nats, not
+    per sample: L-BFGS-B stops on a relative change, and per sample that change would be tens of
+    nats of the whole data.
     """
-    valid = data.var > 0
-    mean_se = np.sqrt(data.var[valid] / data.n_trials)
-    var_se = data.var[valid] * np.sqrt(2.0 / (data.n_trials - 1))
-    return np.hstack([
-        (mean[:, valid] - data.mean[valid]) / mean_se,
-        (var[:, valid] - data.var[valid]) / var_se,
-    ])
+
+    def __init__(self, model: _Model, data: TrialMoments) -> None:
+        self.model = model
+        valid = data.var.reshape(-1) > 0
+        self.valid = valid
+        self.scale = np.sqrt(data.var.reshape(-1)[valid])
+        self.trials = data.trials.reshape(data.n_trials, -1)[:, valid] / self.scale
+        self.data_mean = self.trials.mean(axis=0)
+        self.data_cov = np.cov(self.trials, rowvar=False, ddof=0)
+        self.n_trials = data.n_trials
+
+    def moments(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Scaled model mean (b, D) and covariance (b, D, D) on the valid samples."""
+        mean, cov = self.model.trajectory(thetas)
+        batch, size = mean.shape[0], mean[0].size
+        mean = mean.reshape(batch, size)[:, self.valid] / self.scale
+        cov = cov.reshape(batch, size, size)[:, self.valid][:, :, self.valid]
+        return mean, cov / np.outer(self.scale, self.scale)
+
+    def __call__(self, thetas: np.ndarray) -> np.ndarray:
+        """Minus the log quasi-likelihood of the trials (b,) [nats]; inf where S is not PD."""
+        mean, cov = self.moments(thetas)
+        values = np.full(mean.shape[0], np.inf)
+        for i in range(mean.shape[0]):
+            try:
+                root = np.linalg.cholesky(cov[i])
+            except np.linalg.LinAlgError:
+                continue
+            error = self.data_mean - mean[i]
+            whitened = scipy.linalg.solve_triangular(root, self.data_cov, lower=True)
+            whitened = scipy.linalg.solve_triangular(root, whitened.T, lower=True)
+            whitened_error = scipy.linalg.solve_triangular(root, error, lower=True)
+            fit = np.trace(whitened) + whitened_error @ whitened_error
+            values[i] = self.n_trials * (np.log(np.diag(root)).sum() + 0.5 * fit)
+        return values
+
+    def _linearise(self, theta: np.ndarray, step: float) -> tuple:
+        """Model mean, Cholesky factor of S, and forward-difference d_mean (12, D), d_cov."""
+        mean, cov = self.moments(np.vstack([theta, theta + step * np.eye(theta.size)]))
+        d_mean = (mean[1:] - mean[0]) / step
+        d_cov = (cov[1:] - cov[0]) / step
+        factor = scipy.linalg.cho_factor(cov[0], lower=True)
+        inv_d_cov = np.stack([scipy.linalg.cho_solve(factor, d) for d in d_cov])
+        return mean[0], factor, d_mean, d_cov, inv_d_cov
+
+    def derivatives(
+        self, theta: np.ndarray, step: float = 1e-4
+    ) -> tuple[float, np.ndarray, np.ndarray]:
+        """Return the value, gradient (12,) and Fisher information (12, 12) at theta.
+
+        From forward differences of the model mean and covariance, not of the likelihood, which
+        carries a large constant and would lose the digits the differences need. With mean error
+        d, A = C + d d' and n trials::
+
+            gradient_i = n/2 (tr(S^-1 dS_i) - tr(S^-1 dS_i S^-1 A) - 2 dm_i' S^-1 d)
+            information_ij = n (dm_i' S^-1 dm_j + tr(S^-1 dS_i S^-1 dS_j) / 2)
+        """
+        mean, factor, d_mean, _, inv_d_cov = self._linearise(theta, step)
+        error = self.data_mean - mean
+        scatter = self.data_cov + np.outer(error, error)
+        inv_scatter = scipy.linalg.cho_solve(factor, scatter)
+        inv_error = scipy.linalg.cho_solve(factor, error)
+        inv_d_mean = scipy.linalg.cho_solve(factor, d_mean.T)
+        log_det = 2.0 * np.log(np.diag(factor[0])).sum()
+        value = 0.5 * self.n_trials * (log_det + np.trace(inv_scatter))
+        gradient = (
+            0.5
+            * self.n_trials
+            * (
+                np.einsum('iaa->i', inv_d_cov)
+                - np.einsum('iab,ba->i', inv_d_cov, inv_scatter)
+                - 2.0 * d_mean @ inv_error
+            )
+        )
+        spread = np.einsum('iab,jba->ij', inv_d_cov, inv_d_cov)
+        information = self.n_trials * (d_mean @ inv_d_mean + 0.5 * spread)
+        return float(value), gradient, information
+
+    def score_covariance(self, theta: np.ndarray, step: float = 1e-4) -> np.ndarray:
+        """Return J (12, 12), the sum over trials of each trial's score times its transpose.
+
+        Score of trial k: (tr(S^-1 dS_i) - e_k' S^-1 dS_i S^-1 e_k) / 2 - dm_i' S^-1 e_k with
+        e_k = y_k - m. For Gaussian trials J equals the Fisher information; the multiplicative
+        noise makes the trials heavy-tailed and J larger, so the standard errors use both.
+        """
+        mean, factor, d_mean, d_cov, inv_d_cov = self._linearise(theta, step)
+        errors = self.trials - mean  # (M, D)
+        inv_errors = scipy.linalg.cho_solve(factor, errors.T)  # (D, M)
+        quadratic = np.stack([np.sum((d @ inv_errors) * inv_errors, axis=0) for d in d_cov])
+        traces = np.einsum('iaa->i', inv_d_cov)
+        scores = 0.5 * (traces[:, np.newaxis] - quadratic) - d_mean @ inv_errors  # (12, M)
+        return scores @ scores.T
+
+
+def _fisher_scoring(
+    likelihood: _TrajectoryLikelihood, theta: np.ndarray, bounds: np.ndarray, iterations: int
+) -> np.ndarray:
+    """Minimise the trajectory quasi-likelihood by Fisher scoring with Levenberg damping.
+
+    Quasi-Newton with finite-difference gradients of the likelihood stalls here: its curvature
+    spans ten decades between the well-determined and the flat directions, and the differences
+    drown in round-off. The Fisher information is the expected Hessian from first derivatives.
+    Steps stay in the box and within half a decade per parameter.
+    """
+    value, gradient, information = likelihood.derivatives(theta)
+    damping = 1e-3
+    scale = np.maximum(np.diag(information), 1e-9 * np.max(np.diag(information)))
+    for _ in range(iterations):
+        step = -np.linalg.solve(information + damping * np.diag(scale), gradient)
+        step = np.clip(step, -0.5, 0.5)
+        trial = np.clip(theta + step, bounds[:, 0], bounds[:, 1])
+        trial_value = float(likelihood(trial[np.newaxis])[0])
+        if trial_value < value:
+            decrease = value - trial_value
+            theta = trial
+            value, gradient, information = likelihood.derivatives(theta)
+            scale = np.maximum(np.diag(information), 1e-9 * np.max(np.diag(information)))
+            damping = max(damping / 10.0, 1e-9)
+            if decrease < 1e-3:
+                break
+        else:
+            damping *= 10.0
+            if damping > 1e9:
+                break
+    return theta
 
 
 def _minimise_step(
@@ -268,22 +419,19 @@ def _minimise_step(
 
 
 def _identifiability(
-    model: _Model, theta: np.ndarray, data: TrialMoments
+    likelihood: _TrajectoryLikelihood, theta: np.ndarray
 ) -> tuple[dict[str, float], list[dict]]:
-    """Gauss-Newton standard errors of the log10 parameters and the flat directions.
+    """Return standard errors of the log10 parameters and the flat directions.
 
-    From the Jacobian of :func:`_scaled_residuals`, so the errors are those the data's sampling
-    noise implies.
+    Standard errors from the sandwich I^-1 J I^-1 (Fisher information I, score covariance J of
+    the trials), flat directions from I.
     """
-    step = 1e-4
-    points = np.vstack([theta, theta + step * np.eye(theta.size)])
-    residuals = _scaled_residuals(*model(points), data)
-    jacobian = (residuals[1:] - residuals[0]).T / step  # (n_residuals, 12)
-    hessian = jacobian.T @ jacobian
-    eigenvalues, eigenvectors = np.linalg.eigh(hessian)
+    information = likelihood.derivatives(theta)[2]
+    eigenvalues, eigenvectors = np.linalg.eigh(information)
     # Not pinv: dropping the flat directions would hide how uncertain the parameters in them are.
     floored = np.maximum(eigenvalues, 1e-15 * eigenvalues[-1])
-    covariance = (eigenvectors / floored) @ eigenvectors.T
+    inverse = (eigenvectors / floored) @ eigenvectors.T
+    covariance = inverse @ likelihood.score_covariance(theta) @ inverse
     standard_error = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     flat = [
         {
@@ -343,8 +491,7 @@ def identify(
     def var_objective(thetas: np.ndarray) -> np.ndarray:
         return _var_objective(model(thetas)[1], data)
 
-    def joint_objective(thetas: np.ndarray) -> np.ndarray:
-        return np.mean(_scaled_residuals(*model(thetas), data) ** 2, axis=1)
+    trajectory_objective = _TrajectoryLikelihood(model, data)
 
     history: list[dict] = []
     started = time.perf_counter()
@@ -375,18 +522,16 @@ def identify(
         previous = current
         if max(changes) < settings.tol:
             break
-    # The alternation matches means and variances apart; a last joint step on the residuals
-    # scaled by their sampling noise weighs them as the data supports.
-    theta = _minimise_step(
-        joint_objective, theta, slice(0, theta.size), bounds, settings, settings.seed, 0
-    )
-    record(len(history) // 2, 'joint', joint_objective, theta)
+    # The alternation matches means and variances apart; the last step weighs every sample, and
+    # how samples vary together, by the trajectory quasi-likelihood.
+    theta = _fisher_scoring(trajectory_objective, theta, bounds, settings.local_iterations)
+    record(len(history) // 2, 'trajectory', trajectory_objective, theta)
     mean, var = model(theta[np.newaxis])
     valid = data.var > 0
     mean_rmse = np.sqrt(np.mean((mean[0] - data.mean) ** 2, axis=0))
     relative = np.where(valid, (var[0] - data.var) / np.where(valid, data.var, 1.0), 0.0)
     var_rmse = np.sqrt(np.sum(relative**2, axis=0) / np.maximum(valid.sum(axis=0), 1))
-    standard_error, flat = _identifiability(model, theta, data)
+    standard_error, flat = _identifiability(trajectory_objective, theta)
     threshold = np.log10(1.25)
     return IdentificationResult(
         subject=vector_to_parameters(theta, start),

@@ -106,6 +106,44 @@ def propagate_moments_batch(systems: list[LinearStochasticSystem]) -> list[Momen
     return [Moments(mean[i], cov[i]) for i in range(batch)]
 
 
+def cross_covariance_batch(
+    systems: list[LinearStochasticSystem], moments: list[Moments], columns: list[int]
+) -> np.ndarray:
+    """Covariance across time of selected entries of z, Cov(z_t[columns], z_s[columns]).
+
+    The noises of step t are zero-mean and independent of z_s for s <= t, so exactly
+    Cov(z_{t+1}, z_s) = F_t Cov(z_t, z_s), i.e. Cov(z_t, z_s) = F_{t-1} ... F_s P_s.
+
+    Parameters
+    ----------
+    systems : list of LinearStochasticSystem
+        As for :func:`propagate_moments_batch`.
+    moments : list of Moments
+        Their moments, in the same order.
+    columns : list of int
+        The c selected entries of z.
+
+    Returns
+    -------
+    (b, N, c, N, c) ndarray
+        Entry [i, t, a, s, b] is Cov(z_t[columns[a]], z_s[columns[b]]) of system i.
+    """
+    F = np.stack([system.F for system in systems])
+    P = np.stack([moment.cov for moment in moments])
+    batch, steps, c = P.shape[0], P.shape[1], len(columns)
+    covariance = np.empty((batch, steps, c, steps, c))
+    # lagged[:, s] = Cov(z_t, z_s[columns]) (nz, c) for s <= t, carried forward one t at a time.
+    lagged = np.empty((batch, steps, P.shape[2], c))
+    for t in range(steps):
+        if t:
+            lagged[:, :t] = F[:, t - 1, np.newaxis] @ lagged[:, :t]
+        lagged[:, t] = P[:, t][:, :, columns]
+        block = lagged[:, : t + 1][:, :, columns, :]  # (b, s, c_t, c_s)
+        covariance[:, t, :, : t + 1, :] = np.transpose(block, (0, 2, 1, 3))
+        covariance[:, : t + 1, :, t, :] = np.swapaxes(block, -1, -2)
+    return covariance
+
+
 def human_loop(problem: LQSProblem, L: np.ndarray, K: np.ndarray) -> LinearStochasticSystem:
     """Build the human-alone closed loop over z = [x, xhat] for any gains (section 3).
 

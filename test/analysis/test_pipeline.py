@@ -90,12 +90,15 @@ def test_identify_synthesize_and_assisted_session(human_bag, tmp_path):
     subject_path = tmp_path / 'subject.yaml'
     result = hvroc('identify', human_bag, '--out', subject_path)
     assert 'identifying from 40 human-only trials -0.12 -> +0.12 m, N = 100' in result.stdout
-    assert 'outer 1 cost' in result.stdout and 'joint' in result.stdout
+    assert 'outer 1 cost' in result.stdout and 'trajectory' in result.stdout
     document = yaml.safe_load(subject_path.read_text())
     info = document['identification']
     assert info['trials'] == 40 and info['transition'] == [-0.12, 0.12]
     assert len(info['bags']) == 1 and all(len(h) == 64 for h in info['bags'].values())
-    assert info['mean_rmse']['p'] < 2e-3
+    # Within 1.5 times the data mean's own standard error (RMS over the reach), which for 40
+    # trials of the simulated (paper) subject is 2.2 mm.
+    true_var = solve_human(load_subject(PAPER).subject).moments.cov[:, 0, 0]
+    assert info['mean_rmse']['p'] < 1.5 * np.sqrt(np.mean(true_var / 40))
     assert subject_path.with_suffix('.png').is_file()
     identified = load_subject(subject_path).subject
     gains = {}

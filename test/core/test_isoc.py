@@ -17,14 +17,15 @@ from hvroc_ros.core.isoc import (
 from hvroc_ros.core.montecarlo import sample_human_trials
 from test.core.reference import PAPER_SUBJECT
 
-N_TRIALS = 300
+# The data must be able to tell: from 300 trials the sandwich standard error of Q_N[f] is 12-20 %
+# and the mean of the noisier subject's data is itself 1.1 mm RMSE from the model mean (standard
+# error 2.3 mm at the peak), so no estimator could be held to 25 % and 1 mm there. From 5000
+# trials those are 4-9 % and 0.55 mm (README, "Identification").
+N_TRIALS = 5000
 # Perturbed start: every parameter x3 or /3 (issue 7).
 PERTURBATION = np.log10(3.0) * np.array([1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1])
-# algorithms.md 4.4 lists Q_N[v], Q_N[f], R/Q_N[p], sigma_1, sigma_5, sigma_8 as identifiable.
-# Q_N[f] and sigma_5 trade off against the other sensory and force noises and are recovered
-# only within a factor of 2 from 300 trials (README, "Identification"); the rest within 25 %.
-RECOVERED_WITHIN_25_PERCENT = ('Q_N[v]', 'R', 'sigma_1', 'sigma_8')
-RECOVERED_WITHIN_FACTOR_2 = ('Q_N[f]', 'sigma_5')
+# algorithms.md 4.4 lists these as identifiable (R stands for R / Q_N[p], Q_N[p] being 1).
+IDENTIFIABLE = ('Q_N[v]', 'Q_N[f]', 'R', 'sigma_1', 'sigma_5', 'sigma_8')
 
 SUBJECTS = {
     'paper': PAPER_SUBJECT,
@@ -51,11 +52,11 @@ def recovery(request):
     start = vector_to_parameters(parameters_to_vector(truth) + PERTURBATION, truth)
     progress = []
     result = identify(trial_moments(trials), start, progress=progress.append)
-    return truth, true_model, result, progress
+    return truth, true_model, result, progress, trials
 
 
 def test_identified_moments_match_the_true_model(recovery):
-    _, true_model, result, _ = recovery
+    _, true_model, result, _, _ = recovery
     identified = solve_human(result.subject).moments
     true_moments = true_model.moments
     mean_rmse = np.sqrt(np.mean((identified.mean[:, 0] - true_moments.mean[:, 0]) ** 2))
@@ -66,22 +67,27 @@ def test_identified_moments_match_the_true_model(recovery):
 
 
 def test_identifiable_parameters_are_recovered(recovery):
-    truth, _, result, _ = recovery
+    truth, _, result, _, _ = recovery
     ratio = 10 ** (parameters_to_vector(result.subject) - parameters_to_vector(truth))
-    for name in RECOVERED_WITHIN_25_PERCENT:
+    for name in IDENTIFIABLE:
         value = ratio[PARAMETER_NAMES.index(name)]
         assert 0.75 <= value <= 1.25, f'{name}: identified / true = {value:.3f}'
-    for name in RECOVERED_WITHIN_FACTOR_2:
-        value = ratio[PARAMETER_NAMES.index(name)]
-        assert 0.5 <= value <= 2.0, f'{name}: identified / true = {value:.3f}'
 
 
 def test_fit_report_and_progress(recovery):
-    _, _, result, progress = recovery
+    _, _, result, progress, trials = recovery
     assert [entry['step'] for entry in progress[:2]] == ['cost', 'noise']
-    assert progress[-1]['step'] == 'joint'
+    assert progress[-1]['step'] == 'trajectory'
     assert all(entry['seconds'] >= 0 for entry in progress)
-    assert result.mean_rmse['p'] < 1e-3
+    model = solve_human(result.subject).moments
+    for index, name in enumerate(('p', 'v', 'f')):
+        data_mean = trials[:, :, index].mean(axis=0)
+        data_var = trials[:, 1:, index].var(axis=0, ddof=1)  # zero at the fixed start
+        rmse = np.sqrt(np.mean((model.mean[:, index] - data_mean) ** 2))
+        assert result.mean_rmse[name] == pytest.approx(rmse, rel=1e-3)
+        relative = (model.cov[1:, index, index] - data_var) / data_var
+        relative_rmse = np.sqrt(np.mean(relative**2))
+        assert result.var_relative_rmse[name] == pytest.approx(relative_rmse, rel=1e-3)
     assert set(result.log10_standard_error) == set(PARAMETER_NAMES)
     # sigma_9 (state-dependent noise) is nearly unidentifiable for a 24 cm reach (4.3 item 3).
     assert 'sigma_9' in result.poorly_identifiable
