@@ -107,7 +107,7 @@ class IdentificationSettings:
     global_decades : float
         Half-width of the global start's box around the current estimate, in decades.
     local_iterations : int
-        L-BFGS-B iterations per step at most.
+        Iterations per step at most (L-BFGS-B; Fisher scoring in the trajectory step).
     seed : int
     """
 
@@ -269,16 +269,18 @@ class _TrajectoryLikelihood:
         values = np.full(mean.shape[0], np.inf)
         for i in range(mean.shape[0]):
             try:
-                root = np.linalg.cholesky(cov[i])
+                factor = scipy.linalg.cho_factor(cov[i], lower=True)
             except np.linalg.LinAlgError:
                 continue
-            error = self.data_mean - mean[i]
-            whitened = scipy.linalg.solve_triangular(root, self.data_cov, lower=True)
-            whitened = scipy.linalg.solve_triangular(root, whitened.T, lower=True)
-            whitened_error = scipy.linalg.solve_triangular(root, error, lower=True)
-            fit = np.trace(whitened) + whitened_error @ whitened_error
-            values[i] = self.n_trials * (np.log(np.diag(root)).sum() + 0.5 * fit)
+            values[i] = self._value(mean[i], factor)[0]
         return values
+
+    def _value(self, mean: np.ndarray, factor: tuple) -> tuple[float, np.ndarray, np.ndarray]:
+        """Return minus the log-likelihood, S^-1 (C + d d') and d for a mean and S's factor."""
+        error = self.data_mean - mean
+        inv_scatter = scipy.linalg.cho_solve(factor, self.data_cov + np.outer(error, error))
+        log_det = 2.0 * np.log(np.diag(factor[0])).sum()
+        return 0.5 * self.n_trials * (log_det + np.trace(inv_scatter)), inv_scatter, error
 
     def _linearise(self, theta: np.ndarray, step: float) -> tuple:
         """Model mean, Cholesky factor of S, and forward-difference d_mean (12, D), d_cov."""
@@ -302,13 +304,9 @@ class _TrajectoryLikelihood:
             information_ij = n (dm_i' S^-1 dm_j + tr(S^-1 dS_i S^-1 dS_j) / 2)
         """
         mean, factor, d_mean, _, inv_d_cov = self._linearise(theta, step)
-        error = self.data_mean - mean
-        scatter = self.data_cov + np.outer(error, error)
-        inv_scatter = scipy.linalg.cho_solve(factor, scatter)
+        value, inv_scatter, error = self._value(mean, factor)
         inv_error = scipy.linalg.cho_solve(factor, error)
         inv_d_mean = scipy.linalg.cho_solve(factor, d_mean.T)
-        log_det = 2.0 * np.log(np.diag(factor[0])).sum()
-        value = 0.5 * self.n_trials * (log_det + np.trace(inv_scatter))
         gradient = (
             0.5
             * self.n_trials
@@ -350,8 +348,9 @@ def _fisher_scoring(
     """
     value, gradient, information = likelihood.derivatives(theta)
     damping = 1e-3
-    scale = np.maximum(np.diag(information), 1e-9 * np.max(np.diag(information)))
     for _ in range(iterations):
+        diagonal = np.diag(information)
+        scale = np.maximum(diagonal, 1e-9 * diagonal.max())
         step = -np.linalg.solve(information + damping * np.diag(scale), gradient)
         step = np.clip(step, -0.5, 0.5)
         trial = np.clip(theta + step, bounds[:, 0], bounds[:, 1])
@@ -360,7 +359,6 @@ def _fisher_scoring(
             decrease = value - trial_value
             theta = trial
             value, gradient, information = likelihood.derivatives(theta)
-            scale = np.maximum(np.diag(information), 1e-9 * np.max(np.diag(information)))
             damping = max(damping / 10.0, 1e-9)
             if decrease < 1e-3:
                 break
