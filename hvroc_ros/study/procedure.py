@@ -15,7 +15,7 @@ that was interrupted; an interrupted block is recorded again as the next run of 
 import json
 import re
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import MISSING, asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -92,6 +92,14 @@ def condition_order(participant: str) -> tuple[str, str]:
     return ASSISTED if index % 2 else ASSISTED[::-1]
 
 
+def _with_defaults(settings: dict[str, Any]) -> dict[str, Any]:
+    """Return recorded settings with the default of any setting added since they were written."""
+    defaults = {
+        item.name: item.default for item in fields(StudySpec) if item.default is not MISSING
+    }
+    return {**defaults, **settings}
+
+
 def _hashes(spec: StudySpec) -> dict[str, str]:
     files = {
         'config/session.yaml': config_file('session.yaml'),
@@ -129,7 +137,7 @@ class Study:
         path = self.root / STATE_FILE
         if path.is_file():
             state = json.loads(path.read_text())
-            if state['settings'] != self._settings():
+            if _with_defaults(state['settings']) != self._settings():
                 raise StudyError(
                     f'{path} was started with other settings {state["settings"]}; a study is '
                     f'resumed with the same command (refusing {self._settings()})'

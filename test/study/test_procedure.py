@@ -1,0 +1,33 @@
+"""Opening a study's checkpoint file: resume with the same settings, refuse others."""
+
+import json
+
+import pytest
+
+from hvroc_ros.study.procedure import STATE_FILE, Study, StudyError, StudySpec
+
+
+def _open(tmp_path, **settings):
+    said = []
+    study = Study(StudySpec(participant='P07', out=tmp_path, **settings), report=said.append)
+    return study, said
+
+
+def test_a_checkpoint_from_before_a_setting_existed_resumes_with_its_default(tmp_path):
+    study, _ = _open(tmp_path)
+    path = study.root / STATE_FILE
+    state = json.loads(path.read_text())
+    del state['settings']['display']  # study.json as hvroc wrote it before --display existed
+    path.write_text(json.dumps(state))
+    _, said = _open(tmp_path)
+    assert said == ['resuming the study of P07: nothing done']
+    with pytest.raises(StudyError, match='was started with other settings'):
+        _open(tmp_path, display='headless')
+
+
+def test_other_settings_are_refused_and_the_checkpoint_kept(tmp_path):
+    study, _ = _open(tmp_path, seed=3)
+    before = (study.root / STATE_FILE).read_bytes()
+    with pytest.raises(StudyError, match='was started with other settings'):
+        _open(tmp_path, seed=4)
+    assert (study.root / STATE_FILE).read_bytes() == before
