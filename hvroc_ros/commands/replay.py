@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.replay.schedule import ReplayOptions, check_start_offset
+from hvroc_ros.replay.schedule import DEFAULT_CLOCK_HZ, ReplayOptions, check_start_offset
 from hvroc_ros.replay.source import BagSource
 
 
@@ -41,13 +41,22 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--delay', '-d', type=float, default=0.0, metavar='D',
                         help='wait up to D seconds before the first message until every '
                         'replayed topic has a subscriber (default 0: start at once)')
+    parser.add_argument('--clock', type=float, nargs='?', const=DEFAULT_CLOCK_HZ, default=0.0,
+                        metavar='HZ',
+                        help='publish the bag time on /clock HZ times a second of wall time '
+                        f'(default without HZ: {DEFAULT_CLOCK_HZ:g}), for nodes with '
+                        'use_sim_time; give BAG before it')
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
     options = ReplayOptions(
-        rate=args.rate, start_offset_s=args.start_offset, loop=args.loop, delay_s=args.delay
+        rate=args.rate,
+        start_offset_s=args.start_offset,
+        loop=args.loop,
+        delay_s=args.delay,
+        clock_hz=args.clock,
     )
     source = BagSource(args.bag, topics=args.topics)
     check_start_offset(options.start_offset_s, source.duration_ns)

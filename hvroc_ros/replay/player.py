@@ -10,6 +10,9 @@ pass, the start of the next pass) is fetched in the slack before the current one
 decompresses and parses a whole MCAP chunk when the replay reaches it: about 1.3 ms for a 0.5 s
 chunk of a 3 kHz bag (our recorder closes a chunk every 0.5 s) [measured here]; when messages are
 denser than that, the one after a chunk boundary is late, and the report counts it.
+
+With a clock rate, the same loop publishes the bag time on ``/clock`` between the messages, with
+rclcpp's ``ClockQoS`` (best effort, depth 1), which rclpy's time source subscribes with.
 """
 
 import signal
@@ -22,24 +25,36 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 
 from hvroc_ros.io.qos import qos_to_rclpy
 from hvroc_ros.replay.schedule import (
+    CLOCK_TOPIC,
     LATE_THRESHOLD_NS,
+    NS_PER_S,
     SPIN_WINDOW_NS,
     LateStats,
+    ReplayError,
     ReplayOptions,
     ReplayReport,
     Schedule,
     check_start_offset,
     timeline,
     wait_until,
+    with_clock,
 )
 from hvroc_ros.replay.source import BagSource
 
 MATCH_POLL_S = 0.01  # period [s] of the matched-subscription check during the delay
 ACK_TIMEOUT_S = 1.0  # longest wait [s] at the end for reliable subscribers to acknowledge
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 class BagPlayer(Node):
@@ -63,7 +78,8 @@ class BagPlayer(Node):
     Raises
     ------
     ReplayError
-        If the start offset is past the end of the bag.
+        If the start offset is past the end of the bag, or a clock is asked for a bag that
+        has its own ``/clock``.
     """
 
     def __init__(
@@ -78,6 +94,11 @@ class BagPlayer(Node):
     ) -> None:
         options = options or ReplayOptions()
         check_start_offset(options.start_offset_s, source.duration_ns)
+        if options.clock_hz and any(topic.name == CLOCK_TOPIC for topic in source.topics):
+            raise ReplayError(
+                f'{source.path} has its own {CLOCK_TOPIC}: replay it without --clock, or leave '
+                f'it out with --topics'
+            )
         node_kwargs.setdefault('start_parameter_services', False)
         super().__init__(node_name, **node_kwargs)
         self._source = source
@@ -90,6 +111,9 @@ class BagPlayer(Node):
             topic.name: self.create_publisher(topic.msg_class, topic.name, qos_to_rclpy(topic.qos))
             for topic in source.topics
         }
+        self._clock_publisher = (
+            self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS) if options.clock_hz else None
+        )
         described = ', '.join(
             f'{topic.name} [{topic.msgtype}, {topic.qos.reliability.name.lower()}, '
             f'{topic.qos.durability.name.lower()}]'
@@ -142,19 +166,27 @@ class BagPlayer(Node):
         counts = dict.fromkeys(publishers, 0)
         lateness = array('q')
         first = last = None  # (deadline, sent) of the first and last message [ns]
-        passes, interrupted = 0, False
+        passes, clock_ticks, interrupted = 0, 0, False
         try:
             if options.delay_s > 0:
                 self.wait_for_subscribers(options.delay_s)
             with self._source.open() as bag:
                 messages = timeline(
-                    lambda: bag.messages(schedule.origin_ns), schedule, loop=options.loop
+                    lambda: (
+                        (topic, log_time, (log_time, data))
+                        for topic, log_time, data in bag.messages(schedule.origin_ns)
+                    ),
+                    schedule,
+                    loop=options.loop,
                 )
+                if self._clock_publisher is not None:
+                    period_ns = round(NS_PER_S / options.clock_hz)
+                    messages = with_clock(messages, period_ns, options.rate)
                 # Open the bag and decode its first chunk before the clock starts.
                 upcoming = next(messages, None) if keep_going() else None
                 start = time.monotonic_ns()
                 while upcoming is not None:
-                    due, pass_index, topic, data = upcoming
+                    due, pass_index, topic, (log_time, data) = upcoming
                     # Read one message ahead, in the slack before this deadline; so the next
                     # pass is opened before the last message of this one is due.
                     upcoming = next(messages, None)
@@ -162,6 +194,12 @@ class BagPlayer(Node):
                     sent = wait_until(deadline, spin_ns=self._spin_ns, keep_going=keep_going)
                     if sent is None:
                         break
+                    if topic == CLOCK_TOPIC:
+                        self._clock_publisher.publish(
+                            Clock(clock=Time(nanoseconds=log_time).to_msg())
+                        )
+                        clock_ticks += 1
+                        continue
                     publishers[topic].publish(data)
                     counts[topic] += 1
                     lateness.append(sent - deadline)
@@ -188,6 +226,7 @@ class BagPlayer(Node):
             loops=passes,
             interrupted=interrupted,
             skipped_topics=self._source.skipped,
+            clock_ticks=clock_ticks,
         )
 
     def _wait_for_acks(self) -> None:

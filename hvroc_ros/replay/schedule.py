@@ -7,6 +7,8 @@ message ``i`` is due at wall time ``t_start + (log_time_i - t_o) / rate`` on a m
 Every deadline is computed from ``t_start``, never from the previous publish, so lateness does
 not accumulate: a message delayed by a VM stall is sent at once and the next one is on time.
 With ``loop``, the next pass starts at the deadline of the previous pass's last message.
+With a clock rate, ``/clock`` ticks every 1 / rate of wall time carry the bag time at that
+moment (as ``ros2 bag play --clock``), so nodes with ``use_sim_time`` run on the bag's time.
 """
 
 import itertools
@@ -25,6 +27,8 @@ MAX_SLEEP_NS = 50_000_000  # a long wait is cut into 50 ms sleeps so a stop requ
 LATE_THRESHOLD_NS = 1_000_000  # a message sent more than 1 ms after its deadline counts as late
 MIN_RATE_SPAN_NS = 1_000_000  # the achieved rate is reported over at least 1 ms
 IDLE_PASS_NS = NS_PER_S  # loop period [ns] when a whole pass is due at once (no bag time spanned)
+CLOCK_TOPIC = '/clock'
+DEFAULT_CLOCK_HZ = 40.0  # as ros2 bag play --clock without a value
 
 T = TypeVar('T')  # a message payload (CDR bytes in the player)
 
@@ -47,6 +51,23 @@ def check_rate(rate: float) -> float:
         raise ReplayError(f'rate must be a number > 0, got {rate!r}') from None
     if not (math.isfinite(value) and value > 0):
         raise ReplayError(f'rate must be finite and > 0 (2 plays twice as fast), got {rate!r}')
+    return value
+
+
+def check_clock_rate(clock_hz: float) -> float:
+    """Return the /clock rate [Hz] as a float if it is finite and >= 0 (0: no clock).
+
+    Raises
+    ------
+    ReplayError
+        Otherwise.
+    """
+    try:
+        value = float(clock_hz)
+    except (TypeError, ValueError):
+        raise ReplayError(f'clock rate must be a number of Hz >= 0, got {clock_hz!r}') from None
+    if not (math.isfinite(value) and value >= 0):
+        raise ReplayError(f'clock rate must be finite and >= 0 Hz (0: no clock), got {clock_hz!r}')
     return value
 
 
@@ -148,15 +169,19 @@ class ReplayOptions:
         have a matched subscription; the replay starts as soon as they all have one. 0 starts
         at once, as ``ros2 bag play`` does by default, and volatile subscribers that are still
         being discovered miss the first messages.
+    clock_hz : float
+        Publish the bag time on ``/clock`` this often [Hz] of wall time; 0: no clock.
     """
 
     rate: float = 1.0
     start_offset_s: float = 0.0
     loop: bool = False
     delay_s: float = 0.0
+    clock_hz: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'rate', check_rate(self.rate))
+        object.__setattr__(self, 'clock_hz', check_clock_rate(self.clock_hz))
         object.__setattr__(self, 'start_offset_s', check_start_offset(self.start_offset_s))
         object.__setattr__(self, 'delay_s', check_delay(self.delay_s))
 
@@ -280,6 +305,37 @@ def timeline(
         pass_index += 1
 
 
+def with_clock(
+    items: Iterable[tuple[int, int, str, tuple[int, T]]], period_ns: int, rate: float
+) -> Iterator[tuple[int, int, str, tuple[int, T | None]]]:
+    """Interleave clock ticks every ``period_ns`` of wall time with a timeline's messages.
+
+    Parameters
+    ----------
+    items : iterable
+        :func:`timeline` items whose payload is ``(log time [ns], payload)``.
+    period_ns : int
+        Wall time between ticks [ns], > 0.
+    rate : float
+        Speed factor of the schedule.
+
+    Yields
+    ------
+    tuple
+        The items, and before each one the ticks due by then: ``(deadline [ns], pass index,
+        CLOCK_TOPIC, (bag time [ns], None))``. A tick's bag time is counted back from the next
+        message, so it restarts with every pass of a loop. No ticks follow the last message.
+    """
+    next_tick = 0
+    for item in items:
+        due, pass_index, _, (log_time, _) = item
+        while next_tick <= due:
+            bag_time = log_time - round((due - next_tick) * rate)
+            yield next_tick, pass_index, CLOCK_TOPIC, (bag_time, None)
+            next_tick += period_ns
+        yield item
+
+
 def wait_until(
     deadline_ns: int,
     *,
@@ -385,6 +441,8 @@ class ReplayReport:
         True if the replay was stopped (Ctrl-C, ROS shutdown) before its end.
     skipped_topics : tuple of str
         Topics left out because their message type is not importable.
+    clock_ticks : int
+        ``/clock`` messages published (not in ``counts`` or ``late``).
     """
 
     counts: Mapping[str, int]
@@ -395,6 +453,7 @@ class ReplayReport:
     loops: int = 1
     interrupted: bool = False
     skipped_topics: tuple[str, ...] = field(default_factory=tuple)
+    clock_ticks: int = 0
 
     @property
     def total(self) -> int:
@@ -423,6 +482,8 @@ class ReplayReport:
             f'median {late.median_ns * ms:.3f} ms, p99 {late.p99_ns * ms:.3f} ms, '
             f'max {late.max_ns * ms:.3f} ms'
         )
+        if self.clock_ticks:
+            text += f'; {CLOCK_TOPIC} {self.clock_ticks} ticks'
         if self.skipped_topics:
             text += f'; skipped (type not importable): {", ".join(self.skipped_topics)}'
         if self.interrupted:

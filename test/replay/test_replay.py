@@ -34,7 +34,9 @@ import pytest
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -50,6 +52,7 @@ SUMMARY = re.compile(
     r'(?:, (\d+) loops)?; late > 1 ms: (\d+) of (\d+), median ([\d.]+) ms, '
     r'p99 ([\d.]+) ms, max ([\d.]+) ms'
 )
+CLOCK_TICKS = re.compile(r'; /clock (\d+) ticks')
 # Deep subscriber queues, so that nothing is dropped on our side when a callback runs late.
 RECEIVE_DEPTH = 1000
 SPAN_MESSAGES = 10  # intervals over this many messages: unbiased by bursts after a stall
@@ -305,3 +308,52 @@ def test_loop_repeats_until_interrupted_and_reports(session_bag, receiver):
     starts = [t for (t, m) in rx.got[EVENTS] if json.loads(m.data)['trial'] == 0]
     periods = [(b - a) / 1e6 for a, b in itertools.pairwise(starts)]
     assert abs(statistics.median(periods) - 1500.0 / 8) <= 0.1 * 1500.0 / 8, periods
+
+
+def test_clock_publishes_the_bag_time_for_sim_time_nodes(session_bag, receiver):
+    rx = receiver(topics=(STATE,))
+    ticks = []
+    # rclpy's time source subscribes /clock best effort, depth 1; deeper here to count them all.
+    rx.node.create_subscription(
+        Clock,
+        '/clock',
+        lambda msg, info: ticks.append((info['received_timestamp'], msg.clock)),
+        QoSProfile(depth=RECEIVE_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT),
+    )
+    sim_time_node = rclpy.create_node(
+        'sim_time_node', context=rx.context,
+        parameter_overrides=[Parameter('use_sim_time', value=True)],
+    )
+    rx.executor.add_node(sim_time_node)
+    rate, clock_hz = 2.0, 100.0
+    match, out = run_replay(
+        rx, session_bag.path, '--topics', STATE, '--rate', str(rate), '--clock', str(clock_hz),
+        expected={STATE: len(session_bag.written[STATE])},
+    )
+    print(out.strip())
+    published = int(CLOCK_TICKS.search(out).group(1))
+    states = session_bag.log_times(STATE)
+    # Ticks every 10 ms of wall time from the first state's deadline to the last one's.
+    span_ns = (states[-1] - states[0]) / rate
+    assert published == int(span_ns // (1e9 / clock_hz)) + 1
+    assert match.group(1) == str(len(states)), 'ticks are not counted as replayed messages'
+    assert len(ticks) >= 0.9 * published  # best effort over localhost
+    bag_ns = [stamp.sec * 1_000_000_000 + stamp.nanosec for _, stamp in ticks]
+    assert states[0] <= bag_ns[0] and bag_ns[-1] <= states[-1]
+    steps = [b - a for a, b in itertools.pairwise(bag_ns)]
+    # Bag time advances rate / clock_hz = 20 ms per tick (a lost tick doubles one step).
+    assert statistics.median(steps) == pytest.approx(rate / clock_hz * 1e9, abs=10)
+    assert all(step > 0 for step in steps)
+    received_ms = statistics.median(intervals_ms([t for t, _ in ticks]))
+    assert received_ms == pytest.approx(1e3 / clock_hz, rel=0.2)
+    # A node with use_sim_time ends on the bag's time (its last tick, give or take a lost one).
+    now_ns = sim_time_node.get_clock().now().nanoseconds
+    sim_time_node.destroy_node()
+    assert bag_ns[-1] - 3 * rate / clock_hz * 1e9 <= now_ns <= states[-1]
+
+
+def test_a_negative_clock_rate_is_refused_before_anything_is_published(session_bag):
+    child = start_replay(session_bag.path, '--clock', '-1')
+    out, err = child.communicate(timeout=60)
+    assert child.returncode == 2, out + err
+    assert 'clock rate must be finite and >= 0 Hz' in err and out == ''

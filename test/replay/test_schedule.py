@@ -7,6 +7,7 @@ import pytest
 
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.replay.schedule import (
+    CLOCK_TOPIC,
     LateStats,
     ReplayError,
     ReplayOptions,
@@ -19,6 +20,7 @@ from hvroc_ros.replay.schedule import (
     select_topics,
     timeline,
     wait_until,
+    with_clock,
 )
 
 T0 = 1_700_000_000_000_000_000  # ns
@@ -280,3 +282,44 @@ def test_loop_stops_on_an_empty_pass_and_idles_on_a_pass_without_duration():
     assert list(timeline(_pass([T0, T0 + 10 * MS]), schedule, loop=True)) == []
     flat = timeline(_pass([T0, T0]), Schedule.for_bag(T0, 4.0), loop=True, idle_pass_ns=7)
     assert [d for d, *_ in itertools.islice(flat, 6)] == [0, 0, 7, 7, 14, 14]
+
+
+# -- clock ------------------------------------------------------------------------------------
+
+
+def _stamped_pass(times):
+    return lambda: [('/t', t, (t, i)) for i, t in enumerate(times)]
+
+
+def test_clock_ticks_carry_the_bag_time_of_their_wall_time():
+    # rate 2: bag time at wall time w is T0 + 2 w; messages due at 0, 5 and 15 ms.
+    schedule = Schedule.for_bag(T0, 2.0)
+    items = timeline(_stamped_pass([T0, T0 + 10 * MS, T0 + 30 * MS]), schedule)
+    got = list(with_clock(items, 4 * MS, 2.0))
+    assert got == [
+        (0, 0, CLOCK_TOPIC, (T0, None)),
+        (0, 0, '/t', (T0, 0)),
+        (4 * MS, 0, CLOCK_TOPIC, (T0 + 8 * MS, None)),
+        (5 * MS, 0, '/t', (T0 + 10 * MS, 1)),
+        (8 * MS, 0, CLOCK_TOPIC, (T0 + 16 * MS, None)),
+        (12 * MS, 0, CLOCK_TOPIC, (T0 + 24 * MS, None)),
+        (15 * MS, 0, '/t', (T0 + 30 * MS, 2)),
+    ]
+
+
+def test_clock_restarts_with_every_pass_of_a_loop():
+    schedule = Schedule.for_bag(T0, 1.0)
+    items = timeline(_stamped_pass([T0, T0 + 10 * MS]), schedule, loop=True)
+    ticks = [
+        (due, bag_time - T0)
+        for due, _, topic, (bag_time, _) in itertools.islice(with_clock(items, 5 * MS, 1.0), 11)
+        if topic == CLOCK_TOPIC
+    ]
+    assert ticks == [(0, 0), (5 * MS, 5 * MS), (10 * MS, 10 * MS), (15 * MS, 5 * MS),
+                     (20 * MS, 10 * MS), (25 * MS, 5 * MS)]
+
+
+@pytest.mark.parametrize('clock_hz', [-1.0, math.nan, math.inf, 'fast'])
+def test_a_clock_rate_that_is_not_a_finite_number_at_least_0_is_refused(clock_hz):
+    with pytest.raises(ReplayError, match='clock rate must be'):
+        ReplayOptions(clock_hz=clock_hz)
