@@ -41,6 +41,8 @@
     force_dead_band: 0.0          # N, per component (0: unbiased; 2.0 for "feel" only)
     torque_dead_band: 0.0         # Nm, per component (0: unbiased; 0.5 for "feel" only)
     axis_limit: 0.3               # m, largest |s| the flange is sent to
+    max_axis_speed: 1.5           # m/s, commanded flange speed along the axis at most (the
+                                  # simulated participant's mass stays below 1.3 m/s)
     ik_max_iterations: 20         # -, Newton steps per state
     ik_tolerance: 1.0e-10         # m and rad
     min_wrench_subscribers: 2     # mass_damper_sim, recorder

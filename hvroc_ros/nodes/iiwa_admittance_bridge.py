@@ -55,9 +55,11 @@ effort field is the *measured* joint torque; the external torque is
 ``/lbr/lbr_state`` (lbr_fri_idl/LBRState.external_torque), so an adapter must republish it as
 JointState.effort (or the estimated_ft_sensor wrench on ``/lbr/force_torque_broadcaster/wrench``
 is used instead). Its base frame is ``lbr_link_0``, the flange ``lbr_link_ee``, as here.
-Commands are not rate limited here: iiwa_sim limits them to its joint velocities (the start of
-a session, s = 0 -> p_0 = -0.12 m, takes ~15 steps), but a real arm must already be at the
-pose of the first state.
+Commands move the flange along the axis by at most ``max_axis_speed`` * dt per command (1.5 m/s
+by default, above the simulated participant's mass speeds): the start of a session, s = 0 ->
+p_0 = -0.12 m, is followed at that speed instead of as one jump, and iiwa_sim also holds each
+joint to its velocity limit. The slewing starts from s = 0, the start pose, so a real arm must
+be at the start pose (not anywhere) when the bridge starts.
 
 Startup order (docs/session.md): ``/hvroc/state`` and then the joint states are subscribed to
 only once the force has ``min_wrench_subscribers`` (mass_damper_sim, recorder) and the command
@@ -97,7 +99,7 @@ from hvroc_ros.nodes._ros import (
     wait_for_subscribers,
     wrench_message,
 )
-from hvroc_ros.nodes.iiwa_sim import ROBOT_PARAMETERS, robot_defaults
+from hvroc_ros.nodes.iiwa_sim import DT_PARAMETER, ROBOT_PARAMETERS, robot_defaults
 from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis
 from hvroc_ros.session.robot_side import (
     Bridge,
@@ -115,6 +117,7 @@ NODE_NAME = 'iiwa_admittance_bridge'
 COMMAND_ON = ('joint_states', 'state')
 PARAMETERS = (
     *ROBOT_PARAMETERS,
+    DT_PARAMETER,
     Param(
         'state_topic', 'State of the simulated mass (sensor_msgs/JointState, position[0] = p [m])'
     ),
@@ -134,6 +137,13 @@ PARAMETERS = (
     Param('force_dead_band', 'Dead band of each force component [N] (0: unbiased)', 0.0, 100.0),
     Param('torque_dead_band', 'Dead band of each moment component [Nm] (0: unbiased)', 0.0, 100.0),
     Param('axis_limit', 'Largest |s| the flange is sent to along the task axis [m]', 1e-3, 2.0),
+    Param(
+        'max_axis_speed',
+        'Largest speed of the commanded flange along the task axis [m/s]; a faster mass, or '
+        'one away from the arm at the start, is followed at this speed',
+        1e-3,
+        10.0,
+    ),
     Param('ik_max_iterations', 'Newton steps of the IK per state, at most [-]', 1, 1000),
     Param(
         'ik_tolerance',
@@ -183,6 +193,7 @@ class IiwaAdmittanceBridge(Node):
             force_dead_band=prm['force_dead_band'],
             torque_dead_band=prm['torque_dead_band'],
             axis_limit=prm['axis_limit'],
+            max_axis_step=prm['max_axis_speed'] * prm['dt'],
             ik=IKSettings(
                 max_iterations=prm['ik_max_iterations'],
                 position_tolerance=tolerance,
@@ -284,6 +295,12 @@ class IiwaAdmittanceBridge(Node):
                     f'mass at p = {p:.4f} m beyond axis_limit {self.params["axis_limit"]} m; '
                     'flange held at the limit'
                 )
+        elif command.slewed:
+            if self.throttle.admit('slewed', time.monotonic()) is not None:
+                self.get_logger().warning(
+                    f'mass at p = {p:.4f} m, flange sent to s = {command.s:.4f} m: following '
+                    f'at max_axis_speed {self.params["max_axis_speed"]} m/s'
+                )
         if not self.on_joint_states:
             self._send(self.bridge.take_command())
         self._timed('state', wall_ns, cpu_ns)
@@ -337,6 +354,7 @@ class IiwaAdmittanceBridge(Node):
             'refusals': bridge.refusals,
             'ik_failures': bridge.ik_failures,
             'clamped': bridge.clamped,
+            'slewed': bridge.slewed,
             'errors': self.errors,
             'stale_targets': self.stale_targets,
             'command_on': self.params['command_on'],

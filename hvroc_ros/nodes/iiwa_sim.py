@@ -98,14 +98,17 @@ ROBOT_PARAMETERS = (
         'log_throttle', 'A repeated error is logged at most once per this period [s]', 0.0, 3600.0
     ),
 )
+# The session dt, from config/session.yaml like every node's; both robot nodes declare it.
+DT_PARAMETER = Param(
+    'dt',
+    'Control cycle, the session dt: iiwa_sim executes each command for this long, the bridge '
+    'moves the flange at most max_axis_speed * dt per command [s]',
+    1e-4,
+    0.1,
+)
 PARAMETERS = (
     *ROBOT_PARAMETERS,
-    Param(
-        'dt',
-        'Control cycle: each command is executed for this long (the session dt) [s]',
-        1e-4,
-        0.1,
-    ),
+    DT_PARAMETER,
     Param('seed', 'Seed of the torque noise generator [-]', 0, 2**31 - 1),
     Param('applied_wrench_topic', 'Wrench the person applies to the flange (WrenchStamped)'),
     Param('task_frame', 'frame_id of 1-D wrenches: force.x along the task axis [N]'),

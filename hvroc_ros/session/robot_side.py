@@ -34,6 +34,7 @@ task frame (``world`` of :mod:`hvroc_ros.nodes._ros`) is 1-D: its force.x is the
 the task axis, which is the unit vector ``direction`` of the base frame (world y by default).
 """
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -391,6 +392,10 @@ class BridgeSettings:
         Dead band per component [N], [Nm] (>= 0; 0: unbiased, for identification).
     axis_limit : float
         Largest |s| the flange is sent to [m]; a mass beyond it is followed to the limit only.
+    max_axis_step : float
+        Largest change of s from one command to the next [m] (inf: none). A mass that moves
+        faster, or that starts away from where the arm is, is followed at that pace, so an arm
+        is never sent a jump (the node sets it from ``max_axis_speed`` and dt).
     ik : IKSettings
     """
 
@@ -398,10 +403,15 @@ class BridgeSettings:
     force_dead_band: float = 0.0
     torque_dead_band: float = 0.0
     axis_limit: float = 0.3
+    max_axis_step: float = math.inf
     ik: IKSettings = field(default_factory=IKSettings)
 
     def __post_init__(self) -> None:
         check_positive(self.axis_limit, 'axis_limit')
+        if not self.max_axis_step > 0:
+            raise ParameterError(
+                f'max_axis_step: must be > 0 (inf: none), got {self.max_axis_step!r}'
+            )
 
     @property
     def dead_band(self) -> np.ndarray:
@@ -420,9 +430,11 @@ class Command:
     s : float
         Where it puts the flange along the task axis [m].
     p : float
-        The mass position it answers [m] (s = p unless clamped or held).
+        The mass position it answers [m] (s = p unless clamped, slewed or held).
     clamped : bool
         |p| exceeded ``axis_limit``.
+    slewed : bool
+        s is short of p (or of the limit) by more than ``max_axis_step`` allowed in one step.
     held : bool
         The IK did not converge; ``q`` is the previous command.
     iterations : int
@@ -433,6 +445,7 @@ class Command:
     s: float
     p: float
     clamped: bool
+    slewed: bool
     held: bool
     iterations: int
 
@@ -566,19 +579,24 @@ class Bridge:
         self.refusals = 0
         self.ik_failures = 0
         self.clamped = 0
+        self.slewed = 0
 
     def on_state(self, p: float) -> Command:
-        """Compute the joint command that puts the flange at s = p (clamped) on the axis.
+        """Compute the joint command that puts the flange at s = p (clamped, slewed) on the axis.
 
         Raises
         ------
         ParameterError
             If ``p`` is not finite.
         """
-        limit = self.settings.axis_limit
-        s = float(np.clip(p, -limit, limit))
-        clamped = s != p
+        limit, step = self.settings.axis_limit, self.settings.max_axis_step
+        target = float(np.clip(p, -limit, limit))
+        clamped = target != p
+        previous_s = 0.0 if self.latest is None else self.latest.s  # s = 0: the start pose
+        s = previous_s + float(np.clip(target - previous_s, -step, step))
+        slewed = s != target
         self.clamped += clamped
+        self.slewed += slewed
         result = track_axis(
             self.robot,
             self.data,
@@ -590,17 +608,13 @@ class Bridge:
         )
         if result.converged:
             self._q_ik = result.q
-            command = Command(result.q.copy(), s, float(p), clamped, False, result.iterations)
+            command = Command(
+                result.q.copy(), s, float(p), clamped, slewed, False, result.iterations
+            )
         else:
             self.ik_failures += 1
-            previous = self.latest
             command = Command(
-                self._q_ik.copy(),
-                0.0 if previous is None else previous.s,
-                float(p),
-                clamped,
-                True,
-                result.iterations,
+                self._q_ik.copy(), previous_s, float(p), clamped, slewed, True, result.iterations
             )
         self.latest = command
         return command

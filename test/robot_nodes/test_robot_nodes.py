@@ -135,13 +135,22 @@ def test_the_bridge_commands_on_joint_states_by_default(bridge_graph):
     wait(executor, lambda: len(probe.forces) == 1, 'first force')
     settle(executor, 0.1)
     assert probe.commands == []  # no state yet: nothing to command
-    probe.state_pub.publish(state_message(2, 0.05, 0.0, 0.0))
+    probe.state_pub.publish(state_message(2, 0.01, 0.0, 0.0))
     settle(executor, 0.2)
     assert probe.commands == []  # command_on joint_states: waits for the next joint state
     probe.publish_joint_state(2, robot.joint_names, robot.q_start, np.zeros(7))
     wait(executor, lambda: len(probe.commands) == 1, 'command')
     np.testing.assert_allclose(probe.commands[0], bridge.bridge.latest.q, rtol=0, atol=0)
-    assert bridge.bridge.latest.s == 0.05
+    assert bridge.bridge.latest.s == 0.01
+
+
+def test_the_bridge_follows_a_jump_of_the_mass_at_max_axis_speed(bridge_graph):
+    executor, bridge, probe, _ = bridge_graph
+    probe.state_pub.publish(state_message(1, 0.05, 0.0, 0.0))
+    wait(executor, lambda: bridge.bridge.latest is not None, 'command')
+    # robot.yaml's 1.5 m/s at session.yaml's dt of 0.01 s: 15 mm of the 50 mm jump.
+    assert bridge.bridge.latest.s == pytest.approx(0.015, abs=1e-15)
+    assert bridge.bridge.latest.slewed and bridge.report()['slewed'] == 1
 
 
 def test_the_bridge_can_command_on_each_state(ros):
@@ -151,6 +160,7 @@ def test_the_bridge_can_command_on_each_state(ros):
             parameter_overrides=overrides(
                 command_on='state',
                 robot='panda',
+                max_axis_speed=10.0,  # 0.1 m per 10 ms state: the steps below are not slewed
                 min_wrench_subscribers=0,
                 min_command_subscribers=1,
             )

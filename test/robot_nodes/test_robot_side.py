@@ -130,6 +130,27 @@ def test_beyond_the_axis_limit_the_flange_stops_at_the_limit(robot, axis):
     assert bridge.clamped == 1
 
 
+def test_the_commanded_flange_follows_a_jump_at_most_max_axis_step_per_command(robot, axis):
+    bridge = Bridge(robot, axis, settings=BridgeSettings(max_axis_step=0.05))
+    data = robot.create_data()
+    # The mass starts 0.12 m from the start pose (s = 0): 0.05, 0.05, then the last 0.02 m.
+    commands = [bridge.on_state(-0.12) for _ in range(4)]
+    assert [round(c.s, 12) for c in commands] == [-0.05, -0.1, -0.12, -0.12]
+    assert [c.slewed for c in commands] == [True, True, False, False]
+    assert bridge.slewed == 2
+    for command in commands:
+        along = tracking_error(robot, data, command.q, axis, command.s).along
+        assert along < POSE_TOL
+    # Slower than the limit, the flange is where the mass is.
+    assert bridge.on_state(-0.08).s == -0.08
+
+
+@pytest.mark.parametrize('step', [0.0, -0.01, float('nan')])
+def test_a_max_axis_step_that_is_not_positive_is_refused(step):
+    with pytest.raises(ParameterError, match='max_axis_step: must be > 0'):
+        BridgeSettings(max_axis_step=step)
+
+
 def test_an_unconverged_ik_holds_the_previous_command(robot, axis):
     settings = BridgeSettings(ik=IKSettings(max_iterations=1))
     bridge = Bridge(robot, axis, settings=settings)
