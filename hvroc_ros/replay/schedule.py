@@ -62,23 +62,17 @@ def check_clock_rate(clock_hz: float) -> float:
     ReplayError
         Otherwise.
     """
-    try:
-        value = float(clock_hz)
-    except (TypeError, ValueError):
-        raise ReplayError(f'clock rate must be a number of Hz >= 0, got {clock_hz!r}') from None
-    if not (math.isfinite(value) and value >= 0):
-        raise ReplayError(f'clock rate must be finite and >= 0 Hz (0: no clock), got {clock_hz!r}')
-    return value
+    return _check_non_negative(clock_hz, 'clock rate', 'Hz', ' (0: no clock)')
 
 
-def _check_seconds(value: float, name: str) -> float:
+def _check_non_negative(value: float, name: str, unit: str, note: str = '') -> float:
     try:
-        seconds = float(value)
+        number = float(value)
     except (TypeError, ValueError):
-        raise ReplayError(f'{name} must be a number of seconds >= 0, got {value!r}') from None
-    if not (math.isfinite(seconds) and seconds >= 0):
-        raise ReplayError(f'{name} must be finite and >= 0 s, got {value!r}')
-    return seconds
+        raise ReplayError(f'{name} must be a number >= 0 {unit}, got {value!r}') from None
+    if not (math.isfinite(number) and number >= 0):
+        raise ReplayError(f'{name} must be finite and >= 0 {unit}{note}, got {value!r}')
+    return number
 
 
 def check_start_offset(offset_s: float, duration_ns: int | None = None) -> float:
@@ -96,7 +90,7 @@ def check_start_offset(offset_s: float, duration_ns: int | None = None) -> float
     ReplayError
         If the offset is negative, not finite, or past the end of the bag.
     """
-    seconds = _check_seconds(offset_s, 'start offset')
+    seconds = _check_non_negative(offset_s, 'start offset', 's')
     if duration_ns is not None and seconds * NS_PER_S > duration_ns:
         raise ReplayError(
             f'start offset {seconds:g} s is past the end of the bag '
@@ -113,7 +107,7 @@ def check_delay(delay_s: float) -> float:
     ReplayError
         If the delay is negative or not finite.
     """
-    return _check_seconds(delay_s, 'delay')
+    return _check_non_negative(delay_s, 'delay', 's')
 
 
 def select_topics(available: Iterable[str], requested: Iterable[str] | None) -> tuple[str, ...]:
