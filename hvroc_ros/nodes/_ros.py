@@ -125,7 +125,10 @@ def matched(publishers: Iterable[tuple[object, int]], subscriptions: Iterable[ob
 
 
 def wait_for_subscribers(
-    executor: Executor, outputs: Iterable[tuple[object, int, str]], timeout_s: float
+    executor: Executor,
+    outputs: Iterable[tuple[object, int, str]],
+    timeout_s: float,
+    inputs: Iterable[tuple[object, str]] = (),
 ) -> str | None:
     """Spin until every output has its minimum of subscribers (see docs/session.md, start-up).
 
@@ -134,21 +137,30 @@ def wait_for_subscribers(
     executor : Executor
     outputs : iterable of (publisher, minimum, topic name)
     timeout_s : float
+    inputs : iterable of (subscription, topic name)
+        Subscriptions that must also have matched a publisher. Matching is discovered on each
+        side on its own: a publisher can see this subscription (and send it the trial
+        announcements) seconds before the subscription sees the publisher and takes them.
 
     Returns
     -------
     str or None
         None once matched; on timeout, what is missing, for the caller to log.
     """
-    outputs = list(outputs)
-    if spin_until(executor, lambda: matched([(p, n) for p, n, _ in outputs], []),
-                  timeout_s=timeout_s):
+    outputs, inputs = list(outputs), list(inputs)
+    publishers = [(publisher, minimum) for publisher, minimum, _ in outputs]
+    subscriptions = [subscription for subscription, _ in inputs]
+    if spin_until(executor, lambda: matched(publishers, subscriptions), timeout_s=timeout_s):
         return None
-    counts = ', '.join(
+    counts = [
         f'{publisher.get_subscription_count()} subscribers of {topic} (need {minimum})'
         for publisher, minimum, topic in outputs
-    )
-    return f'{counts} after {timeout_s} s'
+    ]
+    counts += [
+        f'{subscription.get_publisher_count()} publishers of {topic} (need 1)'
+        for subscription, topic in inputs
+    ]
+    return f'{", ".join(counts)} after {timeout_s} s'
 
 
 def stamp_to_ns(stamp: Time) -> int:

@@ -116,11 +116,16 @@ class HvrocAutomation(Node):
         return self.side.gains is not None
 
     def connect(self, executor: Executor) -> bool:
-        """Subscribe to the state once the output has its subscribers (see docs/session.md)."""
+        """Subscribe to the state once the output has its subscribers and the events a publisher.
+
+        Without the events matched first, a state could be answered for a trial this node has
+        not been told of yet (see docs/session.md).
+        """
         problem = wait_for_subscribers(
             executor,
             [(self.pub, self.params['min_subscribers'], AUTOMATION_WRENCH_TOPIC)],
             self.params['startup_timeout'],
+            inputs=[(self.events_sub, EVENTS_TOPIC)],
         )
         if problem:
             self._error(f'{problem}; answering anyway')

@@ -81,11 +81,16 @@ class SimHuman(Node):
         self.state_sub = None
 
     def connect(self, executor: rclpy.executors.Executor) -> bool:
-        """Subscribe to the state once the force has its subscribers (see docs/session.md)."""
+        """Subscribe to the state once the force has its subscribers and the events a publisher.
+
+        Without the events matched first, a state could be answered for a trial this node has
+        not been told of yet (see docs/session.md).
+        """
         problem = wait_for_subscribers(
             executor,
             [(self.pub, self.params['min_subscribers'], self.params['wrench_topic'])],
             self.params['startup_timeout'],
+            inputs=[(self.events_sub, EVENTS_TOPIC)],
         )
         if problem:
             self._error(f'{problem}; answering anyway')

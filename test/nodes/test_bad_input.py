@@ -7,11 +7,14 @@ automation output 0 N and abandon the trial.
 """
 
 import math
+import time
 
 import numpy as np
 import pytest
+from rclpy.node import Node
+from std_msgs.msg import String
 
-from hvroc_ros.nodes._ros import spin_until
+from hvroc_ros.nodes._ros import EVENTS_QOS, EVENTS_TOPIC, spin_until
 from hvroc_ros.nodes.hvroc_automation import HvrocAutomation
 from hvroc_ros.nodes.mass_damper_sim import MassDamperSim
 from hvroc_ros.nodes.sim_human import SimHuman
@@ -207,3 +210,43 @@ def test_participant_relaxes_on_non_finite_state(ros):
     assert forces[20] == 0.0
     assert np.all(np.abs(forces[21:]) < np.abs(forces[19]) + 1e-9)  # passive decay
     assert any('not finite' in e for e in probe.errors('sim_human'))
+
+
+def test_the_participant_follows_the_state_only_once_the_events_have_a_publisher(ros):
+    executor, add = ros
+    node = add(SimHuman(parameter_overrides=overrides(min_subscribers=0, startup_timeout=10.0)))
+    seen_when_published = []
+
+    class LateScheduler(Node):
+        """Creates the events publisher 0.3 s into the participant's start-up wait."""
+
+        def __init__(self):
+            super().__init__('late_scheduler')
+            self.timer = self.create_timer(0.3, self.publish_events)
+            self.events_pub = None
+
+        def publish_events(self):
+            self.timer.cancel()
+            seen_when_published.append(node.state_sub)
+            self.events_pub = self.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
+
+    add(LateScheduler())
+    started = time.monotonic()
+    assert node.connect(executor)
+    assert time.monotonic() - started >= 0.3
+    assert seen_when_published == [None]  # no state subscription before the events matched
+    assert node.state_sub is not None and node.errors == 0
+
+
+def test_without_an_events_publisher_the_participant_says_so_and_answers_anyway(ros):
+    executor, add = ros
+    probe = add(Probe())
+    probe.destroy_publisher(probe.events_pub)
+    node = add(SimHuman(parameter_overrides=overrides(min_subscribers=0, startup_timeout=0.5)))
+    assert not node.connect(executor)
+    assert node.state_sub is not None
+    settle(executor, 0.2)
+    assert any(
+        f'0 publishers of {EVENTS_TOPIC} (need 1) after 0.5 s; answering anyway' in error
+        for error in probe.errors('sim_human')
+    )
