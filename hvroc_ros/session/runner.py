@@ -25,6 +25,7 @@ told otherwise (``discovery``, or the ``HVROC_DISCOVERY_RANGE`` environment vari
 """
 
 import ctypes
+import functools
 import json
 import os
 import signal
@@ -299,14 +300,18 @@ def _environment(spec: SessionSpec) -> dict[str, str]:
     return env
 
 
-def _die_with_parent() -> None:
+def _die_with_parent(parent_pid: int) -> None:
     """In a node process before exec: get SIGTERM when the runner dies (Linux prctl).
 
     The nodes run in sessions of their own (so a terminal's Ctrl-C reaches the runner only, which
     stops them in order); without this, a runner killed with SIGKILL would leave them running.
+    A runner that died between the fork and the prctl sends no signal any more, so the node
+    then ends here (an orphaned bridge from exactly that race kept running until killed).
     """
     libc = ctypes.CDLL(None, use_errno=True)
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent_pid:
+        os._exit(1)
 
 
 class _Graph:
@@ -335,7 +340,11 @@ class _Graph:
             stderr=subprocess.STDOUT,
             env=self.env,
             start_new_session=True,
-            preexec_fn=_die_with_parent if sys.platform == 'linux' else None,
+            preexec_fn=(
+                functools.partial(_die_with_parent, os.getpid())
+                if sys.platform == 'linux'
+                else None
+            ),
         )
 
     def exited(self) -> dict[str, int]:
