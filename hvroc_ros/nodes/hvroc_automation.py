@@ -14,11 +14,7 @@ session's condition, or condition high/low without a file. A non-finite state gi
 abandons the trial in progress.
 """
 
-from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import Executor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 
 from hvroc_ros.core.automation import AutomationGains
 from hvroc_ros.core.human import SubjectParameters
@@ -26,20 +22,16 @@ from hvroc_ros.core.plant import build_plant
 from hvroc_ros.io.gains_file import GainsFileError, load_gains
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.nodes._answerer import StateAnswerer
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     AUTOMATION_WRENCH_TOPIC,
-    EVENTS_QOS,
-    EVENTS_TOPIC,
-    STATE_TOPIC,
-    STREAM_QOS,
     read_state,
     run_node,
-    wait_for_subscribers,
     wrench_message,
 )
 from hvroc_ros.session.automation_side import TrialAutomation
-from hvroc_ros.session.events import TrialClock, take_event
+from hvroc_ros.session.events import TrialClock
 from hvroc_ros.session.guards import all_finite
 
 NODE_NAME = 'hvroc_automation'
@@ -84,14 +76,13 @@ def _select_gains(
     return loaded.gains, None, f'{path} (N {loaded.gains.horizon})'
 
 
-class HvrocAutomation(Node):
+class HvrocAutomation(StateAnswerer):
     """The automation node."""
 
     def __init__(self, **node_kwargs: object) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.params = declare_parameters(self, PARAMETERS)
         log_parameters(self, PARAMETERS, self.params)
-        self.errors = 0
         self._valid_state = True
         path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT))
         subject = load_subject(path).subject
@@ -104,44 +95,12 @@ class HvrocAutomation(Node):
         self.side = TrialAutomation(
             build_plant(subject.plant), gains, TrialClock(subject.dt), self.params['force_limit']
         )
-        self.pub = self.create_publisher(WrenchStamped, AUTOMATION_WRENCH_TOPIC, STREAM_QOS)
-        self.events_sub = self.create_subscription(
-            String, EVENTS_TOPIC, self._on_event, EVENTS_QOS
-        )
-        self.state_sub = None
+        self.open_ports(AUTOMATION_WRENCH_TOPIC)
 
     @property
     def active(self) -> bool:
         """True if gains are loaded (the output can be non-zero)."""
         return self.side.gains is not None
-
-    def connect(self, executor: Executor) -> bool:
-        """Subscribe to the state once the output has its subscribers and the events a publisher.
-
-        Without the events matched first, a state could be answered for a trial this node has
-        not been told of yet (see docs/session.md).
-        """
-        problem = wait_for_subscribers(
-            executor,
-            [(self.pub, self.params['min_subscribers'], AUTOMATION_WRENCH_TOPIC)],
-            self.params['startup_timeout'],
-            inputs=[(self.events_sub, EVENTS_TOPIC)],
-        )
-        if problem:
-            self._error(f'{problem}; answering anyway')
-        self.state_sub = self.create_subscription(
-            JointState, STATE_TOPIC, self._on_state, STREAM_QOS
-        )
-        return problem is None
-
-    def _error(self, text: str) -> None:
-        self.errors += 1
-        self.get_logger().error(text)
-
-    def _on_event(self, msg: String) -> None:
-        problem = take_event(self.side.clock, msg.data)
-        if problem:
-            self._error(problem)
 
     def _on_state(self, msg: JointState) -> None:
         try:

@@ -11,27 +11,19 @@ A state with a non-finite value is not answered from: the participant relaxes it
 """
 
 import numpy as np
-import rclpy
-from geometry_msgs.msg import WrenchStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.nodes._answerer import StateAnswerer
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
-    EVENTS_QOS,
-    EVENTS_TOPIC,
-    STATE_TOPIC,
-    STREAM_QOS,
     read_state,
     run_node,
-    wait_for_subscribers,
     wrench_message,
 )
-from hvroc_ros.session.events import TrialClock, take_event
+from hvroc_ros.session.events import TrialClock
 from hvroc_ros.session.guards import all_finite
 from hvroc_ros.session.human_side import HumanSide, SimulatedParticipant
 
@@ -52,7 +44,7 @@ PARAMETERS = (
 )
 
 
-class SimHuman(Node):
+class SimHuman(StateAnswerer):
     """The simulated participant node."""
 
     def __init__(self, **node_kwargs: object) -> None:
@@ -72,46 +64,13 @@ class SimHuman(Node):
             TrialClock(subject.dt),
             reset_at_start=self.params['reset_at_trial_start'],
         )
-        self.errors = 0
         self._valid_state = True
-        self.pub = self.create_publisher(WrenchStamped, self.params['wrench_topic'], STREAM_QOS)
-        self.events_sub = self.create_subscription(
-            String, EVENTS_TOPIC, self._on_event, EVENTS_QOS
-        )
-        self.state_sub = None
-
-    def connect(self, executor: rclpy.executors.Executor) -> bool:
-        """Subscribe to the state once the force has its subscribers and the events a publisher.
-
-        Without the events matched first, a state could be answered for a trial this node has
-        not been told of yet (see docs/session.md).
-        """
-        problem = wait_for_subscribers(
-            executor,
-            [(self.pub, self.params['min_subscribers'], self.params['wrench_topic'])],
-            self.params['startup_timeout'],
-            inputs=[(self.events_sub, EVENTS_TOPIC)],
-        )
-        if problem:
-            self._error(f'{problem}; answering anyway')
-        self.state_sub = self.create_subscription(
-            JointState, STATE_TOPIC, self._on_state, STREAM_QOS
-        )
-        return problem is None
-
-    def _error(self, text: str) -> None:
-        self.errors += 1
-        self.get_logger().error(text)
+        self.open_ports(self.params['wrench_topic'])
 
     def _drain_issues(self) -> None:
         for issue in self.side.issues:
             self._error(issue)
         self.side.issues.clear()
-
-    def _on_event(self, msg: String) -> None:
-        problem = take_event(self.side.clock, msg.data)
-        if problem:
-            self._error(problem)
 
     def _on_state(self, msg: JointState) -> None:
         try:

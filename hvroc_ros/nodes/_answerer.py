@@ -1,0 +1,73 @@
+"""What sim_human and hvroc_automation share: they answer each state with a force.
+
+Each has one WrenchStamped output, follows the trial announcements on ``/hvroc/task/events`` into
+its ``side.clock`` (a :class:`hvroc_ros.session.events.TrialClock`) and answers every
+``/hvroc/state``; only how the force is computed differs.
+"""
+
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import Executor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from hvroc_ros.nodes._ros import (
+    EVENTS_QOS,
+    EVENTS_TOPIC,
+    STATE_TOPIC,
+    STREAM_QOS,
+    wait_for_subscribers,
+)
+from hvroc_ros.session.events import take_event
+
+
+class StateAnswerer(Node):
+    """Base of the answering nodes.
+
+    A subclass declares ``min_subscribers`` and ``startup_timeout`` into ``self.params``, sets
+    ``self.side`` (with a ``clock``), calls :meth:`open_ports` and implements ``_on_state``.
+    """
+
+    def __init__(self, node_name: str, **node_kwargs: object) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self.errors = 0
+        self.state_sub = None
+
+    def open_ports(self, output_topic: str) -> None:
+        """Create the force publisher and the events subscription (not yet the state's)."""
+        self.output_topic = output_topic
+        self.pub = self.create_publisher(WrenchStamped, output_topic, STREAM_QOS)
+        self.events_sub = self.create_subscription(
+            String, EVENTS_TOPIC, self._on_event, EVENTS_QOS
+        )
+
+    def connect(self, executor: Executor) -> bool:
+        """Subscribe to the state once the force has its subscribers and the events a publisher.
+
+        Without the events matched first, a state could be answered for a trial this node has
+        not been told of yet (see docs/session.md).
+        """
+        problem = wait_for_subscribers(
+            executor,
+            [(self.pub, self.params['min_subscribers'], self.output_topic)],
+            self.params['startup_timeout'],
+            inputs=[(self.events_sub, EVENTS_TOPIC)],
+        )
+        if problem:
+            self._error(f'{problem}; answering anyway')
+        self.state_sub = self.create_subscription(
+            JointState, STATE_TOPIC, self._on_state, STREAM_QOS
+        )
+        return problem is None
+
+    def _error(self, text: str) -> None:
+        self.errors += 1
+        self.get_logger().error(text)
+
+    def _on_event(self, msg: String) -> None:
+        problem = take_event(self.side.clock, msg.data)
+        if problem:
+            self._error(problem)
+
+    def _on_state(self, msg: JointState) -> None:
+        raise NotImplementedError
