@@ -1,7 +1,7 @@
 """The 1-D mass-damper with the human muscle filter (paper eqs. sys_p, sys_v, sys_f, sys_g).
 
 State x = [p, v, f, g, p_ref] in the displacement frame of one reach: p = 0 at the start target and
-p_ref = target - start (algorithms.md section 0, items 1 and 2).
+p_ref = target - start (docs/algorithms.md section 0, items 1 and 2).
 """
 
 from dataclasses import dataclass

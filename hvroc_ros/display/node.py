@@ -51,7 +51,7 @@ from hvroc_ros.nodes._ros import EVENTS_TOPIC, STATE_TOPIC
 
 FLIP_TOPIC = '/hvroc/display/flip'
 
-# Only the newest state matters for drawing (study_notes §3.2).
+# Only the newest state matters for drawing (docs/study_notes.md §3.2).
 STATE_QOS = QoSProfile(
     history=QoSHistoryPolicy.KEEP_LAST,
     depth=1,

@@ -20,7 +20,7 @@ from hvroc_ros.io.paths import ament_share_directory, shipped_file
 IIWA14_URDF = 'iiwa14.urdf'
 IIWA14_EE_FRAME = 'lbr_link_ee'
 
-# Start pose of the iiwa for the study [deg], joints A1..A7 (ros_notes 1.5, third row).
+# Start pose of the iiwa for the study [deg], joints A1..A7 (docs/ros_notes.md 1.5, third row).
 # - q = 0 is the straight, fully singular pose (A1, A3, A5, A7 collinear, rank 3): never use it.
 # - A2 = 45 and A4 = -90 put a right angle at the elbow: the arm is far from stretched (A4 = 0) and
 #   30 deg inside the A4 limit. A6 = 180 - A2 + A4 = 45 points the flange straight down (flange z =
@@ -32,7 +32,7 @@ IIWA14_EE_FRAME = 'lbr_link_ee'
 #   of the 6x7 flange Jacobian at s = 0 are 1.84, 1.81, 1.08, 0.40, 0.36, 0.23 (condition 8.0);
 #   over s in [-0.2, 0.2] m sigma_min >= 0.216 and the condition number <= 8.6, and every joint
 #   stays >= 30 deg inside its limits. That is 4x above `wrench.DEFAULT_SIGMA_MIN` = 0.05.
-# - Alternatives scanned (A2 10..60, A4 -120..-35, flange down): A2 30, A4 -60, A6 90 (ros_notes'
+# - Alternatives scanned (A2 10..60, A4 -120..-35, flange down): A2 30, A4 -60, A6 90 (docs/ros_notes.md'
 #   session example) reaches condition 12.8 (sigma_min 0.144) at s = +-0.2 m; A4 -115 gives 7.1
 #   but only 5 deg from the A4 limit; A4 = -90 is the best condition with a 30 deg margin.
 IIWA14_START_POSE_DEG = (0.0, 45.0, 0.0, -90.0, 0.0, 45.0, 0.0)

@@ -24,7 +24,7 @@ WRENCH_SIZE = 6
 
 # Smallest singular value of the flange Jacobian J (6, nv) below which the wrench is refused.
 # J mixes units (m/rad in the linear rows, 1 in the angular rows), so the value is only meaningful
-# for arms of the iiwa's size: the study's start pose has 0.16, q = 0 has 0 (ros_notes 1.5);
+# for arms of the iiwa's size: the study's start pose has 0.16, q = 0 has 0 (docs/ros_notes.md 1.5);
 # libfranka reportedly zeroes its estimate at about 0.08.
 DEFAULT_SIGMA_MIN = 0.05
 
@@ -111,7 +111,7 @@ def estimate_wrench(
     Solves F = argmin ||J^T F - tau_ext|| with J the LOCAL_WORLD_ALIGNED flange Jacobian at q,
     through the SVD J = U S V^T: F = U S^-1 V^T tau_ext. This is unbiased, unlike the damped
     inverse of lbr_fri_ros2 (lambda = 0.2), which shrinks the estimate by up to 50 % at the
-    study's poses (ros_notes 1.5).
+    study's poses (docs/ros_notes.md 1.5).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Reference values from algorithms.md section 7, in the units printed there.
+"""Reference values from docs/algorithms.md section 7, in the units printed there.
 
 Each table entry keeps the value as printed; ``printed_tolerance`` turns the number of printed
 digits into an absolute tolerance (half a unit in the last place), because several values are
@@ -58,7 +58,7 @@ def printed_tolerance(printed: str) -> float:
 
 
 def todorov_problem(*, control_noise: float = 0.5) -> LQSProblem:
-    """Todorov's example (algorithms.md 2.5): m = 1, b = 0, T = 30, R = 1e-5/T."""
+    """Todorov's example (docs/algorithms.md 2.5): m = 1, b = 0, T = 30, R = 1e-5/T."""
     dt, tau, horizon = 0.01, 0.04, 30
     A = np.array([
         [1, dt, 0, 0, 0],

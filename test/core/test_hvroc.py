@@ -105,7 +105,7 @@ def test_end_variance_floor_for_force_input_and_for_mass_input(model):
     B_A[1, 0] = dt / mass
     on_mass = replace(model.plant, B_A=B_A)
     floor = end_variance_floor(on_mass, model.problem.Omega_xi)
-    # algorithms.md section 5.4: 2 sigma_1^2 / Omega_N,human = 0.0263 for the subject.
+    # docs/algorithms.md section 5.4: 2 sigma_1^2 / Omega_N,human = 0.0263 for the subject.
     assert floor / SUBJECT_N100['var_p_end'] == pytest.approx(0.0263, abs=5e-4)
 
 

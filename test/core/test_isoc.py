@@ -1,4 +1,4 @@
-"""Synthetic recovery of the identification (algorithms.md section 4.4) from Monte-Carlo trials."""
+"""Synthetic recovery of the identification (docs/algorithms.md section 4.4) from Monte-Carlo trials."""
 
 from dataclasses import replace
 
@@ -24,7 +24,7 @@ from test.core.reference import PAPER_SUBJECT
 N_TRIALS = 5000
 # Perturbed start: every parameter x3 or /3 (issue 7).
 PERTURBATION = np.log10(3.0) * np.array([1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1])
-# algorithms.md 4.4 lists these as identifiable (R stands for R / Q_N[p], Q_N[p] being 1).
+# docs/algorithms.md 4.4 lists these as identifiable (R stands for R / Q_N[p], Q_N[p] being 1).
 IDENTIFIABLE = ('Q_N[v]', 'Q_N[f]', 'R', 'sigma_1', 'sigma_5', 'sigma_8')
 
 SUBJECTS = {

@@ -1,4 +1,4 @@
-"""The shipped iiwa14 URDF against the KUKA datasheet and the Pinocchio checks of ros_notes 1.5.
+"""The shipped iiwa14 URDF against the KUKA datasheet and the Pinocchio checks of docs/ros_notes.md 1.5.
 
 lbr_description style: the published numbers are data in their source units (kg, m, degrees,
 deg/s, Nm), converted only at comparison time; every failure states expected, found, unit, joint.
@@ -44,7 +44,7 @@ class LBRSpecification:
 
 # KUKA LBR iiwa 14 R820, KUKA id AR7607 (xpert.kuka.com via lbr_description/test/
 # lbr_model_specifications.py; torques from the KUKA brochure table in the drake
-# iiwa_description README; flange height = 0.36 + 0.42 + 0.40 + 0.126 m, ros_notes 1.1).
+# iiwa_description README; flange height = 0.36 + 0.42 + 0.40 + 0.126 m, docs/ros_notes.md 1.1).
 IIWA14 = LBRSpecification(
     name='iiwa14',
     kuka_id='AR7607',
@@ -56,7 +56,7 @@ IIWA14 = LBRSpecification(
 )
 JOINTS = tuple(range(7))
 
-# ros_notes 1.5, checked there with Pinocchio on a URDF generated from the same tables:
+# docs/ros_notes.md 1.5, checked there with Pinocchio on a URDF generated from the same tables:
 # pose [deg] -> flange position [m], singular values of J, gravity torques A2 and A4 [Nm].
 NOTES_POSES = (
     (
