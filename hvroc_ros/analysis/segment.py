@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.session.analysis import load_recording
-from hvroc_ros.session.events import Trial, dt_to_ns
+from hvroc_ros.session.events import Trial
 
 CHANNELS = ('p', 'v', 'f')
 

@@ -1,8 +1,8 @@
 """HVROC automation, lower level: time-variant control law, state estimator, coupled moments.
 
-Project conventions (docs/algorithms.md section 0, items 4-6): the automation acts through B_A = e_f,
-measures y_A = H_A x = [p, v] and runs its own time-variant estimator whose internal model predicts
-the human's input by certainty equivalence, u_H ~ -L_H,t xhat_A. The human's gains are the
+Project conventions (docs/algorithms.md section 0, items 4-6): the automation acts through B_A =
+e_f, measures y_A = H_A x = [p, v] and runs its own time-variant estimator whose internal model
+predicts the human's input by certainty equivalence, u_H ~ -L_H,t xhat_A. The human's gains are the
 human-alone LQS solution and the human's internal model ignores u_A.
 """
 

@@ -1,4 +1,4 @@
-"""The study's LQS human: subject parameters and the LQS problem they define (docs/algorithms.md 6)."""
+"""The study's LQS human: subject parameters and their LQS problem (docs/algorithms.md 6)."""
 
 from dataclasses import dataclass, field
 

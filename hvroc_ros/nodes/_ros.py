@@ -1,25 +1,9 @@
-"""Topic contract, named QoS profiles, message conversion and spinning for the session nodes.
-
-Topics (world coordinates, SI units; stamps are the nominal step times, see
-:mod:`hvroc_ros.session.events`):
-
-``/hvroc/state`` sensor_msgs/JointState
-    name ['x'], position [p], velocity [v], effort [f = f_H + f_A]; one per step.
-``/hvroc/human/wrench``, ``/hvroc/automation/wrench`` geometry_msgs/WrenchStamped
-    force.x; stamped with the stamp of the state they answer.
-``/hvroc/task/target`` geometry_msgs/PointStamped
-    point.x = active target, on every change (latched).
-``/hvroc/task/events`` std_msgs/String
-    one JSON event per message (latched history).
-``/hvroc/session/progress`` std_msgs/Header (lockstep flow control, not recorded)
-    stamp = newest state a follower (task_scheduler, recorder) has processed, frame_id = its
-    node name; every ``progress_every`` states.
+"""rclpy side of the contract (:mod:`hvroc_ros.contract`): QoS profiles, messages, spinning.
 
 Executor: ``rclpy.experimental.EventsExecutor`` when importable, else the single-threaded one,
-always driven by ``spin_once`` loops (:func:`spin_until`). With rclpy 7.1.6 from PyPI,
-``EventsExecutor.spin()`` ran neither timers nor subscriptions and did not return on shutdown on
-this machine, while ``spin_once`` works [checked here]; a cross-process round trip over it took
-about 0.1 ms against 0.4 ms with the single-threaded executor.
+always driven by ``spin_once`` loops (:func:`spin_until`): with rclpy 7.1.6 from PyPI,
+``EventsExecutor.spin()`` ran neither timers nor subscriptions and did not return on shutdown,
+while ``spin_once`` works.
 """
 
 import os
@@ -41,49 +25,35 @@ from rclpy.qos import (
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-STATE_TOPIC = '/hvroc/state'
-HUMAN_WRENCH_TOPIC = '/hvroc/human/wrench'
-AUTOMATION_WRENCH_TOPIC = '/hvroc/automation/wrench'
-TARGET_TOPIC = '/hvroc/task/target'
-EVENTS_TOPIC = '/hvroc/task/events'
-PROGRESS_TOPIC = '/hvroc/session/progress'
-JOINT_NAME = 'x'
-WORLD_FRAME = 'world'
-NS_PER_S = 1_000_000_000
+from hvroc_ros import contract
+
+STATE_TOPIC = contract.STATE.name
+HUMAN_WRENCH_TOPIC = contract.HUMAN_WRENCH.name
+AUTOMATION_WRENCH_TOPIC = contract.AUTOMATION_WRENCH.name
+TARGET_TOPIC = contract.TARGET.name
+EVENTS_TOPIC = contract.EVENTS.name
+PROGRESS_TOPIC = contract.PROGRESS.name
+JOINT_NAME = contract.JOINT_NAME
+WORLD_FRAME = contract.WORLD_FRAME
+NS_PER_S = contract.NS_PER_S
 EXECUTOR_ENV = 'HVROC_EXECUTOR'
 
-CONTRACT_TYPES = {
-    STATE_TOPIC: 'sensor_msgs/msg/JointState',
-    HUMAN_WRENCH_TOPIC: 'geometry_msgs/msg/WrenchStamped',
-    AUTOMATION_WRENCH_TOPIC: 'geometry_msgs/msg/WrenchStamped',
-    TARGET_TOPIC: 'geometry_msgs/msg/PointStamped',
-    EVENTS_TOPIC: 'std_msgs/msg/String',
-}
+CONTRACT_TYPES = {topic.name: topic.type for topic in contract.SESSION_TOPICS}
 
-# State and force streams: one message per step. Reliable, because a lockstep sim waits for
-# every answer and the estimators need every step; the depth (1 s at 100 Hz) is larger than the
-# lead a lockstep sim may take over a follower (follower_window + progress_every steps), so a
-# follower that falls behind catches up without losing a state.
-STREAM_QOS = QoSProfile(
-    history=QoSHistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=QoSReliabilityPolicy.RELIABLE,
-    durability=QoSDurabilityPolicy.VOLATILE,
-)
-# Task events: reliable, with a latched history so a late display or recorder gets them.
-EVENTS_QOS = QoSProfile(
-    history=QoSHistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=QoSReliabilityPolicy.RELIABLE,
-    durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
-)
-# Active target: the newest value, latched.
-LATCHED_QOS = QoSProfile(
-    history=QoSHistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=QoSReliabilityPolicy.RELIABLE,
-    durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
-)
+
+def qos_profile(qos: contract.Qos) -> QoSProfile:
+    """Return the rclpy profile of a contract QoS (KEEP_LAST)."""
+    return QoSProfile(
+        history=QoSHistoryPolicy.KEEP_LAST,
+        depth=qos.depth,
+        reliability=QoSReliabilityPolicy[qos.reliability.upper()],
+        durability=QoSDurabilityPolicy[qos.durability.upper()],
+    )
+
+
+STREAM_QOS = qos_profile(contract.STREAM_QOS)
+EVENTS_QOS = qos_profile(contract.EVENTS_QOS)
+LATCHED_QOS = qos_profile(contract.LATCHED_QOS)
 
 
 def make_executor() -> Executor:

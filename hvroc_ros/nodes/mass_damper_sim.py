@@ -38,6 +38,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
+from hvroc_ros.contract import EventError, decode_event, dt_to_ns
 from hvroc_ros.core.plant import PlantParameters, build_plant
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
@@ -54,7 +55,7 @@ from hvroc_ros.nodes._ros import (
     stamp_to_ns,
     state_message,
 )
-from hvroc_ros.session.events import EventError, TrialClock, decode_event, dt_to_ns
+from hvroc_ros.session.events import TrialClock
 from hvroc_ros.session.guards import FollowerWindow, InputGuard, Reading
 from hvroc_ros.session.plant_side import SplitForcePlant
 from hvroc_ros.session.timing import LoopTimer

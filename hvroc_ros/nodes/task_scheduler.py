@@ -20,6 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
+from hvroc_ros.contract import encode_event
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     EVENTS_QOS,
@@ -36,7 +37,6 @@ from hvroc_ros.nodes._ros import (
     target_message,
     wait_for_subscribers,
 )
-from hvroc_ros.session.events import encode_event
 from hvroc_ros.session.schedule import (
     SEQUENCE_MODES,
     EventCursor,

@@ -32,9 +32,10 @@ IIWA14_EE_FRAME = 'lbr_link_ee'
 #   of the 6x7 flange Jacobian at s = 0 are 1.84, 1.81, 1.08, 0.40, 0.36, 0.23 (condition 8.0);
 #   over s in [-0.2, 0.2] m sigma_min >= 0.216 and the condition number <= 8.6, and every joint
 #   stays >= 30 deg inside its limits. That is 4x above `wrench.DEFAULT_SIGMA_MIN` = 0.05.
-# - Alternatives scanned (A2 10..60, A4 -120..-35, flange down): A2 30, A4 -60, A6 90 (docs/ros_notes.md'
-#   session example) reaches condition 12.8 (sigma_min 0.144) at s = +-0.2 m; A4 -115 gives 7.1
-#   but only 5 deg from the A4 limit; A4 = -90 is the best condition with a 30 deg margin.
+# - Alternatives scanned (A2 10..60, A4 -120..-35, flange down): A2 30, A4 -60, A6 90
+#   (docs/ros_notes.md' session example) reaches condition 12.8 (sigma_min 0.144) at
+#   s = +-0.2 m; A4 -115 gives 7.1 but only 5 deg from the A4 limit; A4 = -90 is the best
+#   condition with a 30 deg margin.
 IIWA14_START_POSE_DEG = (0.0, 45.0, 0.0, -90.0, 0.0, 45.0, 0.0)
 
 # Fixed-base arms of example-robot-data known to the loader: URDF path inside the package share

@@ -24,7 +24,8 @@ WRENCH_SIZE = 6
 
 # Smallest singular value of the flange Jacobian J (6, nv) below which the wrench is refused.
 # J mixes units (m/rad in the linear rows, 1 in the angular rows), so the value is only meaningful
-# for arms of the iiwa's size: the study's start pose has 0.16, q = 0 has 0 (docs/ros_notes.md 1.5);
+# for arms of the iiwa's size: the study's start pose has 0.16, q = 0 has 0
+# (docs/ros_notes.md 1.5);
 # libfranka reportedly zeroes its estimate at about 0.08.
 DEFAULT_SIGMA_MIN = 0.05
 

@@ -11,8 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.io.bag import read_messages
-from hvroc_ros.session.events import Trial, dt_to_ns, trial_from_event
+from hvroc_ros.session.events import Trial, trial_from_event
 
 STATE_TOPIC = '/hvroc/state'
 EVENTS_TOPIC = '/hvroc/task/events'

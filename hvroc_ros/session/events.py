@@ -23,26 +23,11 @@ stamp of that step), ``samples`` (N), ``dt`` [s] and ``analysed``:
     ``trial`` is the number of trials.
 """
 
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.session.guards import finite_or_none
-
-PHASES = ('announce', 'start', 'end', 'finished')
-_TRIAL_KEYS = ('trial', 'start', 'target', 'condition', 'step', 'due_ns', 'samples', 'dt')
-NS_PER_S = 1_000_000_000
-
-
-class EventError(HvrocError, ValueError):
-    """A task event is not valid JSON or misses a field; the message names it."""
-
-
-def dt_to_ns(dt: float) -> int:
-    """Return a sample time [s] as integer nanoseconds (the grid of all stamps)."""
-    return round(dt * NS_PER_S)
+from hvroc_ros.contract import NS_PER_S, EventError, decode_event, dt_to_ns
 
 
 @dataclass(frozen=True)
@@ -112,41 +97,6 @@ class Trial:
             'dt': self.dt,
             'analysed': self.analysed,
         }
-
-
-def encode_event(phase: str, fields: Mapping[str, Any]) -> str:
-    """Return the JSON text of one event (``phase`` first)."""
-    if phase not in PHASES:
-        raise EventError(f'phase: expected one of {PHASES}, got {phase!r}')
-    return json.dumps({'phase': phase, **fields}, separators=(',', ':'))
-
-
-def decode_event(text: str) -> dict[str, Any]:
-    """Parse and check one event.
-
-    Raises
-    ------
-    EventError
-        Not a JSON object, unknown phase, or a missing / non-numeric field of its phase.
-    """
-    try:
-        event = json.loads(text)
-    except (TypeError, ValueError) as error:
-        raise EventError(f'not JSON ({error})') from None
-    if not isinstance(event, dict):
-        raise EventError('not a JSON object')
-    phase = event.get('phase')
-    if phase not in PHASES:
-        raise EventError(f'phase: expected one of {PHASES}, got {phase!r}')
-    required = ('trial', 'step', 'due_ns') if phase == 'finished' else _TRIAL_KEYS
-    for key in required:
-        if key not in event:
-            raise EventError(f'{phase} event: missing {key!r}')
-    numeric = [k for k in required if k not in ('condition',)]
-    for key in numeric:
-        if finite_or_none(event[key]) is None:
-            raise EventError(f'{phase} event: {key} must be a finite number, got {event[key]!r}')
-    return event
 
 
 def trial_from_event(event: Mapping[str, Any]) -> Trial:

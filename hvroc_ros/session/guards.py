@@ -16,10 +16,11 @@ Two ways to read an input:
 answering each one (task scheduler, recorder).
 """
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
+
+from hvroc_ros.contract import finite_or_none
 
 
 class InputStatus(Enum):
@@ -29,17 +30,6 @@ class InputStatus(Enum):
     MISSING = 'missing'  # nothing received yet, or no answer for this step (lockstep)
     STALE = 'stale'  # newest value older than the timeout (zero-order hold)
     NOT_FINITE = 'not finite'  # the newest message held NaN or an infinity
-
-
-def finite_or_none(value: object) -> float | None:
-    """Return ``value`` as a float if it is a finite real number, else None."""
-    if isinstance(value, bool):
-        return None
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        return None
-    return number if math.isfinite(number) else None
 
 
 def all_finite(*values: float) -> bool:

@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.core.exceptions import ParameterError
-from hvroc_ros.session.events import Trial, dt_to_ns
+from hvroc_ros.session.events import Trial
 
 TARGETS = (-0.12, 0.0, 0.12)  # m, the study's block positions (paper, "Numerical example")
 ANALYSED = (-0.12, 0.12)  # m, start and target of the analysed reaches

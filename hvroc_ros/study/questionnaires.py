@@ -1,6 +1,7 @@
 """Post-condition questionnaires as data: item tables, validation and scoring (pure, no I/O).
 
-Three instruments are given after each condition block, in this fixed order (docs/study_notes.md §1):
+Three instruments are given after each condition block, in this fixed order
+(docs/study_notes.md §1):
 
 ``rtlx``
     Raw NASA-TLX: 6 subscale ratings 0-100 in steps of 5; score = unweighted mean.
@@ -16,9 +17,9 @@ Every raw response is stored as given; scores are always recomputed from the raw
 the tables below (docs/study_notes.md §1.2 asks for the table as data, with unit tests).
 
 Item wording was written down from the published English versions, not copied from the official
-sources; docs/study_notes.md §1.2 asks that the wording be checked against those sources (NASA for the TLX,
-D. de Waard's HFES-Europe page for Van der Laan, Jian et al. 2000) before the study. The scoring
-does not depend on the wording.
+sources; docs/study_notes.md §1.2 asks that the wording be checked against those sources (NASA for
+the TLX, D. de Waard's HFES-Europe page for Van der Laan, Jian et al. 2000) before the study. The
+scoring does not depend on the wording.
 """
 
 import math
@@ -122,7 +123,8 @@ RAW_TLX = Questionnaire(
     title='NASA Task Load Index, raw (unweighted)',
     version='1',
     source=(
-        'Hart & Staveland 1988, raw TLX (RTLX) as in docs/study_notes.md §1.2: TimDomino/nasa-tlx README '
+        'Hart & Staveland 1988, raw TLX (RTLX) as in docs/study_notes.md §1.2: '
+        'TimDomino/nasa-tlx README '
         '(0-100 in steps of 5); colleyRstats vignette "Scoring questionnaires"'
     ),
     scales=('tlx',),

@@ -1,4 +1,4 @@
-"""Synthetic recovery of the identification (docs/algorithms.md section 4.4) from Monte-Carlo trials."""
+"""Synthetic recovery of the identification (docs/algorithms.md 4.4) from Monte-Carlo trials."""
 
 from dataclasses import replace
 

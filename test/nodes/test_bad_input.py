@@ -14,12 +14,12 @@ import pytest
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from hvroc_ros.contract import encode_event
 from hvroc_ros.nodes._ros import EVENTS_QOS, EVENTS_TOPIC, spin_until
 from hvroc_ros.nodes.hvroc_automation import HvrocAutomation
 from hvroc_ros.nodes.mass_damper_sim import MassDamperSim
 from hvroc_ros.nodes.sim_human import SimHuman
 from hvroc_ros.nodes.task_scheduler import TaskScheduler
-from hvroc_ros.session.events import encode_event
 from hvroc_ros.session.schedule import ScheduleConfig, TaskSchedule
 from test.nodes.conftest import INF, NAN, Probe, overrides, settle
 from test.session.helpers import SUBJECT_FILE, other_subject, write_test_gains

@@ -1,4 +1,5 @@
-"""The shipped iiwa14 URDF against the KUKA datasheet and the Pinocchio checks of docs/ros_notes.md 1.5.
+"""The shipped iiwa14 URDF against the KUKA datasheet and the Pinocchio checks of
+docs/ros_notes.md 1.5.
 
 lbr_description style: the published numbers are data in their source units (kg, m, degrees,
 deg/s, Nm), converted only at comparison time; every failure states expected, found, unit, joint.

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hvroc_ros.contract import decode_event, dt_to_ns, encode_event
 from hvroc_ros.core.automation import (
     AutomationGains,
     automation_estimator,
@@ -15,7 +16,7 @@ from hvroc_ros.io.gains_file import save_gains
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.session.automation_side import TrialAutomation
-from hvroc_ros.session.events import TrialClock, decode_event, dt_to_ns, encode_event
+from hvroc_ros.session.events import TrialClock
 from hvroc_ros.session.human_side import HumanSide, SimulatedParticipant
 from hvroc_ros.session.plant_side import SplitForcePlant
 from hvroc_ros.session.schedule import EventCursor, ScheduleConfig, TaskSchedule

@@ -4,14 +4,8 @@ import json
 
 import pytest
 
-from hvroc_ros.session.events import (
-    EventError,
-    TrialClock,
-    decode_event,
-    dt_to_ns,
-    encode_event,
-    trial_from_event,
-)
+from hvroc_ros.contract import EventError, decode_event, dt_to_ns, encode_event
+from hvroc_ros.session.events import TrialClock, trial_from_event
 from hvroc_ros.session.schedule import ScheduleConfig, TaskSchedule
 
 DT_NS = dt_to_ns(0.01)

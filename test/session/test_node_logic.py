@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from hvroc_ros.contract import decode_event, encode_event
 from hvroc_ros.core.automation import coupled_loop
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.core.moments import propagate_moments
 from hvroc_ros.core.plant import F, P, V, build_plant
 from hvroc_ros.session.automation_side import TrialAutomation
-from hvroc_ros.session.events import TrialClock, decode_event, encode_event
+from hvroc_ros.session.events import TrialClock
 from hvroc_ros.session.plant_side import SplitForcePlant
 from hvroc_ros.session.schedule import ScheduleConfig, TaskSchedule
 from test.session.helpers import fixed_weight_gains, paper_subject, pure_session
