@@ -16,11 +16,11 @@ What Jazzy's rosbag2 writes and this module reproduces (docs/ros_notes.md sectio
 """
 
 import os
-import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from errno import EEXIST
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import IO, Any, NamedTuple
 
 import yaml
 from mcap.writer import CompressionType
@@ -29,6 +29,7 @@ from rosbags.interfaces import Qos
 
 from hvroc_ros import __version__
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.files import FileError, open_private
 from hvroc_ros.io.qos import dump_offered_qos, qos_to_dict
 
 METADATA_VERSION = 9
@@ -146,51 +147,36 @@ def dump_yaml(data: object) -> str:
     return yaml.dump(data, Dumper=_IndentedDumper, sort_keys=False, default_flow_style=False)
 
 
-def write_file_atomic(path: Path, text: str, *, mode: int = 0o600) -> None:
-    """Write ``text`` to ``path`` via a unique temp file, fsync and ``os.replace``."""
-    tmp = path.with_name(f'.{path.name}.{os.getpid()}.{threading.get_ident()}.tmp')
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, mode)
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8') as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    fsync_dir(path.parent)
-
-
-def fsync_dir(path: Path) -> None:
-    """Persist directory entries (new or renamed files) of ``path``."""
-    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 class McapBagFile:
     """One MCAP file of a bag with rosbag2 conventions; not thread-safe (see :class:`BagWriter`).
 
-    Creates ``path`` exclusively (mode 0o600); never overwrites. Used by :class:`BagWriter` and by
-    the repair tool.
+    Creates ``path`` exclusively (mode 0o600) and never overwrites, unless given ``stream``: the
+    repair tool writes into :func:`~hvroc_ros.io.files.atomic_writer`'s stream, which it then owns
+    (:meth:`finish` leaves it open).
     """
 
     def __init__(
-        self, path: Path, *, compression: str = 'zstd', chunk_size: int = 1 << 20
+        self,
+        path: Path,
+        *,
+        compression: str = 'zstd',
+        chunk_size: int = 1 << 20,
+        stream: IO[bytes] | None = None,
     ) -> None:
         if compression not in COMPRESSION:
             raise BagError(
                 f'compression must be one of {sorted(COMPRESSION)}, got {compression!r}'
             )
         self.path = path
-        try:
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o600)
-        except FileExistsError:
-            raise BagError(f'{path} exists already, not overwriting') from None
-        self.stream = os.fdopen(fd, 'wb')
+        self._owns_stream = stream is None
+        if stream is None:
+            try:
+                stream = open_private(path, 'xb')
+            except FileError as error:
+                if error.errno == EEXIST:
+                    raise BagError(f'{path} exists already, not overwriting') from None
+                raise
+        self.stream = stream
         self._writer = McapWriter(
             self.stream, chunk_size=chunk_size, compression=COMPRESSION[compression]
         )
@@ -253,10 +239,11 @@ class McapBagFile:
         return [replace(t, message_count=self.counts[n]) for n, t in self.topics.items()]
 
     def finish(self, metadata: Mapping[str, Any], *, fsync: bool = True) -> None:
-        """Write the final ``rosbag2`` record, summary and footer; close the file."""
+        """Write the final ``rosbag2`` record, summary and footer; close the file if it owns it."""
         self.add_rosbag2_metadata(metadata)
         self._writer.finish()
         self.stream.flush()
         if fsync:
             os.fsync(self.stream.fileno())
-        self.stream.close()
+        if self._owns_stream:
+            self.stream.close()

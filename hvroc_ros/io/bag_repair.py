@@ -34,10 +34,9 @@ from hvroc_ros.io.bag_mcap import (
     McapBagFile,
     build_metadata,
     dump_yaml,
-    fsync_dir,
-    write_file_atomic,
 )
 from hvroc_ros.io.bag_reader import BagInfo, bag_info, load_metadata
+from hvroc_ros.io.files import atomic_writer, write_text
 from hvroc_ros.io.qos import QosError, load_offered_qos
 
 _MAGIC = b'\x89MCAP0\r\n'
@@ -218,14 +217,12 @@ def _summarise_complete(path: Path) -> _FileResult | None:
 
 def _rewrite(path: Path, custom_data: Mapping[str, str], ros_distro: str) -> _FileResult:
     scanner = _Scanner(path)
-    tmp = path.with_name(f'{path.name}.repair.tmp')
-    tmp.unlink(missing_ok=True)  # a leftover of an interrupted repair: derived data only
     schemas: dict[int, Schema] = {}
     channels: dict[int, str] = {}
     embedded = None
     orphans = 0
     out: McapBagFile | None = None
-    try:
+    with atomic_writer(path) as stream:  # the original is renamed away just before the replace
         for record in scanner.records():
             if isinstance(record, Schema):
                 schemas[record.id] = record
@@ -233,7 +230,9 @@ def _rewrite(path: Path, custom_data: Mapping[str, str], ros_distro: str) -> _Fi
                 schema = schemas.get(record.schema_id)
                 if schema is None:
                     continue
-                out = out or McapBagFile(tmp, compression=scanner.compression or 'zstd')
+                out = out or McapBagFile(
+                    path, compression=scanner.compression or 'zstd', stream=stream
+                )
                 out.add_topic(_topic(record, schema), schema.encoding, schema.data)
                 channels[record.id] = record.topic
             elif isinstance(record, Message):
@@ -246,22 +245,15 @@ def _rewrite(path: Path, custom_data: Mapping[str, str], ros_distro: str) -> _Fi
                 )
             elif isinstance(record, Metadata):
                 embedded = _rosbag2_record(record) or embedded
-        out = out or McapBagFile(tmp, compression=scanner.compression or 'zstd')
+        out = out or McapBagFile(path, compression=scanner.compression or 'zstd', stream=stream)
         original = _free_name(path.with_name(f'{path.name}.orig'))
         custom = {**custom_data, STATE_KEY: 'repaired', 'hvroc_repaired_from': original.name}
         stats = out.stats()._replace(path=path.name)
         metadata = build_metadata(
             topics=out.topic_list(), files=[stats], custom_data=custom, ros_distro=ros_distro
         )
-        out.finish(metadata)
-    except BaseException:
-        if out is not None and not out.stream.closed:
-            out.stream.close()
-        tmp.unlink(missing_ok=True)
-        raise
-    os.rename(path, original)
-    os.rename(tmp, path)
-    fsync_dir(path.parent)
+        out.finish(metadata, fsync=False)  # atomic_writer syncs the file and the folder
+        os.rename(path, original)
     return _FileResult(
         stats=stats,
         topics=out.topic_list(),
@@ -357,7 +349,7 @@ def repair_bag(path: str | os.PathLike) -> RepairSummary:
         custom_data=custom,
         ros_distro=distro or ROS_DISTRO,
     )
-    write_file_atomic(meta_path, dump_yaml(metadata))
+    write_text(meta_path, dump_yaml(metadata))
     return RepairSummary(
         path=bag,
         repaired=True,

@@ -23,6 +23,7 @@ when they stop, so a SIGKILL loses at most about ``flush_interval`` seconds of m
 ``fsync=True`` the background thread also calls ``os.fsync`` after each flush (power loss).
 """
 
+import errno
 import os
 import re
 import threading
@@ -43,9 +44,8 @@ from hvroc_ros.io.bag_mcap import (
     McapBagFile,
     build_metadata,
     dump_yaml,
-    fsync_dir,
-    write_file_atomic,
 )
+from hvroc_ros.io.files import FileError, private_dir, write_text
 from hvroc_ros.io.qos import qos_from_dict, qos_from_rclpy
 
 _TOPIC_RE = re.compile(r'^(/[A-Za-z0-9_~{}]+)+$')
@@ -150,10 +150,11 @@ class BagWriter:
         """
         if self._file is not None or self._closed:
             raise BagError(f'bag {self.path} was already opened')
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
-            self.path.mkdir(mode=0o700)
-        except FileExistsError:
+            private_dir(self.path, exist_ok=False)
+        except FileError as error:
+            if error.errno != errno.EEXIST:
+                raise BagError(str(error)) from None
             raise BagError(
                 f'bag directory {self.path} exists already; not overwriting '
                 '(allocate a new run directory instead)'
@@ -165,7 +166,6 @@ class BagWriter:
         self._file.flush()
         self._state.dirty = True
         self._write_metadata(self._metadata_locked())  # also fsyncs the bag directory
-        fsync_dir(self.path.parent)
         self._thread = threading.Thread(
             target=self._flush_loop, name='hvroc-bag-flush', daemon=True
         )
@@ -348,7 +348,7 @@ class BagWriter:
 
     def _write_metadata(self, metadata: Mapping[str, Any]) -> None:
         with self._meta_lock:
-            write_file_atomic(self.path / 'metadata.yaml', dump_yaml(metadata))
+            write_text(self.path / 'metadata.yaml', dump_yaml(metadata))
 
     def _flush_loop(self) -> None:
         state = self._state

@@ -6,6 +6,8 @@ from typing import Any
 
 import numpy as np
 
+from hvroc_ros.io.files import atomic_writer
+
 _STYLES = {
     'human': {'color': 'tab:red', 'linestyle': '-'},
     'high': {'color': 'tab:blue', 'linestyle': '-'},
@@ -21,6 +23,15 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _save(figure: Any, path: str | Path) -> None:
+    """Write ``figure`` as PNG through the private atomic writer, then free it."""
+    try:
+        with atomic_writer(path) as stream:
+            figure.savefig(stream, dpi=120, format='png')
+    finally:
+        _pyplot().close(figure)
 
 
 def plot_conditions(path: str | Path, curves: Sequence[dict[str, Any]]) -> None:
@@ -49,8 +60,7 @@ def plot_conditions(path: str | Path, curves: Sequence[dict[str, Any]]) -> None:
     for axis in (mean_axis, var_axis):
         axis.grid(alpha=0.3)
     figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    _save(figure, path)
 
 
 def plot_trials(
@@ -92,5 +102,4 @@ def plot_trials(
         axis.legend(loc='best')
         axis.grid(alpha=0.3)
     figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    _save(figure, path)

@@ -15,6 +15,7 @@ import numpy as np
 from hvroc_ros.core.automation import AutomationGains
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.human import SubjectParameters
+from hvroc_ros.io.files import atomic_writer
 from hvroc_ros.io.subject_file import subject_hash
 
 FORMAT_VERSION = 1
@@ -38,7 +39,7 @@ def save_gains(
     subject: SubjectParameters,
     metadata: dict[str, Any] | None = None,
 ) -> None:
-    """Write gains for ``subject`` to ``path`` (.npz), atomically."""
+    """Write gains for ``subject`` to ``path`` (.npz), atomically and owner-only (0o600)."""
     path = Path(path)
     header = {
         'format_version': FORMAT_VERSION,
@@ -47,15 +48,14 @@ def save_gains(
         'subject_hash': subject_hash(subject),
         **(metadata or {}),
     }
-    temporary = path.with_name(path.name + '.tmp.npz')
-    np.savez(
-        temporary,
-        L_A=gains.L_A,
-        K_A=gains.K_A,
-        L_H=gains.L_H,
-        metadata=np.array(json.dumps(header)),
-    )
-    temporary.replace(path)
+    with atomic_writer(path) as stream:
+        np.savez(
+            stream,
+            L_A=gains.L_A,
+            K_A=gains.K_A,
+            L_H=gains.L_H,
+            metadata=np.array(json.dumps(header)),
+        )
 
 
 def load_gains(path: str | Path, subject: SubjectParameters | None = None) -> GainsFile:

@@ -17,6 +17,7 @@ import yaml
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.core.plant import PlantParameters
+from hvroc_ros.io.files import write_text
 
 _MODEL_KEYS = ('dt', 'horizon', 'reach', 'plant', 'cost', 'noise')
 _PLANT_DEFAULTS = PlantParameters()
@@ -169,13 +170,11 @@ def subject_to_dict(subject: SubjectParameters) -> dict[str, Any]:
 def save_subject(
     path: str | Path, subject: SubjectParameters, metadata: dict[str, Any] | None = None
 ) -> None:
-    """Write a subject file (model keys first, then ``metadata`` blocks), atomically."""
+    """Write a subject file (model keys first, then ``metadata`` blocks), atomically, 0o600."""
     path = Path(path)
     document = subject_to_dict(subject) | (metadata or {})
     header = '# hvroc_ros subject file: cost.Q_N on [p - p_ref, v, f, g, p_ref]; SI units.\n'
-    temporary = path.with_name(path.name + '.tmp')
-    temporary.write_text(header + yaml.safe_dump(document, sort_keys=False))
-    temporary.replace(path)
+    write_text(path, header + yaml.safe_dump(document, sort_keys=False))
 
 
 def subject_hash(subject: SubjectParameters) -> str:
