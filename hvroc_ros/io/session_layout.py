@@ -1,20 +1,25 @@
-"""BIDS-like layout of the study data: ``ROOT/sub-<ID>/ses-<NN>/`` with ``session.json``.
+"""Every path of a study folder (BIDS-like), and the ``session.json`` sidecar of a session.
 
 ::
 
-    ROOT/                         # 0o700
-      sub-P07/                    # 0o700; the label is a pseudonym (study code), never a name
-        ses-01/                   # 0o700
-          session.json            # 0o600; sidecar, updated atomically (temp file + os.replace)
-          run-01/                 # one rosbag2 bag directory per run (written by BagWriter)
-          run-02/                 # a restarted session gets the next run; nothing is overwritten
+    ROOT/                           # 0o700 (every folder; every file 0o600: hvroc_ros.io.files)
+      sub-P07/                      # participant; the label is a pseudonym (study code)
+        study.json                  # the study procedure's state and checkpoints
+        model/                      # subject_identified.yaml (+ .png), gains_<high|low>.npz
+        report/                     # sub-P07_report.html, metrics.json, the figures
+        ses-01/
+          session.json              # sidecar, updated atomically (temp file + os.replace)
+          beh/                      # questionnaire answers of the session
+          run-01/                   # one rosbag2 bag directory per run (written by BagWriter)
+          run-01_params.yaml        # the run's node parameters, _report.json, _logs/
+          run-02/                   # a restarted session gets the next run; nothing is overwritten
 
 ``session.json`` holds the participant pseudonym, session number, condition, condition order,
 SHA-256 of the configuration and gains files, ``hvroc_ros.__version__``, start and stop times (UTC,
 ISO 8601) and the run list. Read-modify-write of the sidecar is serialised with ``flock`` on
-``.session.lock`` so that two processes cannot allocate the same run.
+``.session.lock`` so that two processes cannot allocate the same run. :class:`StudyPaths` names
+the files of one participant, so that no other module builds a study path by hand.
 """
-
 import copy
 import datetime as dt
 import fcntl
@@ -24,16 +29,17 @@ import os
 import re
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from hvroc_ros import __version__
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.files import open_private, private_dir, write_json
 
 SIDECAR = 'session.json'
 SIDECAR_FORMAT = 1
-DIR_MODE = 0o700
-FILE_MODE = 0o600
+STUDY_STATE = 'study.json'
 MAX_INDEX = 99  # ses-NN, run-NN
 _LABEL_RE = re.compile(r'^[A-Za-z0-9]{1,16}$')
 _RUN_RE = re.compile(r'^run-(\d+)')
@@ -101,21 +107,108 @@ def _check_index(value: int, name: str) -> int:
     return value
 
 
-def make_private_dir(path: Path) -> None:
-    """Create ``path`` (its parent must exist) readable by its owner only; accept it if present."""
-    try:
-        path.mkdir(mode=DIR_MODE)
-    except FileExistsError:
-        if not path.is_dir():
-            raise LayoutError(f'{path} exists and is not a directory') from None
-        return
-    os.chmod(path, DIR_MODE)  # mkdir's mode is filtered by the umask; be explicit
+def participant_dir(root: str | os.PathLike, participant_id: str) -> Path:
+    """Return ``root/sub-<ID>`` (validated, not created)."""
+    return Path(root) / f'sub-{validate_pseudonym(participant_id)}'
 
 
 def session_dir(root: str | os.PathLike, participant_id: str, session: int) -> Path:
     """Return ``root/sub-<ID>/ses-<NN>`` (validated, not created)."""
-    label = validate_pseudonym(participant_id)
-    return Path(root) / f'sub-{label}' / f'ses-{_check_index(session, "session"):02d}'
+    return participant_dir(root, participant_id) / f'ses-{_check_index(session, "session"):02d}'
+
+
+def report_filename(participant: str) -> str:
+    """Return ``sub-<label>_report.html``, with every character but ``[A-Za-z0-9-]`` as ``_``."""
+    return f'sub-{re.sub(r"[^A-Za-z0-9-]", "_", participant)[:32] or "_"}_report.html'
+
+
+class RunPaths(NamedTuple):
+    """The files of one run next to its bag, all named after ``run-<NN>``."""
+
+    bag: Path
+    params: Path
+    report: Path
+    logs: Path
+
+
+def run_paths(session_directory: str | os.PathLike, run: int) -> RunPaths:
+    """Return the bag directory, parameter file, node report and log folder of ``run``."""
+    stem = Path(session_directory) / f'run-{_check_index(run, "run"):02d}'
+    return RunPaths(
+        stem, Path(f'{stem}_params.yaml'), Path(f'{stem}_report.json'), Path(f'{stem}_logs')
+    )
+
+
+@dataclass(frozen=True)
+class StudyPaths:
+    """Where the study procedure of one participant keeps its files (nothing is created).
+
+    Attributes
+    ----------
+    root : pathlib.Path
+        Study data root (``--out``).
+    participant : str
+        Pseudonym, validated on construction.
+    """
+
+    root: Path
+    participant: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'root', Path(self.root))
+        validate_pseudonym(self.participant)
+
+    @property
+    def participant_dir(self) -> Path:
+        """``ROOT/sub-<ID>``."""
+        return participant_dir(self.root, self.participant)
+
+    @property
+    def state(self) -> Path:
+        """The procedure's state, ``sub-<ID>/study.json``."""
+        return self.participant_dir / STUDY_STATE
+
+    @property
+    def model_dir(self) -> Path:
+        """``sub-<ID>/model``: the identified model and the gains."""
+        return self.participant_dir / 'model'
+
+    @property
+    def identified_subject(self) -> Path:
+        """The subject file identified from the human-only block."""
+        return self.model_dir / 'subject_identified.yaml'
+
+    @property
+    def identified_figure(self) -> Path:
+        """Data vs identified model (Fig. 2a), next to the subject file."""
+        return self.identified_subject.with_suffix('.png')
+
+    def gains(self, variability: str) -> Path:
+        """Return the gains file synthesised for ``variability`` (``high`` or ``low``)."""
+        return self.model_dir / f'gains_{variability}.npz'
+
+    @property
+    def report_dir(self) -> Path:
+        """``sub-<ID>/report``: the report, its metrics and figures."""
+        return self.participant_dir / 'report'
+
+    @property
+    def report(self) -> Path:
+        """The participant's HTML report."""
+        return self.report_dir / report_filename(self.participant)
+
+    @property
+    def metrics(self) -> Path:
+        """The objective metrics of every block, ``report/metrics.json``."""
+        return self.report_dir / 'metrics.json'
+
+    def session(self, session: int) -> Path:
+        """Return ``sub-<ID>/ses-<NN>``."""
+        return session_dir(self.root, self.participant, session)
+
+    def questionnaire_dir(self, session: int) -> Path:
+        """Return ``ses-<NN>/beh``, the answers given after that session's block."""
+        return self.session(session) / 'beh'
 
 
 def sha256_file(path: str | os.PathLike, *, block_size: int = 1 << 20) -> str:
@@ -136,35 +229,15 @@ def sha256_file(path: str | os.PathLike, *, block_size: int = 1 << 20) -> str:
     return digest.hexdigest()
 
 
-def write_json_atomic(path: Path, content: Mapping[str, Any]) -> None:
-    """Write ``content`` as JSON to ``path`` (mode 0o600) via a synced temporary file."""
-    tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp')
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, FILE_MODE)
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8') as stream:
-            json.dump(content, stream, indent=2, ensure_ascii=False)
-            stream.write('\n')
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+def _write_sidecar(directory: Path, content: Mapping[str, Any]) -> None:
+    write_json(directory / SIDECAR, content, indent=2, ensure_ascii=False)
 
 
 @contextmanager
 def _locked(directory: Path) -> Iterator[None]:
-    fd = os.open(directory / '.session.lock', os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, FILE_MODE)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        yield
-    finally:
-        os.close(fd)  # releases the lock
+    with open_private(directory / '.session.lock', 'a') as lock:
+        fcntl.flock(lock.fileno(), fcntl.LOCK_EX)
+        yield  # closing the file releases the lock
 
 
 def read_session(directory: str | os.PathLike) -> dict[str, Any]:
@@ -198,7 +271,7 @@ def update_session(
         content = read_session(directory)
         updated = copy.deepcopy(content)
         change(updated)
-        write_json_atomic(directory / SIDECAR, updated)
+        _write_sidecar(directory, updated)
     return updated
 
 
@@ -253,8 +326,7 @@ def open_session(
         'config_sha256': sha256_file(config_path) if config_path is not None else None,
         'gains_sha256': sha256_file(gains_path) if gains_path is not None else None,
     }
-    for path in (Path(root), directory.parent, directory):
-        make_private_dir(path)
+    private_dir(directory)
     with _locked(directory):
         if (directory / SIDECAR).exists():
             existing = read_session(directory)
@@ -274,7 +346,7 @@ def open_session(
             'runs': [],
             **dict(extra or {}),
         }
-        write_json_atomic(directory / SIDECAR, content)
+        _write_sidecar(directory, content)
     return directory
 
 
@@ -321,7 +393,7 @@ def allocate_run(directory: str | os.PathLike) -> tuple[int, Path]:
         allocated.append(number)
 
     update_session(directory, change)
-    return allocated[0], directory / f'run-{allocated[0]:02d}'
+    return allocated[0], run_paths(directory, allocated[0]).bag
 
 
 def update_run(directory: str | os.PathLike, run: int, **fields: Any) -> dict[str, Any]:

@@ -25,26 +25,23 @@ import hvroc_ros
 from hvroc_ros.analysis.segment import segment
 from hvroc_ros.analysis.summary import write_session_analysis
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.session_layout import (
-    make_private_dir,
-    session_dir,
+    STUDY_STATE,
+    StudyPaths,
     sha256_file,
     validate_pseudonym,
-    write_json_atomic,
 )
-from hvroc_ros.session.runner import SessionSpec, run_session
-from hvroc_ros.study.forms import (
-    administer,
-    answers_filename,
-    read_answers,
-    simulate_condition,
-    write_answers,
-)
+from hvroc_ros.run.runner import run_session
+from hvroc_ros.run.spec import SessionSpec
+from hvroc_ros.study.answers import answers_filename, read_answers, write_answers
+from hvroc_ros.study.forms import administer
 from hvroc_ros.study.report import write_report
+from hvroc_ros.study.simulated_answers import simulate_condition
 from hvroc_ros.workflow import PAPER_TRANSITION, identify_from_bags, synthesize_to_file
 
-STATE_FILE = 'study.json'
+STATE_FILE = STUDY_STATE
 ASSISTED = ('high', 'low')
 HUMAN_SESSION = 1
 
@@ -122,9 +119,8 @@ class Study:
     ) -> None:
         self.spec = spec
         self.stdin, self.stdout, self.say = stdin, stdout, report
-        self.root = Path(spec.out) / f'sub-{validate_pseudonym(spec.participant)}'
-        self.model_dir = self.root / 'model'
-        self.report_dir = self.root / 'report'
+        self.paths = StudyPaths(Path(spec.out), spec.participant)
+        self.root = self.paths.participant_dir
         self.state = self._open()
 
     def _settings(self) -> dict[str, Any]:
@@ -134,7 +130,7 @@ class Study:
         return settings
 
     def _open(self) -> dict[str, Any]:
-        path = self.root / STATE_FILE
+        path = self.paths.state
         if path.is_file():
             state = json.loads(path.read_text())
             if _with_defaults(state['settings']) != self._settings():
@@ -146,8 +142,7 @@ class Study:
             self.say(f'resuming the study of {self.spec.participant}: done {", ".join(done)}'
                      if done else f'resuming the study of {self.spec.participant}: nothing done')
             return state
-        Path(self.spec.out).mkdir(parents=True, exist_ok=True)
-        make_private_dir(self.root)
+        private_dir(self.paths.participant_dir)
         state = {
             'participant': self.spec.participant,
             'settings': self._settings(),
@@ -156,13 +151,16 @@ class Study:
             'software_version': hvroc_ros.__version__,
             'steps': {},
         }
-        write_json_atomic(path, state)
+        self._write_state(state)
         order = ' then '.join(state['order'])
         self.say(f'study of {self.spec.participant}: assisted order {order}')
         return state
 
+    def _write_state(self, state: dict[str, Any]) -> None:
+        write_json(self.paths.state, state, indent=2, ensure_ascii=False)
+
     def _save(self) -> None:
-        write_json_atomic(self.root / STATE_FILE, self.state)
+        self._write_state(self.state)
 
     def _step(self, name: str, action: Callable[[], dict[str, Any]]) -> dict[str, Any]:
         step = self.state['steps'].get(name, {})
@@ -179,7 +177,7 @@ class Study:
 
     def _block(self, session: int, condition: str, gains: Path | None) -> dict[str, Any]:
         trials = self.spec.human_trials if condition == 'human' else self.spec.assisted_trials
-        model = None if gains is None else self.model_dir / 'subject_identified.yaml'
+        model = None if gains is None else self.paths.identified_subject
         result = run_session(SessionSpec(
             participant=self.spec.participant,
             condition=condition,
@@ -201,14 +199,14 @@ class Study:
         return {'bag': str(result.bag), 'run': result.run}
 
     def _identify(self) -> dict[str, Any]:
-        make_private_dir(self.model_dir)
-        out = self.model_dir / 'subject_identified.yaml'
+        out, figure = self.paths.identified_subject, self.paths.identified_figure
+        private_dir(self.paths.model_dir)
         identify_from_bags([Path(self.state['steps']['human_block']['bag'])], out,
-                           report=self.say)
-        return {'subject': str(out), 'figure': str(out.with_suffix('.png'))}
+                           plot=figure, report=self.say)
+        return {'subject': str(out), 'figure': str(figure)}
 
     def _synthesize(self, variability: str) -> dict[str, Any]:
-        out = self.model_dir / f'gains_{variability}.npz'
+        out = self.paths.gains(variability)
         subject = Path(self.state['steps']['identification']['subject'])
         result, _ = synthesize_to_file(
             subject, variability, out, overrides={'seed': self.spec.seed + 1}
@@ -219,7 +217,7 @@ class Study:
         return {'gains': str(out), 'gains_sha256': sha256_file(out)}
 
     def _questionnaires(self, session: int, condition: str) -> dict[str, Any]:
-        directory = session_dir(self.spec.out, self.spec.participant, session) / 'beh'
+        directory = self.paths.questionnaire_dir(session)
         path = directory / answers_filename(self.spec.participant, condition, session)
         if not path.exists():  # written before an interruption: keep it, never ask twice
             if self.spec.sim_human:
@@ -238,8 +236,9 @@ class Study:
         bags = [Path(steps['human_block']['bag'])]
         bags += [Path(steps[f'block_{i}']['bag']) for i in (1, 2)]
         sets = segment(bags, transition=PAPER_TRANSITION)
-        analysis = write_session_analysis(sets, self.report_dir)
-        write_json_atomic(self.report_dir / 'metrics.json', analysis)
+        report_dir = private_dir(self.paths.report_dir)
+        analysis = write_session_analysis(sets, report_dir)
+        write_json(self.paths.metrics, analysis, indent=2, ensure_ascii=False)
         metrics = {name: next(iter(by.values())) for name, by in analysis['conditions'].items()}
         comparison = next(name for name in analysis['figures'] if name.startswith('fig2b'))
         questionnaires = {
@@ -260,18 +259,18 @@ class Study:
             },
         }
         path = write_report(
-            self.report_dir,
+            report_dir,
             participant=self.spec.participant,
             figures={
                 'model_vs_data': Path(steps['identification']['figure']),
-                'conditions': self.report_dir / comparison,
+                'conditions': report_dir / comparison,
             },
             metrics={name: {k: v for k, v in m.items() if not isinstance(v, list)}
                      for name, m in metrics.items()},
             questionnaires=questionnaires,
             reproducibility=reproducibility,
         )
-        return {'report': str(path), 'metrics': str(self.report_dir / 'metrics.json')}
+        return {'report': str(path), 'metrics': str(self.paths.metrics)}
 
     def run(self) -> Path:
         """Do every step not done yet; return the report's path."""

@@ -14,16 +14,16 @@ import html
 import math
 import numbers
 import os
-import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 from hvroc_ros import __version__
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.files import FileError, private_dir, write_text
+from hvroc_ros.io.session_layout import report_filename
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
-FILE_MODE = 0o600
 
 # Known figures: key -> caption (paper Fig. 2). Others are shown after these, captioned by key.
 FIGURE_CAPTIONS = {
@@ -255,11 +255,6 @@ def render_report(
     )
 
 
-def report_filename(participant: str) -> str:
-    """Return ``sub-<label>_report.html``, with every character but ``[A-Za-z0-9-]`` as ``_``."""
-    return f'sub-{re.sub(r"[^A-Za-z0-9-]", "_", participant)[:32] or "_"}_report.html'
-
-
 def write_report(
     out_dir: str | os.PathLike,
     *,
@@ -295,8 +290,8 @@ def write_report(
     Returns
     -------
     Path
-        ``out_dir / report_filename(participant)``, mode 0o600, written atomically; an existing
-        report is replaced (it is derived data).
+        ``out_dir / report_filename(participant)``, mode 0o600 in a 0o700 folder, written
+        atomically; an existing report is replaced (it is derived data).
 
     Raises
     ------
@@ -311,19 +306,8 @@ def write_report(
         reproducibility=reproducibility,
     )
     folder = Path(out_dir)
-    path = folder / report_filename(participant)
-    temporary = folder / f'.{path.name}.{os.getpid()}.tmp'
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, FILE_MODE)
-        with os.fdopen(fd, 'w', encoding='utf-8') as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.chmod(temporary, FILE_MODE)
-        os.replace(temporary, path)
-    except OSError as exc:
-        raise ReportError(f'cannot write {path}: {exc}') from None
-    finally:
-        temporary.unlink(missing_ok=True)
-    return path
+        private_dir(folder)
+        return write_text(folder / report_filename(participant), text)
+    except FileError as exc:
+        raise ReportError(str(exc)) from None

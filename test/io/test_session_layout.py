@@ -14,10 +14,12 @@ import hvroc_ros
 from hvroc_ros.io.bag import BagError, BagWriter
 from hvroc_ros.io.session_layout import (
     LayoutError,
+    StudyPaths,
     allocate_run,
     close_session,
     open_session,
     read_session,
+    run_paths,
     session_dir,
     sha256_file,
     update_run,
@@ -209,3 +211,21 @@ def test_sha256_file_matches_hashlib_and_reports_missing_files(tmp_path):
     assert sha256_file(path, block_size=1024) == hashlib.sha256(path.read_bytes()).hexdigest()
     with pytest.raises(LayoutError, match='cannot hash'):
         sha256_file(tmp_path / 'missing')
+
+
+def test_study_paths_name_every_file_of_a_participant(tmp_path):
+    paths = StudyPaths(tmp_path, 'P07')
+    root = tmp_path / 'sub-P07'
+    assert paths.state == root / 'study.json'
+    assert paths.identified_subject == root / 'model' / 'subject_identified.yaml'
+    assert paths.identified_figure == root / 'model' / 'subject_identified.png'
+    assert paths.gains('low') == root / 'model' / 'gains_low.npz'
+    assert paths.report == root / 'report' / 'sub-P07_report.html'
+    assert paths.metrics == root / 'report' / 'metrics.json'
+    assert paths.questionnaire_dir(2) == root / 'ses-02' / 'beh'
+    assert run_paths(paths.session(1), 3) == (
+        root / 'ses-01' / 'run-03', root / 'ses-01' / 'run-03_params.yaml',
+        root / 'ses-01' / 'run-03_report.json', root / 'ses-01' / 'run-03_logs',
+    )
+    with pytest.raises(LayoutError, match='pseudonym'):
+        StudyPaths(tmp_path, 'John Doe')

@@ -1,0 +1,57 @@
+"""Participant data is owner-only: a real session and a real study leave no group/other bits.
+
+Both run the ``hvroc`` command as a process (every node over DDS, the bag, the logs, the
+identified model, the gains, the questionnaires, the report) under the permissive umask 0o022,
+so that the modes checked are the ones the package sets, not the ones the environment imposes.
+"""
+
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+@pytest.fixture
+def permissive_umask():
+    previous = os.umask(0o022)  # inherited by the command and every node it starts
+    yield
+    os.umask(previous)
+
+
+def hvroc(*args, timeout):
+    result = subprocess.run([sys.executable, '-m', 'hvroc_ros.cli', *map(str, args)],
+                            capture_output=True, text=True, timeout=timeout)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def offenders(root: Path) -> list[str]:
+    """Every folder and file under ``root`` (itself included) with a group or other bit."""
+    paths = [root, *root.rglob('*')]
+    found = [
+        f'{stat.S_IMODE(mode):04o} {path.relative_to(root.parent)}'
+        for path in paths
+        if (mode := path.lstat().st_mode) & 0o077 and not stat.S_ISLNK(mode)
+    ]
+    assert len(paths) > 5, paths  # the command wrote its tree
+    return found
+
+
+def test_a_session_is_private(tmp_path, permissive_umask):
+    out = tmp_path / 'data'
+    hvroc('session', '--participant', 'P05', '--condition', 'human', '--sim-human',
+          '--no-robot', '--trials', '10', '--out', out, timeout=300)
+    assert offenders(out) == []
+
+
+def test_a_study_is_private(tmp_path, permissive_umask):
+    out = tmp_path / 'data'
+    hvroc('study', '--participant', 'P06', '--out', out, '--sim-human', '--trials', '12',
+          '--assisted-trials', '6', '--seed', '3', timeout=900)
+    root = out / 'sub-P06'
+    assert (root / 'report' / 'sub-P06_report.html').is_file()
+    assert offenders(out) == []
