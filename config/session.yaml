@@ -70,3 +70,17 @@
     compression: zstd             # zstd | lz4 | none
     discovery_period: 0.5         # s
     progress_every: 5             # states between progress reports to a lockstep sim
+
+/**/display:
+  ros__parameters:
+    width_px: 1280                # px
+    height_px: 720                # px
+    span_m: 0.36                  # m, world width shown across the screen (targets at +-0.12)
+    fall_time_s: 2.0              # s, a block is visible this long before it is due
+    linger_s: 0.5                 # s, a landed block stays this long on the axis
+    block_width_m: 0.03           # m
+    rate_hz: 60.0                 # Hz, frame rate
+    mode: headless                # headless | windowed | fullscreen
+    vsync: false                  # wait for the vertical blank on flip (windowed/fullscreen)
+    png_dir: ''                   # directory for PNG frame dumps; empty: none
+    png_every: 0                  # frames, dump every k-th frame; 0: none

@@ -25,15 +25,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from hvroc_ros import contract
 from hvroc_ros.core.exceptions import HvrocError
 
 Colour = tuple[int, int, int]
-TARGETS_M = (-0.12, 0.0, 0.12)  # the study's target positions (world frame) [m]
-DEFAULT_RATE_HZ = 60.0  # frame rate of the participant display [Hz]
 
 
 class SceneError(HvrocError, ValueError):
-    """A scene configuration, block or task event is invalid."""
+    """A scene configuration is invalid or the frame pacer was not started."""
 
 
 @dataclass(frozen=True)
@@ -56,9 +55,12 @@ def _check_positive(value: float, name: str, *, integer: bool = False) -> None:
         raise SceneError(f'{name} must be finite and > 0, got {value!r}')
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SceneConfig:
     """Screen mapping and look of the falling-block display.
+
+    The fields up to ``block_width_m`` are the display node's parameters and have no default
+    here: their defaults live once, in ``config/session.yaml``.
 
     Attributes
     ----------
@@ -70,12 +72,12 @@ class SceneConfig:
         How long a block is visible before it is due [s].
     linger_s : float
         How long a landed block stays after its due time [s] (0 removes it at due).
+    block_width_m : float
+        Block width in world units [m], so it scales with the mapping.
     axis_from_bottom_px : int
         Distance of the task axis from the bottom edge [px].
     top_margin_px : int
         Top edge of a block that has just appeared [px].
-    block_width_m : float
-        Block width in world units [m], so it scales with the mapping.
     block_height_px : int
         Block height [px].
     cursor_radius_px : int
@@ -96,19 +98,19 @@ class SceneConfig:
         lies outside the span, or the axis leaves no room to fall.
     """
 
-    width_px: int = 1280
-    height_px: int = 720
-    span_m: float = 0.36
-    fall_time_s: float = 2.0
-    linger_s: float = 0.5
+    width_px: int
+    height_px: int
+    span_m: float
+    fall_time_s: float
+    linger_s: float
+    block_width_m: float
     axis_from_bottom_px: int = 120
     top_margin_px: int = 20
-    block_width_m: float = 0.03
     block_height_px: int = 24
     cursor_radius_px: int = 12
     target_half_height_px: int = 18
     line_width_px: int = 3
-    targets_m: tuple[float, ...] = TARGETS_M
+    targets_m: tuple[float, ...] = contract.TARGETS_M
     palette: Palette = field(default_factory=Palette)
 
     def __post_init__(self) -> None:
@@ -340,39 +342,17 @@ def build_scene(
 
 
 def block_from_event(event: Mapping[str, Any]) -> Block | None:
-    """Return the block announced by one task event, or ``None`` for any other phase.
+    """Return the block an ``announce`` event adds, or ``None`` for any other phase.
 
-    Parameters
-    ----------
-    event : mapping
-        A decoded ``/hvroc/task/events`` message, e.g. ``{"phase": "announce", "trial": 3,
-        "target": 0.12, "due": 1712.5}`` (target in m, due in ROS time s). Extra keys are
-        ignored.
-
-    Raises
-    ------
-    SceneError
-        If an ``announce`` event lacks ``trial``, ``target`` or ``due`` or has a non-finite or
-        non-numeric value, or the event is not a JSON object.
+    ``event`` comes from :func:`hvroc_ros.contract.decode_event`, which has checked its fields;
+    the due time is the stamp of the trial's first step, ``due_ns``, on the ROS clock.
     """
-    if not isinstance(event, Mapping):
-        raise SceneError(f'task event must be a JSON object, got {type(event).__name__}')
-    if event.get('phase') != 'announce':
+    if event['phase'] != 'announce':
         return None
-    values = {}
-    for key in ('trial', 'target', 'due'):
-        value = event.get(key)
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or not math.isfinite(value)
-        ):
-            raise SceneError(f'announce event: {key!r} must be a finite number, got {value!r}')
-        values[key] = value
-    if values['trial'] != int(values['trial']):
-        raise SceneError(f"announce event: 'trial' must be an integer, got {values['trial']!r}")
     return Block(
-        trial=int(values['trial']), target_m=float(values['target']), due_s=float(values['due'])
+        trial=int(event['trial']),
+        target_m=float(event['target']),
+        due_s=event['due_ns'] / contract.NS_PER_S,
     )
 
 
@@ -428,7 +408,7 @@ class FramePacer:
     (0.006, False, 0.012667)
     """
 
-    rate_hz: float = DEFAULT_RATE_HZ
+    rate_hz: float
     _deadline: float = field(default=math.nan, init=False, repr=False)
     _last_flip: float = field(default=math.nan, init=False, repr=False)
     _frames: int = field(default=0, init=False, repr=False)

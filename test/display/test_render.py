@@ -13,7 +13,16 @@ from PIL import Image  # Pillow comes with matplotlib
 from hvroc_ros.display.render import Renderer, RenderError, render_png
 from hvroc_ros.display.scene import Block, SceneConfig, build_scene
 
-CONFIG = SceneConfig(width_px=480, height_px=270, axis_from_bottom_px=60, block_height_px=20)
+CONFIG = SceneConfig(
+    width_px=480,
+    height_px=270,
+    span_m=0.36,
+    fall_time_s=2.0,
+    linger_s=0.5,
+    block_width_m=0.03,
+    axis_from_bottom_px=60,
+    block_height_px=20,
+)
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 
 

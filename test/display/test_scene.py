@@ -1,9 +1,11 @@
 """Scene geometry (pure): block height, landing at due, columns, cursor, linger, config, pacing."""
 
 import math
+from dataclasses import replace
 
 import pytest
 
+from hvroc_ros import contract
 from hvroc_ros.display.scene import (
     Block,
     CircleShape,
@@ -119,7 +121,7 @@ def test_linger_removal():
     other = Block(10, 0.12, 6.0)
     assert prune_blocks(CONFIG, [block, other], 5.5) == [block, other]
     assert prune_blocks(CONFIG, [block, other], 5.6) == [other]
-    no_linger = SceneConfig(linger_s=0.0)
+    no_linger = replace(CONFIG, linger_s=0.0)
     assert prune_blocks(no_linger, [block], 5.0) == [block]
     assert prune_blocks(no_linger, [block], 5.0 + 1e-9) == []
 
@@ -154,22 +156,37 @@ def test_scene_is_deterministic_and_ordered():
 )
 def test_bad_config_refused(changes, message):
     with pytest.raises(SceneError, match=message):
-        SceneConfig(**changes)
+        replace(CONFIG, **changes)
 
 
-def test_block_from_event():
-    event = {'phase': 'announce', 'trial': 3, 'target': 0.12, 'due': 1712.5, 'extra': 'ok'}
-    assert block_from_event(event) == Block(3, 0.12, 1712.5)
-    assert block_from_event({'phase': 'switch', 'trial': 3}) is None
-    assert block_from_event({}) is None
-    with pytest.raises(SceneError, match="'due' must be a finite number"):
-        block_from_event({'phase': 'announce', 'trial': 3, 'target': 0.12})
-    with pytest.raises(SceneError, match="'target' must be a finite number, got 'left'"):
-        block_from_event({'phase': 'announce', 'trial': 3, 'target': 'left', 'due': 1.0})
-    with pytest.raises(SceneError, match="'trial' must be an integer"):
-        block_from_event({'phase': 'announce', 'trial': 3.5, 'target': 0.0, 'due': 1.0})
-    with pytest.raises(SceneError, match='must be a JSON object'):
-        block_from_event([1, 2])
+TRIAL = {
+    'trial': 3,
+    'start': -0.12,
+    'target': 0.12,
+    'condition': 'human',
+    'step': 171250,
+    'due_ns': 1712_500_000_000,
+    'samples': 100,
+    'dt': 0.01,
+}
+
+
+def _decoded(phase, **changes):
+    return contract.decode_event(contract.encode_event(phase, TRIAL | changes))
+
+
+def test_block_from_event_takes_the_due_time_from_due_ns():
+    assert block_from_event(_decoded('announce', extra='ok')) == Block(3, 0.12, 1712.5)
+    assert block_from_event(_decoded('announce', due=0.0)).due_s == 1712.5
+    assert block_from_event(_decoded('start')) is None
+    assert block_from_event(_decoded('end')) is None
+    finished = contract.encode_event('finished', {'trial': 4, 'step': 9, 'due_ns': 90})
+    assert block_from_event(contract.decode_event(finished)) is None
+
+
+def test_node_parameters_have_no_default_in_the_scene():
+    with pytest.raises(TypeError, match='span_m'):
+        SceneConfig(width_px=100, height_px=100, fall_time_s=1.0, linger_s=0.0, block_width_m=0.01)
 
 
 def test_frame_pacer_deadlines_skips_and_age():
