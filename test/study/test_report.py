@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from hvroc_ros.study.forms import simulate_condition
 from hvroc_ros.study.report import ReportError, format_number, report_filename, write_report
+from hvroc_ros.study.simulated_answers import simulate_condition
 
 METRICS = {
     'high': {

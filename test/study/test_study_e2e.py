@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from hvroc_ros.io.bag import bag_info
-from hvroc_ros.study.forms import read_answers
+from hvroc_ros.study.answers import read_answers
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ARGS = ['--sim-human', '--trials', '24', '--assisted-trials', '12', '--seed', '3']
