@@ -33,7 +33,7 @@ setup(
             'iiwa_sim = hvroc_ros.nodes.iiwa_sim:main',
             'iiwa_admittance_bridge = hvroc_ros.nodes.iiwa_admittance_bridge:main',
             'hvroc_display = hvroc_ros.display.node:main',
-            'hvroc_questionnaire = hvroc_ros.study.forms:main',
+            'hvroc_questionnaire = hvroc_ros.commands.questionnaire:main',
         ],
     },
 )

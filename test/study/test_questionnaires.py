@@ -12,19 +12,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hvroc_ros import cli
+from hvroc_ros.commands import questionnaire as questionnaire_command
 from hvroc_ros.io.session_layout import LayoutError
-from hvroc_ros.study import forms
-from hvroc_ros.study.forms import (
+from hvroc_ros.study.answers import (
     AnswersFileError,
-    FormAbortedError,
-    administer,
     answers_filename,
     read_answers,
-    run_form,
-    simulate_answers,
-    simulate_condition,
     write_answers,
 )
+from hvroc_ros.study.forms import FormAbortedError, administer, run_form
 from hvroc_ros.study.questionnaires import (
     JIAN_TRUST,
     QUESTIONNAIRES,
@@ -38,6 +35,7 @@ from hvroc_ros.study.questionnaires import (
     score_answers,
     validate_answers,
 )
+from hvroc_ros.study.simulated_answers import simulate_answers, simulate_condition
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -319,6 +317,7 @@ def test_write_read_round_trip_mode_and_no_overwrite(tmp_path):
     path = write_answers(tmp_path / 'beh', record)
     assert path.name == 'sub-P07_ses-02_task-questionnaire_cond-high_beh.json'
     assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    assert stat.S_IMODE(path.parent.stat().st_mode) == 0o700
     assert sorted(p.name for p in path.parent.iterdir()) == [path.name]  # no temporary left
     data = json.loads(path.read_text())
     assert data['simulated'] is True
@@ -363,21 +362,10 @@ def test_answers_filename_refuses_identifying_labels():
         answers_filename('19900101', 'low')
 
 
-def test_main_aborted_form_stores_nothing(tmp_path, capsys):
-    code = forms.main(
-        ['--participant', 'P07', '--condition', 'high', '--out', str(tmp_path)],
-        stdin=io.StringIO('50\n' * 6 + '0\n'),
-        stdout=io.StringIO(),
-    )
-    assert code == 2
-    assert 'input ended' in capsys.readouterr().err
-    assert list(tmp_path.iterdir()) == []
-
-
 def test_main_sim_human_reproducible(tmp_path):
     for out in ('a', 'b'):
         assert (
-            forms.main(
+            questionnaire_command.main(
                 [
                     '--participant',
                     'P07',
@@ -388,8 +376,7 @@ def test_main_sim_human_reproducible(tmp_path):
                     '5',
                     '--out',
                     str(tmp_path / out),
-                ],
-                stdout=io.StringIO(),
+                ]
             )
             == 0
         )
@@ -399,13 +386,26 @@ def test_main_sim_human_reproducible(tmp_path):
     assert first.simulated
 
 
+def test_hvroc_questionnaire_subcommand(tmp_path, capsys):
+    args = ['--participant', 'P07', '--condition', 'low', '--sim-human', '--seed', '5']
+    assert cli.main(['questionnaire', *args, '--out', str(tmp_path / 'a')]) == 0
+    assert questionnaire_command.main([*args, '--out', str(tmp_path / 'b')]) == 0
+    name = answers_filename('P07', 'low')
+    first, second = read_answers(tmp_path / 'a' / name), read_answers(tmp_path / 'b' / name)
+    assert [r.answers for r in first.responses] == [r.answers for r in second.responses]
+    capsys.readouterr()
+    assert cli.main(['questionnaire', *args, '--out', str(tmp_path / 'a')]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('hvroc questionnaire: error:') and 'exists already' in err
+
+
 # --- the real terminal: a subprocess fed through a stdin pipe ---------------------------------
 
 
 def _run_forms(args, stdin_text):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.run(
-        [sys.executable, '-m', 'hvroc_ros.study.forms', *args],
+        [sys.executable, '-m', 'hvroc_ros.commands.questionnaire', *args],
         input=stdin_text,
         capture_output=True,
         text=True,
@@ -443,5 +443,5 @@ def test_subprocess_closed_stdin_writes_nothing(tmp_path):
         ['--participant', 'P07', '--condition', 'high', '--out', str(tmp_path / 'beh')], '50\n'
     )
     assert result.returncode == 2
-    assert 'rtlx item 2 (physical): input ended' in result.stderr
+    assert result.stderr.startswith('hvroc questionnaire: error: rtlx item 2 (physical): input ')
     assert not (tmp_path / 'beh').exists() or list((tmp_path / 'beh').iterdir()) == []
