@@ -63,7 +63,8 @@ from hvroc_ros.nodes._ros import (
     TARGET_TOPIC,
     cdr_header_stamp_ns,
 )
-from hvroc_ros.session.runner import SessionSpec, run_session
+from hvroc_ros.run.runner import run_session
+from hvroc_ros.run.spec import SessionSpec
 from hvroc_ros.session.schedule import ScheduleConfig, TaskSchedule, alternating_targets
 
 DT = 0.001

@@ -32,7 +32,8 @@ from hvroc_ros.core.human import solve_human
 from hvroc_ros.io.gains_file import save_gains
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject, save_subject
-from hvroc_ros.session.runner import SessionSpec, run_session
+from hvroc_ros.run.runner import run_session
+from hvroc_ros.run.spec import SessionSpec
 from hvroc_ros.session.timing import bare_loop
 
 HOLD = 0.05  # s between trials

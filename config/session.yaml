@@ -25,15 +25,16 @@
     input_timeout: 0.1            # s, realtime: older input = stale = 0 N
     lockstep_timeout: 2.0         # s, lockstep: longest wait for an answer, then 0 N
     startup_timeout: 60.0         # s
-    min_subscribers: 4            # sim_human, hvroc_automation, task_scheduler, recorder
+    min_subscribers: 4            # subscribers of /hvroc/state; a session's run file counts them from the node table
     report_file: ''               # JSON run report; empty: none
+    graph_nodes: []               # the session's nodes (run file); an endpoint beyond them refuses the start
 
 /**/sim_human:
   ros__parameters:
     subject_file: ''              # empty: config/subject_paper.yaml
     wrench_topic: /hvroc/human/wrench
     reset_at_trial_start: true    # relax the muscle filter for each trial's first sample
-    min_subscribers: 2            # mass_damper_sim, recorder
+    min_subscribers: 2            # subscribers of the output (run file: from the node table)
     startup_timeout: 60.0         # s
 
 /**/hvroc_automation:
@@ -41,7 +42,7 @@
     subject_file: ''              # empty: config/subject_paper.yaml
     gains_file: ''                # empty: zero output (condition human)
     force_limit: 500.0            # N, saturation of u_A (u_A enters f_A; steady f_A = u_A tau2/dt)
-    min_subscribers: 2            # mass_damper_sim, recorder
+    min_subscribers: 2            # subscribers of the output (run file: from the node table)
     startup_timeout: 60.0         # s
 
 /**/task_scheduler:
@@ -57,7 +58,7 @@
     progress_every: 5             # states between progress reports to a lockstep sim
     analysed_start: -0.12         # m
     analysed_target: 0.12         # m
-    min_subscribers: 4            # mass_damper_sim, sim_human, hvroc_automation, recorder
+    min_subscribers: 4            # subscribers of the events (run file: from the node table)
     startup_timeout: 60.0         # s
 
 /**/recorder:

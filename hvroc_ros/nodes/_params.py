@@ -11,20 +11,16 @@ a YAML value is a packaging error and fails at startup.
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import cache
 from typing import Any
 
-import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hvroc_ros.core.exceptions import ParameterError
-from hvroc_ros.io.paths import config_file
+from hvroc_ros.io.node_config import SESSION_CONFIG, node_defaults
 
-SESSION_CONFIG = 'session.yaml'
-SHARED_KEY = '/**'
 _ARRAY_TYPES = {float: Parameter.Type.DOUBLE_ARRAY, str: Parameter.Type.STRING_ARRAY}
 
 
@@ -51,25 +47,6 @@ class Param:
     high: float | None = None
     choices: tuple[str, ...] = ()
     item_type: type | None = None
-
-
-@cache
-def _load_config(path: str) -> dict[str, Any]:
-    with open(path) as stream:
-        document = yaml.safe_load(stream) or {}
-    if not isinstance(document, dict):
-        raise ParameterError(f'{path}: top level must be a mapping of node names')
-    return document
-
-
-def node_defaults(node_name: str, path: str | None = None) -> dict[str, Any]:
-    """Return the YAML defaults of a node: the shared ``/**`` block, then its own block."""
-    document = _load_config(str(path or config_file(SESSION_CONFIG)))
-    values: dict[str, Any] = {}
-    for key in (SHARED_KEY, f'/**/{node_name}', node_name):
-        block = document.get(key) or {}
-        values.update(block.get('ros__parameters') or {})
-    return values
 
 
 def _descriptor(spec: Param, default: Any) -> ParameterDescriptor:

@@ -251,3 +251,14 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
     return result
+
+
+def observe_endpoints(node: Node, topics: Iterable[str]) -> dict[str, tuple[list, list]]:
+    """Return, per topic, the node names of its publishers and subscribers in the live graph."""
+    return {
+        topic: (
+            [info.node_name for info in node.get_publishers_info_by_topic(topic)],
+            [info.node_name for info in node.get_subscriptions_info_by_topic(topic)],
+        )
+        for topic in topics
+    }

@@ -25,10 +25,8 @@ A NaN or infinite force is never integrated: it counts as 0 N for that step, wit
 The node stops after the step the scheduler announced as ``finished``.
 """
 
-import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -38,8 +36,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
+from hvroc_ros import contract, graph
 from hvroc_ros.contract import EventError, decode_event, dt_to_ns
 from hvroc_ros.core.plant import PlantParameters, build_plant
+from hvroc_ros.io.files import write_json
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     AUTOMATION_WRENCH_TOPIC,
@@ -49,6 +49,7 @@ from hvroc_ros.nodes._ros import (
     STATE_TOPIC,
     STREAM_QOS,
     matched,
+    observe_endpoints,
     read_wrench,
     run_node,
     spin_until,
@@ -114,6 +115,12 @@ PARAMETERS = (
         'min_subscribers', 'Subscribers of /hvroc/state needed before the first step [-]', 0, 100
     ),
     Param('report_file', 'Write a JSON run report (steps, rates, timing) here; empty: none'),
+    Param(
+        'graph_nodes',
+        "The session graph's nodes (the node table's names); before the first step, an endpoint "
+        'on a contract topic beyond theirs refuses the session; empty: no check',
+        item_type=str,
+    ),
 )
 
 
@@ -236,6 +243,13 @@ class MassDamperSim(Node):
 
         return spin_until(executor, ready, timeout_s=self.params['startup_timeout'])
 
+    def _foreign_endpoints(self) -> list[str]:
+        names = self.params['graph_nodes']
+        if not names:
+            return []
+        observed = observe_endpoints(self, contract.TOPICS)
+        return graph.foreign_endpoints(graph.mode_from_nodes(names), observed)
+
     def run(self, executor: Executor) -> bool:
         """Wait for the graph, then step until the session is finished; True if it finished."""
         if not self._wait_for_graph(executor):
@@ -246,6 +260,15 @@ class MassDamperSim(Node):
                 f'{[s.get_publisher_count() for s in self.input_subs]} of the inputs, '
                 f'{self.events_sub.get_publisher_count()} of {EVENTS_TOPIC}'
             )
+            return False
+        foreign = self._foreign_endpoints()
+        if foreign:
+            refusal = (
+                'another graph on this DDS domain, refusing to step: '
+                f'{graph.foreign_summary(foreign)}'
+            )
+            self._error(refusal)
+            self._write_report({'refused': refusal, 'finished': False, 'steps': 0})
             return False
         lockstep = self.params['lockstep']
         self.epoch_ns = 0 if lockstep else self.get_clock().now().nanoseconds
@@ -333,9 +356,11 @@ class MassDamperSim(Node):
             f'{"finished" if finished else "stopped"}: {steps} steps in {wall_s:.2f} s '
             f'({report["steps_per_s"]:.0f} steps/s), {self.errors} errors'
         )
+        self._write_report(report)
+
+    def _write_report(self, report: dict) -> None:
         if self.params['report_file']:
-            path = Path(self.params['report_file'])
-            path.write_text(json.dumps(report, indent=2) + '\n')
+            write_json(self.params['report_file'], report, indent=2)
 
 
 def main(args: list[str] | None = None) -> None:

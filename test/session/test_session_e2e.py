@@ -23,7 +23,8 @@ from hvroc_ros.core.automation import coupled_loop
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.core.moments import propagate_moments
 from hvroc_ros.io.session_layout import read_session
-from hvroc_ros.session.runner import SessionSpec, run_session
+from hvroc_ros.run.runner import run_session
+from hvroc_ros.run.spec import SessionSpec
 from test.session.helpers import (
     fixed_weight_gains,
     paper_subject,

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from mcap_ros2.reader import read_ros2_messages
 
-from hvroc_ros.session.runner import SessionSpec, run_session
+from hvroc_ros.run.runner import run_session
+from hvroc_ros.run.spec import SessionSpec
 from test.session.test_session_e2e import HOLD, TRIALS, analysed_positions, compare, read_bag
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -1,4 +1,4 @@
-"""The session runner and `hvroc session` parser, without starting a graph."""
+"""The run file, the spec checks and the `hvroc session` parser, without starting a graph."""
 
 import argparse
 from dataclasses import replace
@@ -8,13 +8,9 @@ import pytest
 
 from hvroc_ros.commands.session import add_parser, configure_parser, run, spec_from_args
 from hvroc_ros.io.gains_file import GainsFileError
-from hvroc_ros.session.runner import (
-    SessionError,
-    SessionSpec,
-    _environment,
-    check_spec,
-    run_parameters,
-)
+from hvroc_ros.run.run_file import run_parameters
+from hvroc_ros.run.runner import node_environment
+from hvroc_ros.run.spec import SessionError, SessionSpec, check_spec
 from test.session.helpers import SUBJECT_FILE, other_subject, paper_subject, write_test_gains
 
 
@@ -149,10 +145,10 @@ def test_discovery_range(tmp_path, monkeypatch):
     monkeypatch.delenv('HVROC_DISCOVERY_RANGE', raising=False)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
     sim = SessionSpec('P01', 'human', tmp_path)
-    assert _environment(sim)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert node_environment(sim)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     person = SessionSpec('P01', 'human', tmp_path, sim_human=False, lockstep=False)
-    assert _environment(person)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'  # inherited
+    assert node_environment(person)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'  # inherited
     lab = SessionSpec('P01', 'human', tmp_path, discovery='subnet')
-    assert _environment(lab)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert node_environment(lab)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     monkeypatch.setenv('HVROC_DISCOVERY_RANGE', 'subnet')
-    assert _environment(sim)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert node_environment(sim)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'

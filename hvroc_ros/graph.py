@@ -1,0 +1,309 @@
+"""The session graph as data: which nodes run in which mode, and what each publishes and hears.
+
+One table (:data:`NODES`) serves the runner's process list and run file, the launch file,
+``hvroc graph``, the benchmarks and the start-up checks: every subscriber count a node waits for
+is derived from it (:func:`wait_counts`), and the live DDS graph is checked against it before the
+first step (:func:`foreign_endpoints`), so a second session or another robot on the same domain
+stops a session before it records. No rclpy here.
+"""
+
+from collections import Counter
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+
+from hvroc_ros import contract
+from hvroc_ros.core.exceptions import HvrocError
+
+DISPLAY_MODES = ('headless', 'windowed', 'fullscreen')
+ROBOT_CHAINS = ('sim', 'driver', 'none')
+
+
+class GraphError(HvrocError, ValueError):
+    """Contradictory graph options; the message names them."""
+
+
+@dataclass(frozen=True)
+class Mode:
+    """What a session starts.
+
+    Attributes
+    ----------
+    sim_human : bool
+        The simulated participant answers each state (else a person's force comes from outside).
+    robot : str
+        ``sim``: the simulated iiwa and the admittance bridge carry the simulated participant's
+        force; ``driver``: the bridge faces a real robot driver (a person at the robot);
+        ``none``: the force reaches the mass directly.
+    display : str or None
+        Display mode, or None for no display.
+    """
+
+    sim_human: bool = True
+    robot: str = 'sim'
+    display: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.robot not in ROBOT_CHAINS:
+            raise GraphError(f'robot chain: expected one of {ROBOT_CHAINS}, got {self.robot!r}')
+        if self.display not in (None, *DISPLAY_MODES):
+            raise GraphError(f'display: expected one of {DISPLAY_MODES}, got {self.display!r}')
+        if self.robot == 'sim' and not self.sim_human:
+            raise GraphError('the simulated robot needs the simulated participant (--sim-human)')
+        if self.robot == 'driver' and self.sim_human:
+            raise GraphError(
+                'a robot driver is driven by a person: drop --sim-human or --robot-driver'
+            )
+
+
+def mode_from_options(
+    *, sim_human: bool, no_robot: bool = False, robot_driver: bool = False,
+    display: str | None = None,
+) -> Mode:
+    """Return the mode the command-line options describe (``hvroc session|study|graph``)."""
+    if no_robot and robot_driver:
+        raise GraphError('--no-robot contradicts --robot-driver')
+    if robot_driver:
+        return Mode(sim_human=sim_human, robot='driver', display=display)
+    robot = 'sim' if sim_human and not no_robot else 'none'
+    return Mode(sim_human=sim_human, robot=robot, display=display)
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the table.
+
+    Attributes
+    ----------
+    name : str
+        Node name (also the run file's ``/**/<name>`` block and the log file's name).
+    executable : str
+        Console script (``ros2 run hvroc_ros <executable>``).
+    module : str
+        Python module with ``main()``, for ``python -m``.
+    runs_in : callable
+        Whether the node runs in a mode.
+    publishes, subscribes : callable
+        The contract topics it publishes / subscribes in a mode.
+    waited_for : bool
+        Whether other nodes wait for its subscriptions before they start (the display is not
+        waited for: a late display only misses frames, never data).
+    stop_rank : int
+        Stop order after the sim: lower first (the recorder last, after the drain).
+    """
+
+    name: str
+    executable: str
+    module: str
+    runs_in: Callable[[Mode], bool]
+    publishes: Callable[[Mode], tuple[contract.Topic, ...]]
+    subscribes: Callable[[Mode], tuple[contract.Topic, ...]]
+    waited_for: bool = True
+    stop_rank: int = 0
+
+
+def _always(mode: Mode) -> bool:
+    return True
+
+
+def _human_force(mode: Mode) -> contract.Topic:
+    """Return where the simulated participant pushes: the arm in a robot session, else the mass."""
+    return contract.APPLIED_WRENCH if mode.robot == 'sim' else contract.HUMAN_WRENCH
+
+
+def _recorded(mode: Mode) -> tuple[contract.Topic, ...]:
+    robot = contract.ROBOT_TOPICS if mode.robot == 'sim' else ()
+    robot = (contract.JOINT_STATES, contract.JOINT_COMMANDS) if mode.robot == 'driver' else robot
+    display = (contract.DISPLAY_FLIP,) if mode.display else ()
+    return (*contract.SESSION_TOPICS, *display, *robot)
+
+
+SIM = 'mass_damper_sim'
+RECORDER = 'recorder'
+
+# Start order is the table's order: the recorder first (it subscribes to everything), the sim
+# last (it takes the first step once everything it waits for has matched).
+NODES = (
+    NodeSpec(
+        RECORDER, 'recorder', 'hvroc_ros.nodes.recorder', _always,
+        publishes=lambda m: (contract.PROGRESS,), subscribes=_recorded, stop_rank=9,
+    ),
+    NodeSpec(
+        'task_scheduler', 'task_scheduler', 'hvroc_ros.nodes.task_scheduler', _always,
+        publishes=lambda m: (contract.TARGET, contract.EVENTS, contract.PROGRESS),
+        subscribes=lambda m: (contract.STATE,), stop_rank=3,
+    ),
+    NodeSpec(
+        'hvroc_automation', 'hvroc_automation', 'hvroc_ros.nodes.hvroc_automation', _always,
+        publishes=lambda m: (contract.AUTOMATION_WRENCH,),
+        subscribes=lambda m: (contract.STATE, contract.EVENTS), stop_rank=2,
+    ),
+    NodeSpec(
+        'sim_human', 'sim_human', 'hvroc_ros.nodes.sim_human', lambda m: m.sim_human,
+        publishes=lambda m: (_human_force(m),),
+        subscribes=lambda m: (contract.STATE, contract.EVENTS), stop_rank=1,
+    ),
+    NodeSpec(
+        'iiwa_sim', 'iiwa_sim', 'hvroc_ros.nodes.iiwa_sim', lambda m: m.robot == 'sim',
+        publishes=lambda m: (contract.JOINT_STATES,),
+        subscribes=lambda m: (contract.JOINT_COMMANDS, contract.APPLIED_WRENCH), stop_rank=5,
+    ),
+    NodeSpec(
+        'iiwa_admittance_bridge', 'iiwa_admittance_bridge',
+        'hvroc_ros.nodes.iiwa_admittance_bridge', lambda m: m.robot != 'none',
+        publishes=lambda m: (contract.HUMAN_WRENCH, contract.JOINT_COMMANDS),
+        subscribes=lambda m: (contract.STATE, contract.JOINT_STATES), stop_rank=4,
+    ),
+    NodeSpec(
+        'display', 'hvroc_display', 'hvroc_ros.display.node', lambda m: m.display is not None,
+        publishes=lambda m: (contract.DISPLAY_FLIP,),
+        subscribes=lambda m: (contract.STATE, contract.EVENTS), waited_for=False, stop_rank=0,
+    ),
+    NodeSpec(
+        SIM, 'mass_damper_sim', 'hvroc_ros.nodes.mass_damper_sim', _always,
+        publishes=lambda m: (contract.STATE,),
+        subscribes=lambda m: (
+            contract.HUMAN_WRENCH, contract.AUTOMATION_WRENCH, contract.EVENTS, contract.PROGRESS
+        ),
+        stop_rank=-1,
+    ),
+)
+
+
+def nodes(mode: Mode) -> tuple[NodeSpec, ...]:
+    """Return the nodes a mode starts, in start order."""
+    return tuple(node for node in NODES if node.runs_in(mode))
+
+
+def node(name: str) -> NodeSpec:
+    """Return one node of the table by name."""
+    for spec in NODES:
+        if spec.name == name:
+            return spec
+    raise GraphError(f'no node {name!r} in the session graph')
+
+
+def stop_order(mode: Mode) -> list[str]:
+    """Return the node names to stop after the sim, in order (the recorder last)."""
+    return [n.name for n in sorted(nodes(mode), key=lambda n: n.stop_rank) if n.name != SIM]
+
+
+def external_topics(mode: Mode) -> tuple[contract.Topic, ...]:
+    """Topics on which endpoints outside the graph belong to the session.
+
+    Without the simulated participant a person's force is published by something we do not
+    start (a robot driver's bridge run elsewhere, or a test); with a real driver, the driver
+    publishes the joint states and takes the commands.
+    """
+    if mode.robot == 'driver':
+        return (contract.JOINT_STATES, contract.JOINT_COMMANDS)
+    if not mode.sim_human:
+        return (contract.HUMAN_WRENCH,)
+    return ()
+
+
+Endpoints = dict[str, tuple[Counter, Counter]]
+
+
+def endpoints(mode: Mode) -> Endpoints:
+    """Return, per topic, the node names that publish and that subscribe it (as multisets)."""
+    table: Endpoints = {}
+    for spec in nodes(mode):
+        for topic in spec.publishes(mode):
+            table.setdefault(topic.name, (Counter(), Counter()))[0][spec.name] += 1
+        for topic in spec.subscribes(mode):
+            table.setdefault(topic.name, (Counter(), Counter()))[1][spec.name] += 1
+    return table
+
+
+def wait_counts(mode: Mode, name: str) -> dict[str, int]:
+    """Return, per topic node ``name`` publishes, how many graph nodes it must wait for."""
+    spec = node(name)
+    counts = {}
+    for topic in spec.publishes(mode):
+        counts[topic.name] = sum(
+            1 for other in nodes(mode)
+            if other.waited_for and other.name != name and topic in other.subscribes(mode)
+        )
+    return counts
+
+
+def foreign_endpoints(
+    mode: Mode,
+    observed: Mapping[str, tuple[Iterable[str], Iterable[str]]],
+    *,
+    ours: Iterable[str] | None = None,
+) -> list[str]:
+    """Return one line per endpoint on a contract topic that is not this session's.
+
+    Parameters
+    ----------
+    mode : Mode
+    observed : mapping of topic name to (publisher node names, subscriber node names)
+        What the live graph shows, one name per endpoint.
+    ours : iterable of str, optional
+        The names of the session's nodes that may already exist; default: all of the mode's.
+        Before the session starts this is empty: any endpoint on a contract topic is foreign.
+
+    Returns
+    -------
+    list of str
+        Empty when the graph is the session's own.
+    """
+    expected = endpoints(mode)
+    allowed_names = set(n.name for n in nodes(mode)) if ours is None else set(ours)
+    external = {topic.name for topic in external_topics(mode)}
+    problems = []
+    for topic, (publishers, subscribers) in sorted(observed.items()):
+        if topic not in contract.TOPICS or topic in external:
+            continue
+        pubs, subs = expected.get(topic, (Counter(), Counter()))
+        for role, names, allowed in (
+            ('publishes', publishers, pubs), ('subscribes', subscribers, subs)
+        ):
+            seen = Counter(names)
+            for name, count in sorted(seen.items()):
+                limit = allowed[name] if name in allowed_names else 0
+                if count > limit:
+                    problems.append(
+                        f'{topic}: {count - limit} foreign node {name!r} {role} it'
+                        f' (this session has {limit})'
+                    )
+    return problems
+
+
+def foreign_summary(problems: list[str], most: int = 3) -> str:
+    """Return the first ``most`` foreign endpoints, and how many more there are, as one line."""
+    shown = '; '.join(problems[:most])
+    rest = len(problems) - most
+    return f'{shown}; and {rest} more' if rest > 0 else shown
+
+
+def describe(mode: Mode) -> dict:
+    """Return the graph as data (``hvroc graph --json``).
+
+    ``{"mode": {...}, "nodes": [{"name", "executable", "publishes", "subscribes"}, ...]}``
+    """
+    return {
+        'mode': {'sim_human': mode.sim_human, 'robot': mode.robot, 'display': mode.display},
+        'nodes': [
+            {
+                'name': spec.name,
+                'executable': spec.executable,
+                'publishes': [t.name for t in spec.publishes(mode)],
+                'subscribes': [t.name for t in spec.subscribes(mode)],
+            }
+            for spec in nodes(mode)
+        ],
+    }
+
+
+def mode_from_nodes(names: Iterable[str]) -> Mode:
+    """Return the mode whose graph has these nodes (a run file names its nodes, not its mode)."""
+    names = set(names)
+    robot = 'sim' if 'iiwa_sim' in names else 'none'
+    robot = 'driver' if robot == 'none' and 'iiwa_admittance_bridge' in names else robot
+    return Mode(
+        sim_human='sim_human' in names,
+        robot=robot,
+        display='headless' if 'display' in names else None,
+    )

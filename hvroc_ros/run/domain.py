@@ -1,0 +1,99 @@
+"""The session's DDS domain: looked at before anything starts, chosen free for simulated runs.
+
+Two sessions on one domain hear each other's topics and corrupt both bags. So a simulated
+session without an explicit ``ROS_DOMAIN_ID`` takes a domain no other session holds (a lock file
+per domain, held for the run) and that shows no participant, and every session looks at its
+domain before it starts a node: any endpoint on a contract topic that is not the session's own
+refuses the session before anything is recorded.
+"""
+
+import contextlib
+import fcntl
+import json
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.graph import Mode, foreign_endpoints, foreign_summary
+from hvroc_ros.io.files import open_private
+
+DOMAIN_ENV = 'ROS_DOMAIN_ID'
+# 0 is every lab's default; above 101 Fast DDS's ports reach Linux's ephemeral range.
+FREE_DOMAINS = range(1, 102)
+PROBE_WAIT_S = 1.0
+PROBE_TIMEOUT_S = 30.0
+
+
+class DomainError(HvrocError, RuntimeError):
+    """The domain holds another session's endpoints, or no domain is free."""
+
+
+def probe(domain: str | None, env: dict[str, str], wait_s: float = PROBE_WAIT_S) -> dict:
+    """Return what ``domain`` holds (:mod:`hvroc_ros.run.probe`'s JSON)."""
+    probe_env = dict(env)
+    if domain is not None:
+        probe_env[DOMAIN_ENV] = domain
+    done = subprocess.run(
+        [sys.executable, '-m', 'hvroc_ros.run.probe', str(wait_s)],
+        env=probe_env, capture_output=True, text=True, timeout=PROBE_TIMEOUT_S, check=False,
+    )
+    lines = done.stdout.strip().splitlines()
+    if done.returncode != 0 or not lines:
+        raise DomainError(f'could not look at DDS domain {domain}: {done.stderr.strip()[-300:]}')
+    return json.loads(lines[-1])
+
+
+def check_domain_free(mode: Mode, seen: dict, domain: str) -> None:
+    """Raise DomainError naming each foreign endpoint (topic and node) seen on the domain."""
+    topics = {topic: tuple(ends) for topic, ends in seen['topics'].items()}
+    problems = foreign_endpoints(mode, topics, ours=())
+    if problems:
+        raise DomainError(
+            f'ROS_DOMAIN_ID={domain} is in use by another graph, refusing to start: '
+            f'{foreign_summary(problems)}'
+        )
+
+
+def _lock_path(domain: int) -> Path:
+    return Path(tempfile.gettempdir()) / f'hvroc_ros-domain-{domain}.lock'
+
+
+@contextlib.contextmanager
+def session_domain(mode: Mode, env: dict[str, str], *, choose: bool) -> Iterator[str]:
+    """Hold the session's domain for the run; sets ``env['ROS_DOMAIN_ID']``; yields it.
+
+    Parameters
+    ----------
+    mode : Mode
+        The session's graph (which endpoints outside it are expected).
+    env : dict
+        The nodes' environment; an explicit ``ROS_DOMAIN_ID`` there is used as it is.
+    choose : bool
+        Without an explicit domain, take a free one (simulated sessions); else the default.
+
+    Raises
+    ------
+    DomainError
+        The domain holds a foreign endpoint, or no domain in :data:`FREE_DOMAINS` is free.
+    """
+    explicit = env.get(DOMAIN_ENV)
+    if explicit or not choose:
+        domain = explicit or '0'
+        check_domain_free(mode, probe(explicit, env), domain)
+        yield domain
+        return
+    for candidate in FREE_DOMAINS:
+        with open_private(_lock_path(candidate), 'a') as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                continue  # another hvroc session holds it
+            if probe(str(candidate), env)['nodes']:
+                continue
+            env[DOMAIN_ENV] = str(candidate)
+            yield str(candidate)
+            return
+    raise DomainError(f'no free DDS domain in {FREE_DOMAINS.start}..{FREE_DOMAINS.stop - 1}')

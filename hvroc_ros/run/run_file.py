@@ -1,0 +1,100 @@
+"""The run file: the per-run node parameters, loaded on top of ``config/session.yaml``.
+
+Every count a node waits for and every topic the recorder records beyond the contract's comes
+from the node table (:mod:`hvroc_ros.graph`), so adding a node or a topic is one edit there.
+"""
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from hvroc_ros import contract, graph
+from hvroc_ros.io.files import write_text
+from hvroc_ros.io.node_config import node_defaults
+from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.run.spec import SessionSpec, check_spec, model_path
+
+
+def bridge_report_path(report: Path) -> Path:
+    """Return where the bridge writes its report, next to the sim's."""
+    return report.with_name(report.name.replace('_report.json', '_bridge.json'))
+
+
+def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Path) -> dict:
+    """Return the run's parameter file content (``{"/**/<node>": {"ros__parameters": ...}}``)."""
+    subject = load_subject(subject_path).subject
+    plant = subject.plant
+    mode = spec.mode
+    names = [node.name for node in graph.nodes(mode)]
+
+    def waits(node: str, topic: contract.Topic) -> int:
+        return graph.wait_counts(mode, node)[topic.name]
+
+    recorded = [t.name for t in graph.node(graph.RECORDER).subscribes(mode)]
+    extra = [t for t in recorded if t not in {s.name for s in contract.SESSION_TOPICS}]
+    sigma = subject.sigma if spec.sim_human else (0.0, 0.0)
+    params: dict[str, dict[str, Any]] = {
+        '/**': {'dt': plant.dt, 'seed': spec.seed, 'condition': spec.condition},
+        '/**/mass_damper_sim': {
+            'mass': plant.mass,
+            'damping': plant.damping,
+            'tau2': plant.tau2,
+            'lockstep': spec.lockstep,
+            'reset_at_trial_start': spec.sim_human,
+            'noise_p': float(sigma[0]),
+            'noise_v': float(sigma[1]),
+            'min_subscribers': waits(graph.SIM, contract.STATE),
+            'graph_nodes': names,
+            'report_file': str(report),
+        },
+        '/**/hvroc_automation': {
+            'subject_file': str(model_path(spec)),
+            'gains_file': str(spec.gains.resolve()) if spec.gains else '',
+            'min_subscribers': waits('hvroc_automation', contract.AUTOMATION_WRENCH),
+        },
+        '/**/task_scheduler': {
+            'trial_samples': subject.horizon,
+            'min_subscribers': waits('task_scheduler', contract.EVENTS),
+        },
+        '/**/recorder': {
+            'bag_path': str(bag),
+            'custom_data': f'participant={spec.participant};condition={spec.condition};'
+            f'session={spec.session};seed={spec.seed};'
+            f'mode={"lockstep" if spec.lockstep else "realtime"}',
+            'extra_topics': list(
+                dict.fromkeys([*node_defaults(graph.RECORDER)['extra_topics'], *extra])
+            ),
+        },
+    }
+    if spec.trials is not None:
+        params['/**/task_scheduler']['trials'] = spec.trials
+    if 'sim_human' in names:
+        force = graph.node('sim_human').publishes(mode)[0]
+        params['/**/sim_human'] = {
+            'subject_file': str(subject_path),
+            'wrench_topic': force.name,
+            'min_subscribers': waits('sim_human', force),
+        }
+    if 'display' in names:
+        params['/**/display'] = {'mode': spec.display}
+    if 'iiwa_sim' in names:
+        params['/**/iiwa_sim'] = {
+            'min_subscribers': waits('iiwa_sim', contract.JOINT_STATES)
+        }
+    if 'iiwa_admittance_bridge' in names:
+        params['/**/iiwa_admittance_bridge'] = {
+            'report_file': str(bridge_report_path(report)),
+            'min_wrench_subscribers': waits('iiwa_admittance_bridge', contract.HUMAN_WRENCH),
+            'min_command_subscribers': waits('iiwa_admittance_bridge', contract.JOINT_COMMANDS),
+        }
+    for node, values in spec.overrides.items():
+        key = node if node.startswith('/') else f'/**/{node}'
+        params.setdefault(key, {}).update(values)
+    return {key: {'ros__parameters': values} for key, values in params.items()}
+
+
+def write_run_parameters(spec: SessionSpec, path: Path, bag: Path, report: Path) -> Path:
+    """Check ``spec`` and write its run file to ``path``."""
+    text = yaml.safe_dump(run_parameters(spec, check_spec(spec), bag, report), sort_keys=False)
+    return write_text(path, text)

@@ -1,0 +1,182 @@
+"""Run one session: start the node graph of its mode, record it, stop it cleanly, summarise.
+
+Order. The recorder starts first (it subscribes to everything). Each other node subscribes to its
+inputs only once its own outputs have the subscribers the node table counts for them, and the
+sim takes its first step only once ``/hvroc/state`` has all of its subscribers and the live graph
+holds no foreign endpoint; so readiness propagates through the graph and nothing published is
+missed by the recorder. The sim exits after the step the scheduler announced as ``finished``;
+then the runner stops the others with SIGINT in the table's stop order (the recorder last, after
+a short drain), escalating to SIGTERM / SIGKILL by pid only.
+
+Output: the study layout of :mod:`hvroc_ros.io.session_layout`, ``OUT/sub-<ID>/ses-<NN>/`` with
+``session.json``, the bag ``run-<NN>/`` and, next to it, ``run-<NN>_params.yaml`` (the run file),
+``run-<NN>_report.json`` (the sim's report) and ``run-<NN>_logs/<node>.log``.
+
+Discovery: simulated sessions run with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless told
+otherwise (``discovery``, or ``$HVROC_DISCOVERY_RANGE``), on a DDS domain of their own unless
+``ROS_DOMAIN_ID`` is set (:mod:`hvroc_ros.run.domain`).
+"""
+
+import json
+import os
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from hvroc_ros import graph
+from hvroc_ros.io.files import private_dir
+from hvroc_ros.io.session_layout import allocate_run, open_session, update_run
+from hvroc_ros.run.domain import session_domain
+from hvroc_ros.run.processes import POLL_S, NodeProcesses
+from hvroc_ros.run.run_file import write_run_parameters
+from hvroc_ros.run.spec import (
+    DISCOVERY_ENV,
+    DISCOVERY_RANGES,
+    SessionError,
+    SessionSpec,
+    check_spec,
+)
+from hvroc_ros.run.summary import summarise
+
+DRAIN_S = 0.5  # after the sim's last step, before the recorder is stopped
+
+
+@dataclass(frozen=True)
+class SessionResult:
+    """Outcome of :func:`run_session`.
+
+    Attributes
+    ----------
+    ok : bool
+        The sim finished the schedule, the bag was closed and no node logged an error.
+    bag : Path
+    session_dir : Path
+    run : int
+    report : dict
+        The sim's run report (steps, rate, timing in realtime).
+    summary : str
+        The one-line summary.
+    exit_codes : dict of str to int
+    domain : str
+        The ROS_DOMAIN_ID the graph ran on.
+    """
+
+    ok: bool
+    bag: Path
+    session_dir: Path
+    run: int
+    report: dict
+    summary: str
+    exit_codes: dict[str, int]
+    domain: str
+
+
+def node_environment(spec: SessionSpec) -> dict[str, str]:
+    """Return the nodes' environment: discovery range, unbuffered output."""
+    env = dict(os.environ)
+    choice = (
+        spec.discovery or env.get(DISCOVERY_ENV) or ('localhost' if spec.sim_human else 'inherit')
+    )
+    if choice != 'inherit':
+        if choice not in DISCOVERY_RANGES:
+            raise SessionError(
+                f'{DISCOVERY_ENV}={choice!r}: expected one of '
+                f'{sorted(DISCOVERY_RANGES)} or inherit'
+            )
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[choice]
+    env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    return env
+
+
+def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> str:
+    """Start the graph, wait for the sim to end, stop everything; return why it failed, or ''."""
+    interrupted: list[int] = []
+    previous = {
+        sig: signal.signal(sig, lambda s, _: interrupted.append(s))
+        for sig in (signal.SIGINT, signal.SIGTERM)
+    }
+    failure = ''
+    try:
+        for node in graph.nodes(mode):
+            processes.start(node)
+        started = time.monotonic()
+        while graph.SIM not in processes.exited():
+            early = processes.exited()
+            if early:
+                failure = f'{", ".join(early)} exited early ({early})'
+                break
+            if interrupted:
+                failure = 'interrupted'
+                break
+            if spec.timeout_s is not None and time.monotonic() - started > spec.timeout_s:
+                failure = f'timeout after {spec.timeout_s} s'
+                break
+            time.sleep(POLL_S)
+        if not failure and processes.procs[graph.SIM].returncode != 0:
+            failure = 'the sim did not finish (see its log)'
+        processes.stop([graph.SIM])
+        time.sleep(0 if failure else DRAIN_S)
+        for name in graph.stop_order(mode):
+            processes.stop([name])
+    finally:
+        processes.stop(list(processes.procs))
+        processes.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    code = processes.procs[graph.RECORDER].returncode
+    if not failure and code != 0:
+        failure = f'the recorder exited with {code} (see its log)'
+    return failure
+
+
+def run_session(spec: SessionSpec) -> SessionResult:
+    """Run one session: start the graph, wait for the sim to finish, stop, summarise.
+
+    Raises
+    ------
+    SessionError, HvrocError
+        Invalid spec or layout, or a domain holding another graph (before anything is started).
+    """
+    check_spec(spec)
+    env = node_environment(spec)
+    with session_domain(spec.mode, env, choose=spec.sim_human) as domain:
+        return _run(spec, env, domain)
+
+
+def _run(spec: SessionSpec, env: dict[str, str], domain: str) -> SessionResult:
+    mode = spec.mode
+    session_dir = open_session(
+        spec.out,
+        spec.participant,
+        spec.session,
+        condition=spec.condition,
+        order=spec.order or spec.condition,
+        gains_path=spec.gains,
+        extra={'simulated_participant': spec.sim_human},
+    )
+    run, bag = allocate_run(session_dir)
+    stem = session_dir / f'run-{run:02d}'
+    params_file, report_file = Path(f'{stem}_params.yaml'), Path(f'{stem}_report.json')
+    write_run_parameters(spec, params_file, bag, report_file)
+    processes = NodeProcesses(params_file, private_dir(Path(f'{stem}_logs')), env)
+    update_run(session_dir, run, status='recording', ros_domain_id=domain)
+    failure = _supervise(spec, processes, mode)
+    report = json.loads(report_file.read_text()) if report_file.exists() else {}
+    failure = report.get('refused', failure)
+    label = f'{session_dir.parent.name}/{session_dir.name}/run-{run:02d}'
+    head = f'hvroc session: {label} {spec.condition} {"lockstep" if spec.lockstep else "realtime"}'
+    summary = summarise(head, bag, report, failure)
+    update_run(
+        session_dir,
+        run,
+        status='complete' if not failure and report.get('finished') else 'interrupted',
+        message_count=summary.message_count,
+        errors=summary.errors,
+        summary=summary.line,
+    )
+    codes = {name: proc.returncode for name, proc in processes.procs.items()}
+    return SessionResult(
+        summary.ok, bag, session_dir, run, report, summary.line, codes, domain
+    )

@@ -1,0 +1,155 @@
+"""What a session run needs, checked before anything is started."""
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hvroc_ros import contract
+from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.graph import GraphError, Mode, mode_from_options
+from hvroc_ros.io.gains_file import load_gains
+from hvroc_ros.io.paths import config_file
+from hvroc_ros.io.subject_file import load_subject
+
+DISCOVERY_RANGES = {
+    'localhost': 'LOCALHOST',
+    'subnet': 'SUBNET',
+    'system_default': 'SYSTEM_DEFAULT',
+    'off': 'OFF',
+}
+DISCOVERY_ENV = 'HVROC_DISCOVERY_RANGE'
+
+
+class SessionError(HvrocError, RuntimeError):
+    """The session could not be run (bad arguments, a node failed, a timeout)."""
+
+
+@dataclass(frozen=True)
+class SessionSpec:
+    """Everything a session run needs.
+
+    Attributes
+    ----------
+    participant : str
+        Pseudonym (study code).
+    condition : str
+        ``human``, ``high`` or ``low``.
+    out : Path
+        Study data root.
+    session : int
+        Session number (one condition per session directory).
+    order : str, optional
+        Condition order recorded in ``session.json`` (default: the condition).
+    gains : Path, optional
+        Gains file; required for high / low, refused for human.
+    subject : Path, optional
+        Subject file of the simulated participant and the grid (default: the paper's subject).
+    model : Path, optional
+        Subject file the automation's gains were synthesised for, e.g. a participant's
+        identified model while the simulated participant is the true one (default: ``subject``).
+    sim_human : bool
+        Start the simulated participant (else an external node publishes the human force).
+    trials : int, optional
+        Reaches of the alternating sequence (default: config/session.yaml).
+    seed : int
+    lockstep : bool
+    discovery : str, optional
+        Key of :data:`DISCOVERY_RANGES`, ``inherit`` (leave the environment alone), or None for
+        the default (``$HVROC_DISCOVERY_RANGE``, else localhost for simulated sessions).
+    overrides : mapping
+        More node parameters, ``{node: {name: value}}`` (``'/**'`` for all nodes).
+    timeout_s : float, optional
+        Give up after this long (wall clock).
+    robot : bool
+        With the simulated participant: route its force through the simulated iiwa and the
+        admittance bridge; False keeps the direct path (``--no-robot``, for debugging).
+    robot_driver : bool
+        A person at a real robot: start the bridge (not the simulated iiwa) against the driver
+        topics of ``config/robot.yaml``.
+    display : str, optional
+        Also start the falling-block display in this mode (``headless``, ``windowed``,
+        ``fullscreen``).
+    """
+
+    participant: str
+    condition: str
+    out: Path
+    session: int = 1
+    order: str | None = None
+    gains: Path | None = None
+    subject: Path | None = None
+    model: Path | None = None
+    sim_human: bool = True
+    trials: int | None = None
+    seed: int = 0
+    lockstep: bool = True
+    discovery: str | None = None
+    overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    timeout_s: float | None = None
+    robot: bool = True
+    robot_driver: bool = False
+    display: str | None = None
+
+    @property
+    def mode(self) -> Mode:
+        """The graph this spec starts (raises GraphError for contradictory options)."""
+        return mode_from_options(
+            sim_human=self.sim_human,
+            no_robot=not self.robot,
+            robot_driver=self.robot_driver,
+            display=self.display,
+        )
+
+
+def subject_path(spec: SessionSpec) -> Path:
+    """Return the simulated participant's subject file (``spec.subject``, else the paper's)."""
+    return (spec.subject or config_file(contract.DEFAULT_SUBJECT_FILE)).resolve()
+
+
+def model_path(spec: SessionSpec) -> Path:
+    """Return the subject file the automation loads (``spec.model``, else the subject)."""
+    return spec.model.resolve() if spec.model else subject_path(spec)
+
+
+def check_spec(spec: SessionSpec) -> Path:
+    """Validate a spec before anything is started; return the subject file path.
+
+    Raises
+    ------
+    SessionError
+        Unknown condition, missing or superfluous gains, a gains file made for another subject,
+        lockstep without the simulated participant, contradictory graph options.
+    """
+    if spec.condition not in contract.CONDITIONS:
+        raise SessionError(
+            f'condition: expected one of {contract.CONDITIONS}, got {spec.condition!r}'
+        )
+    if spec.condition == 'human' and spec.gains is not None:
+        raise SessionError('condition human runs without automation: drop --gains')
+    if spec.condition != 'human' and spec.gains is None:
+        raise SessionError(f'condition {spec.condition} needs --gains FILE')
+    if spec.lockstep and not spec.sim_human:
+        raise SessionError('--lockstep needs --sim-human (a person cannot wait for the sim)')
+    try:
+        spec.mode  # noqa: B018 (validates the options)
+    except GraphError as error:
+        raise SessionError(str(error)) from None
+    if spec.discovery not in (None, 'inherit', *DISCOVERY_RANGES):
+        raise SessionError(f'discovery: expected one of {sorted(DISCOVERY_RANGES)} or inherit')
+    path = subject_path(spec)
+    subject = load_subject(path).subject
+    model = load_subject(model_path(spec)).subject
+    if (model.dt, model.horizon) != (subject.dt, subject.horizon):
+        raise SessionError(
+            f'the automation model runs at dt {model.dt} s, N {model.horizon} but the session '
+            f'at dt {subject.dt} s, N {subject.horizon}'
+        )
+    if spec.gains is not None:
+        loaded = load_gains(spec.gains, model)  # GainsFileError names the mismatch
+        variability = loaded.metadata.get('variability')
+        if variability is not None and variability != spec.condition:
+            raise SessionError(
+                f'{spec.gains}: made for variability {variability!r}, not {spec.condition!r}'
+            )
+    return path

@@ -1,0 +1,201 @@
+"""The node table: derived counts, modes, the foreign-endpoint check, and `hvroc graph`."""
+
+import ast
+import importlib
+import itertools
+import json
+import re
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from hvroc_ros import contract, graph
+
+ROOT = Path(__file__).resolve().parents[1]
+MODES = [
+    graph.Mode(sim_human=True, robot='sim', display=None),
+    graph.Mode(sim_human=True, robot='sim', display='headless'),
+    graph.Mode(sim_human=True, robot='none', display=None),
+    graph.Mode(sim_human=True, robot='none', display='windowed'),
+    graph.Mode(sim_human=False, robot='none', display=None),
+    graph.Mode(sim_human=False, robot='driver', display='fullscreen'),
+]
+
+
+def names(mode):
+    return [node.name for node in graph.nodes(mode)]
+
+
+def test_each_mode_starts_its_nodes_recorder_first_sim_last():
+    assert names(MODES[0]) == [
+        'recorder', 'task_scheduler', 'hvroc_automation', 'sim_human', 'iiwa_sim',
+        'iiwa_admittance_bridge', 'mass_damper_sim',
+    ]
+    assert names(MODES[3]) == [
+        'recorder', 'task_scheduler', 'hvroc_automation', 'sim_human', 'display',
+        'mass_damper_sim',
+    ]
+    assert names(MODES[4]) == ['recorder', 'task_scheduler', 'hvroc_automation', 'mass_damper_sim']
+    assert 'iiwa_sim' not in names(MODES[5]) and 'iiwa_admittance_bridge' in names(MODES[5])
+    for mode in MODES:
+        assert graph.stop_order(mode)[-1] == 'recorder'
+        assert graph.SIM not in graph.stop_order(mode)
+
+
+# The counts the session config held by hand before they were derived (config/session.yaml and
+# config/robot.yaml of the previous release): who waits for how many subscribers.
+HAND_COUNTED = {
+    (True, 'sim'): {
+        ('mass_damper_sim', '/hvroc/state'): 5, ('sim_human', '/iiwa/ee_wrench_applied'): 2,
+        ('hvroc_automation', '/hvroc/automation/wrench'): 2,
+        ('task_scheduler', '/hvroc/task/events'): 4, ('iiwa_sim', '/iiwa/joint_states'): 2,
+        ('iiwa_admittance_bridge', '/hvroc/human/wrench'): 2,
+        ('iiwa_admittance_bridge', '/iiwa/forward_position_controller/commands'): 2,
+    },
+    (True, 'none'): {
+        ('mass_damper_sim', '/hvroc/state'): 4, ('sim_human', '/hvroc/human/wrench'): 2,
+        ('hvroc_automation', '/hvroc/automation/wrench'): 2,
+        ('task_scheduler', '/hvroc/task/events'): 4,
+    },
+    (False, 'none'): {
+        ('mass_damper_sim', '/hvroc/state'): 3,
+        ('hvroc_automation', '/hvroc/automation/wrench'): 2,
+        ('task_scheduler', '/hvroc/task/events'): 3,
+    },
+}
+
+
+@pytest.mark.parametrize('key', HAND_COUNTED)
+@pytest.mark.parametrize('display', [None, 'headless'])
+def test_derived_counts_equal_the_former_hand_counts(key, display):
+    mode = graph.Mode(sim_human=key[0], robot=key[1], display=display)
+    for (node, topic), count in HAND_COUNTED[key].items():
+        assert graph.wait_counts(mode, node)[topic] == count, (node, topic)
+
+
+def test_contradictory_options_are_refused():
+    with pytest.raises(graph.GraphError, match='--no-robot contradicts --robot-driver'):
+        graph.mode_from_options(sim_human=False, no_robot=True, robot_driver=True)
+    with pytest.raises(graph.GraphError, match='drop --sim-human or --robot-driver'):
+        graph.mode_from_options(sim_human=True, robot_driver=True)
+    with pytest.raises(graph.GraphError, match='display'):
+        graph.mode_from_options(sim_human=True, display='3d')
+    # Without the simulated participant --no-robot changes nothing: there is no simulated arm.
+    assert graph.mode_from_options(sim_human=False, no_robot=True).robot == 'none'
+
+
+@pytest.mark.parametrize('mode', MODES)
+def test_the_run_file_names_its_mode(mode):
+    back = graph.mode_from_nodes(names(mode))
+    assert (back.sim_human, back.robot, back.display is None) == (
+        mode.sim_human, mode.robot, mode.display is None
+    )
+
+
+def test_every_executable_is_a_console_script_with_a_main():
+    scripts = dict(
+        re.findall(r"'(\w+) = ([\w.]+):main'", (ROOT / 'setup.py').read_text())
+    )
+    for node in graph.NODES:
+        assert scripts[node.executable] == node.module
+        assert callable(importlib.import_module(node.module).main)
+
+
+def own_graph(mode):
+    return {
+        topic: (list(pubs.elements()), list(subs.elements()))
+        for topic, (pubs, subs) in graph.endpoints(mode).items()
+    }
+
+
+@pytest.mark.parametrize('mode', MODES)
+def test_the_own_graph_is_not_foreign_and_a_second_session_is(mode):
+    observed = own_graph(mode)
+    assert graph.foreign_endpoints(mode, observed) == []
+    doubled = {t: (p * 2, s * 2) for t, (p, s) in observed.items()}
+    problems = graph.foreign_endpoints(mode, doubled)
+    external = {t.name for t in graph.external_topics(mode)}
+    expected = sum(
+        len(p) + len(s) for t, (p, s) in observed.items() if t not in external
+    )
+    assert len(problems) == expected
+    state = "/hvroc/state: 1 foreign node 'mass_damper_sim' publishes it (this session has 1)"
+    assert state in problems
+    # Before the session starts, every endpoint on a contract topic is foreign.
+    assert len(graph.foreign_endpoints(mode, observed, ours=())) == expected
+
+
+def test_external_endpoints_and_other_topics_are_not_foreign():
+    person = graph.Mode(sim_human=False, robot='none')
+    observed = {
+        '/hvroc/human/wrench': (['some_driver_bridge'], ['recorder', 'mass_damper_sim']),
+        '/chatter': (['talker'], ['listener']),
+    }
+    assert graph.foreign_endpoints(person, observed) == []
+    simulated = graph.Mode(sim_human=True, robot='none')
+    assert graph.foreign_endpoints(simulated, observed) == [
+        "/hvroc/human/wrench: 1 foreign node 'some_driver_bridge' publishes it "
+        '(this session has 0)'
+    ]
+
+
+def test_every_contract_topic_a_node_uses_is_in_the_contract():
+    for mode, node in itertools.product(MODES, graph.NODES):
+        if node.runs_in(mode):
+            for topic in (*node.publishes(mode), *node.subscribes(mode)):
+                assert contract.TOPICS[topic.name] == topic
+
+
+def hvroc(*argv):
+    return subprocess.run(
+        [sys.executable, '-m', 'hvroc_ros.cli', *argv], capture_output=True, text=True,
+        cwd=ROOT, check=False,
+    )
+
+
+def test_hvroc_graph_json_lists_nodes_and_edges():
+    done = hvroc('graph', '--sim-human', '--display', 'headless', '--json')
+    assert done.returncode == 0, done.stderr
+    described = json.loads(done.stdout)
+    by_name = {node['name']: node for node in described['nodes']}
+    assert list(by_name) == names(MODES[1])
+    assert by_name['display']['executable'] == 'hvroc_display'
+    assert by_name['sim_human']['publishes'] == ['/iiwa/ee_wrench_applied']
+    assert set(by_name['mass_damper_sim']['subscribes']) == {
+        '/hvroc/human/wrench', '/hvroc/automation/wrench', '/hvroc/task/events',
+        '/hvroc/session/progress',
+    }
+    edges = Counter(t for node in described['nodes'] for t in node['publishes'])
+    assert edges['/hvroc/human/wrench'] == 1  # only the bridge: sim_human pushes the arm
+    text = hvroc('graph', '--no-robot', '--sim-human')
+    assert text.returncode == 0 and 'iiwa' not in text.stdout
+    assert 'sim_human (sim_human)\n  publishes  /hvroc/human/wrench' in text.stdout
+
+
+@pytest.mark.parametrize(
+    'argv, words',
+    [
+        (['--no-robot', '--robot-driver'], '--no-robot contradicts --robot-driver'),
+        (['--sim-human', '--robot-driver'], 'drop --sim-human or --robot-driver'),
+        (['--display', 'holo'], '--display'),
+    ],
+)
+def test_hvroc_graph_refuses_contradictions_in_one_line(argv, words):
+    done = hvroc('graph', *argv)
+    assert done.returncode == 2 and done.stdout == ''
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], done.stderr
+
+
+def test_the_launch_file_is_a_thin_shell_over_the_plan():
+    tree = ast.parse((ROOT / 'launch' / 'session.launch.py').read_text())
+    imported = {
+        alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+        for alias in node.names if node.module and node.module.startswith('hvroc_ros')
+    }
+    assert imported == {'launch_plan', 'ARGUMENTS', 'SIM'}
+    literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
+    assert not literals & {node.name for node in graph.NODES} - {'display'}
