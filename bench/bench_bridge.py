@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from hvroc_ros.robot.model import load_example_robot_arm, load_iiwa14
+from hvroc_ros.robot.model import ROBOT_CHOICES, load_robot
 from hvroc_ros.robot.tracking import horizontal_task_axis, track_axis
 from hvroc_ros.robot.wrench import estimate_wrench, joint_torques_from_wrench
 
@@ -51,10 +51,10 @@ def time_interleaved(functions, n):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--cycles', type=int, default=5000, help='timed cycles (default 5000)')
-    parser.add_argument('--robot', choices=('iiwa14', 'panda'), default='iiwa14')
+    parser.add_argument('--robot', choices=ROBOT_CHOICES, default=ROBOT_CHOICES[0])
     args = parser.parse_args()
 
-    robot = load_iiwa14() if args.robot == 'iiwa14' else load_example_robot_arm('panda')
+    robot = load_robot(args.robot)
     data = robot.create_data()
     axis = horizontal_task_axis(robot, data)
     rng = np.random.default_rng(SEED)

@@ -45,6 +45,7 @@ import rclpy
 import yaml
 from geometry_msgs.msg import WrenchStamped
 
+from hvroc_ros import contract
 from hvroc_ros.nodes._ros import (
     HUMAN_WRENCH_TOPIC,
     STATE_TOPIC,
@@ -55,8 +56,10 @@ from hvroc_ros.nodes._ros import (
     state_message,
     wrench_message,
 )
+from hvroc_ros.nodes.iiwa_admittance_bridge import COMMAND_ON
+from hvroc_ros.robot.model import ROBOT_CHOICES
 
-APPLIED_TOPIC = '/iiwa/ee_wrench_applied'
+APPLIED_TOPIC = contract.APPLIED_WRENCH.name
 DIRECT_TOPIC = '/bench/direct_wrench'
 WARM_UP = 100  # cycles not counted
 AMPLITUDE = 0.15  # m
@@ -136,8 +139,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--cycles', type=int, default=1000, help='timed cycles (default 1000)')
     parser.add_argument('--rate', type=float, default=100.0, help='cycles per s (default 100)')
-    parser.add_argument('--command-on', choices=('joint_states', 'state'), default='joint_states')
-    parser.add_argument('--robot', choices=('iiwa14', 'panda'), default='iiwa14')
+    parser.add_argument('--command-on', choices=COMMAND_ON, default=COMMAND_ON[0])
+    parser.add_argument('--robot', choices=ROBOT_CHOICES, default=ROBOT_CHOICES[0])
     parser.add_argument(
         '--state-lead-us',
         type=float,

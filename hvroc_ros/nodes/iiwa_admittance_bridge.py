@@ -1,78 +1,64 @@
 """iiwa_admittance_bridge: the arm as the handle of the simulated mass (Pinocchio, least squares).
 
-Two paths, each one callback (:class:`hvroc_ros.session.robot_side.Bridge` holds the logic):
+Two paths, each one callback (:class:`hvroc_ros.robot.bridge.Bridge` holds the logic):
 
 force (``joint_states_topic`` -> ``human_wrench_topic``)
     Each joint state (q, effort = external joint torques tau) gives the flange wrench by least
-    squares, F = argmin ||J(q)^T F - tau|| with a singularity guard (``sigma_min_threshold``) and
-    a dead band (default 0: unbiased); its component along the task axis is published as the
-    human force on the mass (geometry_msgs/WrenchStamped force.x [N], frame ``world``, the
-    contract mass_damper_sim reads), **stamped with the joint state's stamp**. A refused
-    estimate (near a singularity), a joint state that cannot be read or is not finite: 0 N is
-    published with that stamp (safe: the mass coasts down under its damping) and an error is
-    logged (throttled); never a crash.
+    squares with a singularity guard (``sigma_min_threshold``) and a dead band (default 0:
+    unbiased); its component along the task axis is published as the human force on the mass
+    (WrenchStamped force.x [N], frame ``world``, what mass_damper_sim reads), **stamped with the
+    joint state's stamp**, so the force adds no step of delay. A refused estimate or a joint
+    state that cannot be read: 0 N with that stamp (the mass coasts down under its damping) and
+    a throttled error; never a crash.
 position (``state_topic`` -> ``command_topic``)
-    Each ``/hvroc/state`` (position[0] = p, world metres) gives the IK target s = p (clamped to
-    +-``axis_limit``) on the horizontal task axis through the flange at the start pose, with the
-    start pose's orientation; the joint solution (warm-started from the previous one, posture =
-    start pose) is the joint position command (std_msgs/Float64MultiArray, model joint order).
-    If the IK does not converge the previous command is held (error, throttled).
+    Each ``/hvroc/state`` (position[0] = p) gives the IK target s = p (clamped to
+    +-``axis_limit``, at most ``max_axis_speed`` * dt from the previous command) on the
+    horizontal task axis through the flange at the start pose, with the start pose's
+    orientation; the joint solution is the joint position command (Float64MultiArray, model
+    joint order). If the IK does not converge the previous command is held (throttled error).
 
 When the command is sent (``command_on``):
 
 ``joint_states`` (default)
-    in reply to each joint state, just before the force, the newest command. In a session with
-    iiwa_sim this makes the robot chain deterministic in lockstep: for step k, sim_human's force
-    (stamp k) reaches iiwa_sim, which answers at q_(k-1) (the arm at p_(k-1)); the bridge sends
-    the command for p_k and then the force stamped k; the arm executes that command before
-    force k+1, which is only published once force k has made its round trip (sim, sim_human),
-    and which iiwa_sim would take after the command even if both were queued (see "Ordering
-    under load"). (Sent after the force, the command was overtaken once in 150 steps by a test
-    harness that answers instantly.) So the joint state of step k is sampled with the flange
-    where the previous command put it, exactly one step behind the mass, the same in every run
-    (test/robot_nodes: bit for bit). With a real driver this adds up to one driver cycle of
-    latency.
+    in reply to each joint state, just before the force, the newest command. This makes the
+    chain with iiwa_sim deterministic in lockstep: for step k, sim_human's force (stamp k)
+    reaches iiwa_sim, which answers at q_(k-1); the bridge sends the command for p_k and then
+    the force stamped k; the arm executes that command before force k+1, which is only
+    published once force k has made its round trip, and which iiwa_sim would take after the
+    command even if both were queued (see "Ordering under load"). Sent after the force, the
+    command could be overtaken by a harness that answers instantly. So the joint state of step
+    k shows the flange where the previous command put it, exactly one step behind the mass, the
+    same in every run (test/robot_nodes: bit for bit). With a real driver this adds up to one
+    driver cycle of latency.
 ``state``
     on each ``/hvroc/state`` at once: the least latency (one hop plus the IK), the choice for a
     real driver. With iiwa_sim the command and sim_human's force for the same state race to the
     arm, so the joint state of step k shows the flange at p_k or p_(k-1) depending on the run.
 
-Timing. The force path adds no step of delay: the force for step k leaves the bridge stamped k,
-so a lockstep mass_damper_sim integrates the human's own force for step k (recovered to ~1e-12
-N without noise). In lockstep it costs wall time: about 1 ms per step on this 2-core VM (a
-4-reach session ran at ~600 instead of ~1300 steps/s). In realtime the sim uses the newest
-force (zero-order hold); the robot chain adds two DDS hops, iiwa_sim's torques and the
-bridge's estimate between sim_human and the sim: about 0.55 ms at the median and 0.75 ms at
-p99 on a quiet machine, a few ms at p99 under load (bench/bench_bridge_latency.py), against a
-10 ms step; a force that misses its step is held over to the next. The flange follows the
-mass with a zero-order hold of p between states, one IK (~0.2 ms) and one hop behind (and, in
-``joint_states`` mode, up to one driver cycle).
+What the robot chain costs in latency and lockstep speed is measured by bench/bench_bridge.py
+and bench/bench_bridge_latency.py (figures in the README, "Robot in the loop"); in realtime a
+force that misses its step is held over to the next by the sim.
 
-Facing a real driver (lbr-stack/lbr_fri_ros2_stack, namespace ``/lbr``): commands on
-``/lbr/forward_position_controller/commands`` (position_controllers/JointGroupPositionController,
-Float64MultiArray, joints lbr_A1..lbr_A7), joint states on ``/lbr/joint_states``. There the
-effort field is the *measured* joint torque; the external torque is
-``/lbr/lbr_state`` (lbr_fri_idl/LBRState.external_torque), so an adapter must republish it as
-JointState.effort (or the estimated_ft_sensor wrench on ``/lbr/force_torque_broadcaster/wrench``
-is used instead). Its base frame is ``lbr_link_0``, the flange ``lbr_link_ee``, as here.
-Commands move the flange along the axis by at most ``max_axis_speed`` * dt per command (1.5 m/s
-by default, above the simulated participant's mass speeds): the start of a session, s = 0 ->
-p_0 = -0.12 m, is followed at that speed instead of as one jump, and iiwa_sim also holds each
-joint to its velocity limit. The slewing starts from s = 0, the start pose, so a real arm must
-be at the start pose (not anywhere) when the bridge starts.
+Facing a real driver (lbr-stack/lbr_fri_ros2_stack, namespace ``/lbr``, docs/driver_notes.md
+section 1.1; ``config/robot.yaml`` has the topics): there the joint states' effort is the
+*measured* torque; the external torque is ``LBRState.external_torque`` on ``/lbr/lbr_state``, so
+an adapter must republish it as JointState.effort. Base ``lbr_link_0`` and flange
+``lbr_link_ee`` are named as here (docs/ros_notes.md section 1.1). The slew starts from s = 0,
+the start pose, so a real arm must be at the start pose when the bridge starts.
 
-Startup order (docs/session.md): ``/hvroc/state`` and then the joint states are subscribed to
-only once the force has ``min_wrench_subscribers`` (mass_damper_sim, recorder) and the command
-``min_command_subscribers`` (iiwa_sim, recorder); iiwa_sim waits for the bridge's joint state
-subscription before it takes forces, so nothing is lost and nothing deadlocks.
+Startup order (docs/session.md, "Lockstep protocol"): ``/hvroc/state`` and then the joint
+states are subscribed to only once the force has ``min_wrench_subscribers`` (mass_damper_sim,
+recorder) and the command ``min_command_subscribers`` (iiwa_sim, recorder); iiwa_sim waits for
+the bridge's joint state subscription before it takes forces, so nothing is lost and nothing
+deadlocks.
 
-Ordering under load. The lockstep determinism above rests on message order, and DDS orders
-messages per topic only. When callbacks queue up (a stall of the process), rclpy 7.1.6's
-executors take the ready subscriptions in their creation order, not in arrival order [checked
-here, EventsExecutor and SingleThreadedExecutor]. So the bridge creates its state subscription
-before its joint state one (state k is handled before joint state k), and iiwa_sim its command
-subscription before its wrench one (command k-1 is executed before force k). A joint state
-stamped after the newest state is counted (``stale_targets`` in the report; 0 in lockstep).
+Ordering under load. The lockstep determinism rests on message order, and DDS orders messages
+per topic only. When callbacks queue up, rclpy 7.1.6's executors (EventsExecutor and
+SingleThreadedExecutor) take the ready subscriptions in their creation order, not in arrival
+order. So the bridge creates its state subscription before its joint state one (state k is
+handled before joint state k), and iiwa_sim its command subscription before its wrench one. A
+joint state stamped after the newest state is counted (``stale_targets`` in the report; 0 in
+lockstep).
 
 Parameter defaults: ``config/robot.yaml`` (see :func:`hvroc_ros.nodes.iiwa_sim.robot_defaults`).
 """
@@ -81,37 +67,21 @@ import json
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import Executor
-from rclpy.node import Node
+from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
-from hvroc_ros.nodes._ros import (
-    STREAM_QOS,
-    read_state,
-    run_node,
-    stamp_to_ns,
-    wait_for_subscribers,
-    wrench_message,
-)
-from hvroc_ros.nodes.iiwa_sim import DT_PARAMETER, ROBOT_PARAMETERS, robot_defaults
-from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis
-from hvroc_ros.session.robot_side import (
-    Bridge,
-    BridgeSettings,
-    Command,
-    CycleTimes,
-    JointOrder,
-    LogThrottle,
-    load_robot,
-    start_configuration,
-    unit_direction,
-)
+from hvroc_ros.nodes._params import Param
+from hvroc_ros.nodes._ros import read_state, run_node, stamp_to_ns, wrench_message
+from hvroc_ros.nodes.iiwa_sim import DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
+from hvroc_ros.robot.bridge import Bridge, BridgeSettings, Command, CycleTimes, JointOrder
+from hvroc_ros.robot.model import start_configuration
+from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis, unit_direction
 
 NODE_NAME = 'iiwa_admittance_bridge'
 COMMAND_ON = ('joint_states', 'state')
@@ -172,20 +142,19 @@ PARAMETERS = (
 )
 
 
-class IiwaAdmittanceBridge(Node):
+class IiwaAdmittanceBridge(RobotNode):
     """The admittance bridge node; call :meth:`connect` with its executor, then spin."""
 
-    def __init__(self, **node_kwargs: object) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
-        self.params = declare_parameters(self, PARAMETERS, defaults=robot_defaults(NODE_NAME))
-        log_parameters(self, PARAMETERS, self.params)
-        prm = self.params
-        robot = load_robot(prm['robot'], prm['urdf_file'])
+    GOING_ON = 'following'
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, PARAMETERS, **node_kwargs)
+        prm, robot = self.params, self.robot
         q0 = start_configuration(
             robot, prm['start_positions'], sigma_min_threshold=prm['sigma_min_threshold']
         )
         axis = horizontal_task_axis(
-            robot, robot.create_data(), q0, unit_direction(prm['task_direction'])
+            robot, robot.create_data(), q0, unit_direction(prm['task_direction'], 'task_direction')
         )
         tolerance = prm['ik_tolerance']
         settings = BridgeSettings(
@@ -203,8 +172,6 @@ class IiwaAdmittanceBridge(Node):
         self.bridge = Bridge(robot, axis, q_start=q0, settings=settings)
         self.order = JointOrder(robot.joint_names)
         self.on_joint_states = prm['command_on'] == 'joint_states'
-        self.errors = 0
-        self.throttle = LogThrottle(prm['log_throttle'])
         self.forces = 0
         self.newest_state_ns: int | None = None
         self.stale_targets = 0  # joint states stamped after the newest state (lockstep: 0)
@@ -216,48 +183,27 @@ class IiwaAdmittanceBridge(Node):
             f'{np.round(axis.origin, 6).tolist()} m along {axis.direction.tolist()}, commands '
             f'on each {prm["command_on"].replace("_", " ")}'
         )
-        self.wrench_pub = self.create_publisher(
-            WrenchStamped, prm['human_wrench_topic'], STREAM_QOS
-        )
-        self.command_pub = self.create_publisher(
-            Float64MultiArray, prm['command_topic'], STREAM_QOS
-        )
+        self.wrench_pub = self._stream_publisher(WrenchStamped, 'human_wrench_topic')
+        self.command_pub = self._stream_publisher(Float64MultiArray, 'command_topic')
         self.state_sub = None
         self.joint_states_sub = None
 
-    def connect(self, executor: Executor) -> bool:
-        """Follow the mass once the force and the command have their subscribers."""
+    def _outputs(self) -> list[tuple[Publisher, int, str]]:
         prm = self.params
-        problem = wait_for_subscribers(
-            executor,
-            [
-                (self.wrench_pub, prm['min_wrench_subscribers'], prm['human_wrench_topic']),
-                (self.command_pub, prm['min_command_subscribers'], prm['command_topic']),
-            ],
-            prm['startup_timeout'],
-        )
-        if problem:
-            self._error(f'{problem}; following anyway')
+        return [
+            (self.wrench_pub, prm['min_wrench_subscribers'], prm['human_wrench_topic']),
+            (self.command_pub, prm['min_command_subscribers'], prm['command_topic']),
+        ]
+
+    def _subscribe_inputs(self) -> None:
         # The state first: with a backlog, rclpy's executors take ready subscriptions in creation
         # order, so a state is handled before the joint state that answers it.
-        self.state_sub = self.create_subscription(
-            JointState, prm['state_topic'], self._on_state, STREAM_QOS
+        self.state_sub = self._stream_subscription(JointState, 'state_topic', self._on_state)
+        self.joint_states_sub = self._stream_subscription(
+            JointState, 'joint_states_topic', self._on_joint_state
         )
-        self.joint_states_sub = self.create_subscription(
-            JointState, prm['joint_states_topic'], self._on_joint_state, STREAM_QOS
-        )
-        return problem is None
 
     # -- callbacks ---------------------------------------------------------------------------
-
-    def _error(self, text: str, *, kind: str = '') -> None:
-        """Log an error; errors of one ``kind`` at most once per ``log_throttle``."""
-        self.errors += 1
-        held = self.throttle.admit(kind, time.monotonic()) if kind else 0
-        if held is not None:
-            self.get_logger().error(
-                text + (f' ({held} more since the last report)' if held else '')
-            )
 
     def _send(self, command: Command | None) -> None:
         if command is not None:
@@ -290,13 +236,13 @@ class IiwaAdmittanceBridge(Node):
                 kind='ik',
             )
         elif command.clamped:
-            if self.throttle.admit('clamped', time.monotonic()) is not None:
+            if self.admit('clamped') is not None:
                 self.get_logger().warning(
                     f'mass at p = {p:.4f} m beyond axis_limit {self.params["axis_limit"]} m; '
                     'flange held at the limit'
                 )
         elif command.slewed:
-            if self.throttle.admit('slewed', time.monotonic()) is not None:
+            if self.admit('slewed') is not None:
                 self.get_logger().warning(
                     f'mass at p = {p:.4f} m, flange sent to s = {command.s:.4f} m: following '
                     f'at max_axis_speed {self.params["max_axis_speed"]} m/s'

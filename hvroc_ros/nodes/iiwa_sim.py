@@ -1,67 +1,57 @@
 """iiwa_sim: the simulated arm (KUKA LBR iiwa 14 R820 by default) that the participant holds.
 
 It stands in for a position-controlled robot driver with the ros2_control forward command
-convention (:class:`hvroc_ros.session.robot_side.RobotSim` holds the logic):
+convention (:class:`hvroc_ros.robot.arm_sim.RobotSim` holds the logic):
 
 - subscribes to ``command_topic`` (std_msgs/Float64MultiArray, joint positions [rad] in model
-  joint order, default ``/iiwa/forward_position_controller/commands``). Each command is one
-  control cycle of ``dt`` (the session dt): the arm moves towards it no faster than its joint
-  velocity limits and holds there until the next one (zero-order hold);
-- subscribes to ``applied_wrench_topic`` (geometry_msgs/WrenchStamped, default
-  ``/iiwa/ee_wrench_applied``): the wrench the person applies to the flange. Frame
-  ``task_frame`` (``world``, what sim_human publishes): force.x [N] along the task axis
-  ``task_direction``; frame = the robot's base link (``lbr_link_0``): a full wrench in base
-  axes, moment about the flange origin;
-- answers every applied wrench with one ``joint_states_topic`` message (sensor_msgs/JointState,
-  default ``/iiwa/joint_states``) stamped with the wrench's stamp: name, position and velocity
-  of the arm, effort = external joint torques tau = J(q)^T F at the current q, plus seeded
-  Gaussian noise (``torque_noise_std``). It publishes nothing else, so in lockstep the bridge
-  answers each state exactly once.
+  joint order). Each command is one control cycle of ``dt`` (the session dt): the arm moves
+  towards it no faster than its joint velocity limits and holds there until the next one;
+- subscribes to ``applied_wrench_topic`` (geometry_msgs/WrenchStamped): the wrench the person
+  applies to the flange, in frame ``task_frame`` (force.x along ``task_direction``, what
+  sim_human publishes) or in the robot's base link (a full wrench);
+- answers every applied wrench with one ``joint_states_topic`` message (sensor_msgs/JointState)
+  stamped with the wrench's stamp: name, position and velocity of the arm, effort = external
+  joint torques tau = J(q)^T F, plus seeded noise (``torque_noise_std``). It publishes nothing
+  else, so in lockstep the bridge answers each state exactly once.
 
 A bad command (wrong length, not finite) is ignored; a bad wrench (unknown frame, off-axis
 components in the task frame, not finite) counts as no wrench (zero torques) but is still
-answered, so a lockstep sim keeps stepping; both are logged (throttled), never a crash. The start
-pose must not be singular (it is refused at startup).
+answered, so a lockstep sim keeps stepping; both are logged (throttled), never a crash. A
+singular start pose is refused at startup.
 
-Startup order (docs/session.md): the command subscription exists from the start; the applied
-wrench is subscribed to only once ``joint_states_topic`` has ``min_subscribers`` (the bridge and
-the recorder), so no joint state is lost. Creating the command subscription first also makes a
-backlog of callbacks run commands before wrenches (rclpy takes ready subscriptions in creation
-order), so the command a joint state answered is executed before the next wrench.
+Startup order (docs/session.md, "Lockstep protocol"): the command subscription exists from the
+start; the applied wrench is subscribed to only once ``joint_states_topic`` has
+``min_subscribers`` (the bridge and the recorder), so no joint state is lost. Creating the
+command subscription first also makes a backlog of callbacks run commands before wrenches
+(rclpy takes ready subscriptions in creation order), so the command a joint state answered is
+executed before the next wrench.
 
-Parameter defaults live in ``config/robot.yaml`` (and ``dt`` / ``seed`` in the ``/**`` block of
-``config/session.yaml``); :func:`robot_defaults` merges them. The specs shared with the bridge
-are :data:`ROBOT_PARAMETERS`.
+What both robot nodes share is here: :data:`ROBOT_PARAMETERS`, :func:`robot_defaults` (from
+``config/robot.yaml`` and the ``/**`` block of ``config/session.yaml``) and
+:class:`RobotNode`.
 """
 
 import time
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters, node_defaults
-from hvroc_ros.nodes._ros import (
-    STREAM_QOS,
-    run_node,
-    wait_for_subscribers,
-)
-from hvroc_ros.session.robot_side import (
-    ROBOT_CHOICES,
-    LogThrottle,
-    RobotSim,
-    applied_wrench,
-    base_frame,
-    load_robot,
-    start_configuration,
-    unit_direction,
-)
+from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._ros import STREAM_QOS, run_node, wait_for_subscribers
+from hvroc_ros.robot.arm_sim import RobotSim, applied_wrench
+from hvroc_ros.robot.model import ROBOT_CHOICES, base_frame, load_robot, start_configuration
+from hvroc_ros.robot.tracking import unit_direction
 
 NODE_NAME = 'iiwa_sim'
 ROBOT_CONFIG = 'robot.yaml'
@@ -131,63 +121,130 @@ def robot_defaults(node_name: str) -> dict[str, Any]:
     return {**node_defaults(node_name), **node_defaults(node_name, str(config_file(ROBOT_CONFIG)))}
 
 
-class IiwaSim(Node):
+class LogThrottle:
+    """At most one log per kind of problem and period; counts what it held back.
+
+    rclpy's ``throttle_duration_sec`` keys on the calling line, so problems reported through one
+    helper would hide each other; this keys on a name. A period of 0 [s] logs everything.
+    """
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = float(period_s)
+        self._last: dict[str, float] = {}
+        self._held: dict[str, int] = {}
+
+    def admit(self, key: str, now_s: float) -> int | None:
+        """Return None to hold this one back, else how many of this kind were held back."""
+        last = self._last.get(key)
+        if last is not None and now_s - last < self.period_s:
+            self._held[key] = self._held.get(key, 0) + 1
+            return None
+        self._last[key] = now_s
+        return self._held.pop(key, 0)
+
+
+class RobotNode(Node):
+    """Base of both robot nodes: parameters, the arm, throttled errors, the start-up wait.
+
+    A subclass declares ``startup_timeout`` among its ``parameters`` (after
+    :data:`ROBOT_PARAMETERS`), creates its publishers, and implements ``_outputs`` and
+    ``_subscribe_inputs`` for :meth:`connect`; ``GOING_ON`` says what it does if the wait
+    times out.
+    """
+
+    GOING_ON = 'going on'
+
+    def __init__(self, node_name: str, parameters: Sequence[Param], **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self.params = declare_parameters(self, parameters, defaults=robot_defaults(node_name))
+        log_parameters(self, parameters, self.params)
+        self.robot = load_robot(self.params['robot'], self.params['urdf_file'])
+        self.errors = 0
+        self.throttle = LogThrottle(self.params['log_throttle'])
+
+    def admit(self, kind: str) -> int | None:
+        """Return None to hold back a log of this ``kind`` now, else how many were held back."""
+        return self.throttle.admit(kind, time.monotonic())
+
+    def _error(self, text: str, *, kind: str = '') -> None:
+        """Count and log an error; errors of one ``kind`` at most once per ``log_throttle``."""
+        self.errors += 1
+        held = self.admit(kind) if kind else 0
+        if held is not None:
+            self.get_logger().error(
+                text + (f' ({held} more since the last report)' if held else '')
+            )
+
+    def connect(self, executor: Executor) -> bool:
+        """Subscribe to the inputs once every output has its subscribers (or after the timeout).
+
+        Inputs wait for the outputs so that nothing this node answers is lost (docs/session.md,
+        "Lockstep protocol", start-up order); on timeout it logs what is missing and goes on.
+        Returns whether everything matched.
+        """
+        problem = wait_for_subscribers(executor, self._outputs(), self.params['startup_timeout'])
+        if problem:
+            self._error(f'{problem}; {self.GOING_ON} anyway')
+        self._subscribe_inputs()
+        return problem is None
+
+    def _stream_publisher(self, msg_type: type, topic_parameter: str) -> Publisher:
+        """Return a publisher on the topic a parameter names, with the contract's stream QoS."""
+        return self.create_publisher(msg_type, self.params[topic_parameter], STREAM_QOS)
+
+    def _stream_subscription(
+        self, msg_type: type, topic_parameter: str, callback: Callable[[Any], None]
+    ) -> Subscription:
+        """Return a subscription to the topic a parameter names, with the stream QoS."""
+        return self.create_subscription(
+            msg_type, self.params[topic_parameter], callback, STREAM_QOS
+        )
+
+    def _outputs(self) -> list[tuple[Publisher, int, str]]:
+        """Return (publisher, minimum of subscribers, topic) of each output to wait for."""
+        raise NotImplementedError
+
+    def _subscribe_inputs(self) -> None:
+        raise NotImplementedError
+
+
+class IiwaSim(RobotNode):
     """The simulated arm node; call :meth:`connect` with its executor, then spin."""
 
-    def __init__(self, **node_kwargs: object) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
-        self.params = declare_parameters(self, PARAMETERS, defaults=robot_defaults(NODE_NAME))
-        log_parameters(self, PARAMETERS, self.params)
-        prm = self.params
-        robot = load_robot(prm['robot'], prm['urdf_file'])
+    GOING_ON = 'answering'
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, PARAMETERS, **node_kwargs)
+        prm, robot = self.params, self.robot
         q0 = start_configuration(robot, prm['start_positions'])
         noisy = prm['torque_noise_std'] > 0
         rng = np.random.default_rng([prm['seed'], RNG_STREAM]) if noisy else None
         self.sim = RobotSim(
             robot, prm['dt'], q0=q0, torque_noise_std=prm['torque_noise_std'], rng=rng
         )
-        self.direction = unit_direction(prm['task_direction'])
+        self.direction = unit_direction(prm['task_direction'], 'task_direction')
         self.base_frame = base_frame(robot)
         self.joint_names = list(robot.joint_names)
-        self.errors = 0
-        self.throttle = LogThrottle(prm['log_throttle'])
         self.answered = 0
         self.get_logger().info(
             f'{robot.name}: {robot.nq} joints {self.joint_names}, flange {robot.ee_frame}, base '
             f'{self.base_frame}, start q = {np.round(q0, 6).tolist()} rad, task axis '
             f'{self.direction.tolist()}'
         )
-        self.joint_states_pub = self.create_publisher(
-            JointState, prm['joint_states_topic'], STREAM_QOS
-        )
-        self.command_sub = self.create_subscription(
-            Float64MultiArray, prm['command_topic'], self._on_command, STREAM_QOS
+        self.joint_states_pub = self._stream_publisher(JointState, 'joint_states_topic')
+        self.command_sub = self._stream_subscription(
+            Float64MultiArray, 'command_topic', self._on_command
         )
         self.wrench_sub = None
 
-    def connect(self, executor: Executor) -> bool:
-        """Subscribe to the applied wrench once the joint states have their subscribers."""
-        problem = wait_for_subscribers(
-            executor,
-            [(self.joint_states_pub, self.params['min_subscribers'],
-              self.params['joint_states_topic'])],
-            self.params['startup_timeout'],
-        )
-        if problem:
-            self._error(f'{problem}; answering anyway')
-        self.wrench_sub = self.create_subscription(
-            WrenchStamped, self.params['applied_wrench_topic'], self._on_wrench, STREAM_QOS
-        )
-        return problem is None
+    def _outputs(self) -> list[tuple[Publisher, int, str]]:
+        prm = self.params
+        return [(self.joint_states_pub, prm['min_subscribers'], prm['joint_states_topic'])]
 
-    def _error(self, text: str, *, kind: str = '') -> None:
-        """Log an error; errors of one ``kind`` at most once per ``log_throttle``."""
-        self.errors += 1
-        held = self.throttle.admit(kind, time.monotonic()) if kind else 0
-        if held is not None:
-            self.get_logger().error(
-                text + (f' ({held} more since the last report)' if held else '')
-            )
+    def _subscribe_inputs(self) -> None:
+        self.wrench_sub = self._stream_subscription(
+            WrenchStamped, 'applied_wrench_topic', self._on_wrench
+        )
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:

@@ -1,10 +1,13 @@
 """Robot models: a URDF loaded by Pinocchio into a frozen `RobotModel`, and flange kinematics.
 
-Everything downstream (`wrench`, `tracking`) takes a `RobotModel` and a Pinocchio ``Data``
-workspace, so the same code runs on the shipped KUKA LBR iiwa 14 R820 and on any fixed-base arm of
+Also the set-up both robot nodes share: which arm (`load_robot`), its base frame, and a start
+pose that is not singular (`start_configuration`). Everything downstream (`wrench`,
+`tracking`, `arm_sim`, `bridge`) takes a `RobotModel` and a Pinocchio ``Data`` workspace, so
+the same code runs on the shipped KUKA LBR iiwa 14 R820 and on any fixed-base arm of
 example-robot-data (`load_example_robot_arm`).
 """
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -20,22 +23,15 @@ from hvroc_ros.io.paths import ament_share_directory, shipped_file
 IIWA14_URDF = 'iiwa14.urdf'
 IIWA14_EE_FRAME = 'lbr_link_ee'
 
-# Start pose of the iiwa for the study [deg], joints A1..A7 (docs/ros_notes.md 1.5, third row).
-# - q = 0 is the straight, fully singular pose (A1, A3, A5, A7 collinear, rank 3): never use it.
-# - A2 = 45 and A4 = -90 put a right angle at the elbow: the arm is far from stretched (A4 = 0) and
-#   30 deg inside the A4 limit. A6 = 180 - A2 + A4 = 45 points the flange straight down (flange z =
-#   -world z), at (0.580, 0, 0.248) m in front of the base. A3 = A5 = A7 = 0 keep the arm in the
-#   x-z plane; with A2, A4, A6 bent no two joint axes are collinear.
-# - The task axis runs along world y through that point. Moving +-0.2 m across the front is mostly
-#   an A1 rotation; the reach grows by only sqrt(0.58^2 + 0.2^2) - 0.58 = 0.034 m, so the elbow
-#   stays bent. Measured with `tracking.track_axis` (test/robot/test_tracking.py): singular values
-#   of the 6x7 flange Jacobian at s = 0 are 1.84, 1.81, 1.08, 0.40, 0.36, 0.23 (condition 8.0);
-#   over s in [-0.2, 0.2] m sigma_min >= 0.216 and the condition number <= 8.6, and every joint
-#   stays >= 30 deg inside its limits. That is 4x above `wrench.DEFAULT_SIGMA_MIN` = 0.05.
-# - Alternatives scanned (A2 10..60, A4 -120..-35, flange down): A2 30, A4 -60, A6 90
-#   (docs/ros_notes.md' session example) reaches condition 12.8 (sigma_min 0.144) at
-#   s = +-0.2 m; A4 -115 gives 7.1 but only 5 deg from the A4 limit; A4 = -90 is the best
-#   condition with a 30 deg margin.
+# Start pose of the iiwa for the study [deg], joints A1..A7 (docs/ros_notes.md section 1.5, third
+# row). q = 0 is fully singular (A1, A3, A5, A7 collinear), so no wrench can be estimated there.
+# A2 = 45 and A4 = -90 put a right angle at the elbow, 30 deg inside the A4 limit; A6 = 180 - A2 +
+# A4 = 45 points the flange straight down; A3 = A5 = A7 = 0 keep the arm in the x-z plane. The
+# task axis runs along world y through the flange, so moving across the front is mostly an A1
+# rotation and the elbow stays bent: the Jacobian stays well conditioned over the whole axis
+# (test/robot/test_tracking.py; the figures are in the README, "Robot in the loop"). Of the bent
+# poses scanned (A2 10..60, A4 -120..-35, flange down) this is the best condition that keeps a
+# 30 deg margin to the limits.
 IIWA14_START_POSE_DEG = (0.0, 45.0, 0.0, -90.0, 0.0, 45.0, 0.0)
 
 # Fixed-base arms of example-robot-data known to the loader: URDF path inside the package share
@@ -53,6 +49,17 @@ EXAMPLE_ROBOT_ARMS = MappingProxyType(
         ),
     }
 )
+
+
+IIWA14 = 'iiwa14'
+ROBOT_CHOICES = (IIWA14, *EXAMPLE_ROBOT_ARMS)
+
+# Smallest singular value of the flange Jacobian J (6, nv) at or below which a pose counts as
+# singular: no wrench is estimated there and no session starts there. J mixes units (m/rad in
+# the linear rows, 1 in the angular ones), so the value only suits arms of the iiwa's size: q = 0
+# has 0 and the bent poses of docs/ros_notes.md section 1.5 have 0.16 and 0.23; libfranka
+# reportedly zeroes its estimate at about 0.08 (same section).
+DEFAULT_SIGMA_MIN = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,27 +134,15 @@ class RobotModel:
         return as_array(q, (self.nq,), name)
 
 
-def _read_only(values: object) -> np.ndarray:
+def read_only(values: object) -> np.ndarray:
+    """Return ``values`` as a float array that cannot be written (shared, frozen models)."""
     array = np.array(values, dtype=float)
     array.setflags(write=False)
     return array
 
 
 def find_urdf(filename: str = IIWA14_URDF) -> Path:
-    """Return the path of a URDF shipped with hvroc_ros.
-
-    Looks first in the source tree (``urdf/`` next to the ``hvroc_ros`` package directory), then in
-    the installed ``share/hvroc_ros/urdf`` found through ament_index_python.
-
-    Parameters
-    ----------
-    filename : str
-        File name inside ``urdf/``.
-
-    Returns
-    -------
-    path : pathlib.Path
-        An existing file.
+    """Return the path of a URDF shipped in ``urdf/`` (source tree first, then the ament share).
 
     Raises
     ------
@@ -164,30 +159,18 @@ def load_urdf(
     locked_joints: tuple[str, ...] = (),
     q_start: object = None,
 ) -> RobotModel:
-    """Load a fixed-base arm from a URDF file.
+    """Load a fixed-base arm from a URDF file (meshes are not loaded).
 
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        URDF file. Meshes are not loaded.
-    ee_frame : str
-        Name of the end-effector frame (a link or fixed-joint frame of the URDF).
-    locked_joints : tuple of str
-        Joints removed from the model, fixed at their neutral value (e.g. gripper fingers).
-    q_start : (nq,) array_like, optional
-        Start configuration of the reduced model [rad]; the neutral configuration if omitted.
-
-    Returns
-    -------
-    robot : RobotModel
+    ``locked_joints`` (e.g. gripper fingers) are removed, fixed at their neutral value;
+    ``q_start`` [rad] defaults to the neutral configuration of the reduced model.
 
     Raises
     ------
     FileNotFoundError
         If ``path`` does not exist.
     ParameterError
-        If a frame or joint name is unknown, a velocity limit is not > 0, or ``q_start`` is
-        outside the position limits.
+        If a frame or joint name is unknown, a velocity limit is not > 0 (the simulated arm
+        divides by it), or ``q_start`` is outside the position limits.
     DimensionError
         If ``q_start`` has the wrong length.
     """
@@ -204,12 +187,12 @@ def load_urdf(
     if not model.existFrame(ee_frame):
         raise ParameterError(f'ee_frame: no frame {ee_frame!r} in {path.name}')
     joint_names = tuple(model.names[1:])
-    v_max = _read_only(model.velocityLimit)
+    v_max = read_only(model.velocityLimit)
     bad = [n for n, v in zip(joint_names, v_max, strict=False) if not (np.isfinite(v) and v > 0)]
     if bad:
         raise ParameterError(f'{path.name}: velocity limit must be > 0 rad/s for joints {bad}')
-    q_min = _read_only(model.lowerPositionLimit)
-    q_max = _read_only(model.upperPositionLimit)
+    q_min = read_only(model.lowerPositionLimit)
+    q_max = read_only(model.upperPositionLimit)
     q0 = pin.neutral(model) if q_start is None else as_array(q_start, (model.nq,), 'q_start')
     if np.any(q0 < q_min) or np.any(q0 > q_max):
         raise ParameterError(f'q_start: outside the position limits of {path.name}: {q0}')
@@ -222,50 +205,31 @@ def load_urdf(
         q_min=q_min,
         q_max=q_max,
         v_max=v_max,
-        effort_max=_read_only(model.effortLimit),
-        q_start=_read_only(q0),
+        effort_max=read_only(model.effortLimit),
+        q_start=read_only(q0),
         urdf_path=path,
     )
 
 
 def iiwa14_start_pose() -> np.ndarray:
-    """Return `IIWA14_START_POSE_DEG` in radians.
-
-    Returns
-    -------
-    q : (7,) ndarray
-        Joint positions A1..A7 [rad].
-    """
+    """Return `IIWA14_START_POSE_DEG` (A1..A7) in radians, (7,)."""
     return np.radians(IIWA14_START_POSE_DEG)
 
 
 def load_iiwa14(urdf_path: str | Path | None = None) -> RobotModel:
-    """Load the shipped KUKA LBR iiwa 14 R820 (flange frame ``lbr_link_ee``).
+    """Load the KUKA LBR iiwa 14 R820 (flange ``lbr_link_ee``, ``q_start`` the start pose).
 
-    Parameters
-    ----------
-    urdf_path : str or pathlib.Path, optional
-        URDF to load instead of the shipped ``urdf/iiwa14.urdf`` (found by `find_urdf`).
-
-    Returns
-    -------
-    robot : RobotModel
-        With ``q_start`` = `iiwa14_start_pose`.
+    ``urdf_path`` replaces the shipped ``urdf/iiwa14.urdf`` (same joint and frame names).
     """
     path = find_urdf(IIWA14_URDF) if urdf_path is None else urdf_path
     return load_urdf(path, IIWA14_EE_FRAME, q_start=iiwa14_start_pose())
 
 
 def example_robot_data_dir() -> Path:
-    """Return the share directory of example-robot-data.
+    """Return the share directory of example-robot-data (the one holding ``robots/``).
 
-    Looks in the ament index first (a ROS install), then in the ``cmeel.prefix`` of the
-    ``example-robot-data`` wheel from PyPI (which ships the URDFs but no Python module).
-
-    Returns
-    -------
-    path : pathlib.Path
-        A directory holding ``robots/``.
+    The ament index first (a ROS install), then the ``cmeel.prefix`` of the PyPI wheel, which
+    ships the URDFs but no Python module.
 
     Raises
     ------
@@ -292,16 +256,7 @@ def example_robot_data_dir() -> Path:
 
 
 def load_example_robot_arm(name: str = 'panda') -> RobotModel:
-    """Load an arm of example-robot-data listed in `EXAMPLE_ROBOT_ARMS`.
-
-    Parameters
-    ----------
-    name : str
-        Key of `EXAMPLE_ROBOT_ARMS`, e.g. ``'panda'`` (fingers locked, flange ``panda_link8``).
-
-    Returns
-    -------
-    robot : RobotModel
+    """Load an arm of example-robot-data listed in `EXAMPLE_ROBOT_ARMS` (fingers locked).
 
     Raises
     ------
@@ -321,45 +276,104 @@ def load_example_robot_arm(name: str = 'panda') -> RobotModel:
     )
 
 
+def load_robot(name: str, urdf_file: str = '') -> RobotModel:
+    """Load the arm named by the robot nodes' ``robot`` parameter (one of `ROBOT_CHOICES`).
+
+    ``urdf_file`` is for the iiwa only: the example-robot-data arms come with their own.
+
+    Raises
+    ------
+    ParameterError
+        Unknown name, or ``urdf_file`` given for an example-robot-data arm.
+    """
+    if name == IIWA14:
+        return load_iiwa14(urdf_file or None)
+    if name not in EXAMPLE_ROBOT_ARMS:
+        raise ParameterError(f'robot: expected one of {ROBOT_CHOICES}, got {name!r}')
+    if urdf_file:
+        raise ParameterError(f'urdf_file: only for {IIWA14}; {name} comes from example-robot-data')
+    return load_example_robot_arm(name)
+
+
+def base_frame(robot: RobotModel) -> str:
+    """Return the robot's base frame, the frame of its wrenches: the URDF root link (frame 1)."""
+    return robot.model.frames[1].name
+
+
 def flange_jacobian(robot: RobotModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
-    """Compute the flange Jacobian in the LOCAL_WORLD_ALIGNED frame and the flange placement.
+    """Return the (6, nv) flange Jacobian in LOCAL_WORLD_ALIGNED, the frame of `wrench`.
 
-    Parameters
-    ----------
-    robot : RobotModel
-    data : pinocchio.Data
-        Workspace of ``robot.model``; on return ``data.oMf[robot.ee_frame_id]`` is the flange
-        placement at ``q``.
-    q : (nq,) ndarray
-        Joint positions [rad]; not validated here (callers validate once).
-
-    Returns
-    -------
-    J : (6, nv) ndarray
-        Rows 0-2 map joint velocities to the flange origin velocity [m/s] in world axes, rows 3-5
-        to the flange angular velocity [rad/s] in world axes.
+    Rows 0-2 give the flange origin's velocity, rows 3-5 its angular velocity, both in world
+    axes. ``q`` is not validated (callers validate once); on return ``data.oMf[ee_frame_id]``
+    is the flange placement at ``q``.
     """
     return pin.computeFrameJacobian(
         robot.model, data, q, robot.ee_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     )
 
 
-def flange_placement(robot: RobotModel, data: pin.Data, q: np.ndarray) -> pin.SE3:
-    """Return the flange placement in the world (base) frame at ``q``.
+def sigma_min(robot: RobotModel, singular_values: np.ndarray) -> float:
+    """Return the smallest singular value of a flange Jacobian from its SVD.
 
-    Parameters
-    ----------
-    robot : RobotModel
-    data : pinocchio.Data
-        Workspace of ``robot.model``.
-    q : (nq,) array_like
-        Joint positions [rad].
-
-    Returns
-    -------
-    oMf : pinocchio.SE3
-        A copy: translation [m] and rotation of the flange frame in the world frame.
+    0 for an arm with fewer than 6 joints: it cannot balance every wrench, so none is estimated.
     """
-    q = robot.check_configuration(q)
+    return float(singular_values[-1]) if robot.nv >= 6 else 0.0
+
+
+def flange_sigma_min(robot: RobotModel, data: pin.Data, q: np.ndarray) -> float:
+    """Return the smallest singular value of the flange Jacobian at ``q`` (0 if nv < 6)."""
+    return sigma_min(robot, np.linalg.svd(flange_jacobian(robot, data, q), compute_uv=False))
+
+
+def flange_pose(robot: RobotModel, data: pin.Data, q: np.ndarray) -> pin.SE3:
+    """Return the flange placement at ``q`` in the base frame, as a view into ``data``.
+
+    For the hot paths: ``q`` is not validated and the result is overwritten by the next call.
+    """
     pin.forwardKinematics(robot.model, data, q)
-    return pin.updateFramePlacement(robot.model, data, robot.ee_frame_id).copy()
+    return pin.updateFramePlacement(robot.model, data, robot.ee_frame_id)
+
+
+def flange_placement(robot: RobotModel, data: pin.Data, q: object) -> pin.SE3:
+    """Return a copy of the flange placement at ``q`` (nq,) [rad] in the base frame.
+
+    Raises
+    ------
+    DimensionError, ParameterError
+        If ``q`` is not a finite (nq,) vector.
+    """
+    return flange_pose(robot, data, robot.check_configuration(q)).copy()
+
+
+def start_configuration(
+    robot: RobotModel,
+    positions: Sequence[float] = (),
+    *,
+    sigma_min_threshold: float = DEFAULT_SIGMA_MIN,
+) -> np.ndarray:
+    """Return the start pose of a robot session, (nq,) [rad]: ``positions`` or ``robot.q_start``.
+
+    A pose at or below ``sigma_min_threshold`` is refused: the bridge could estimate no wrench
+    there, and the straight iiwa (q = 0) is exactly singular.
+
+    Raises
+    ------
+    DimensionError
+        Wrong number of positions.
+    ParameterError
+        Not finite, outside the joint limits, or singular.
+    """
+    q = (
+        robot.q_start.copy()
+        if len(positions) == 0
+        else robot.check_configuration(positions, 'start_positions')
+    )
+    if np.any(q < robot.q_min) or np.any(q > robot.q_max):
+        raise ParameterError(f'start_positions: outside the joint limits of {robot.name}: {q}')
+    sigma = flange_sigma_min(robot, robot.create_data(), q)
+    if sigma <= sigma_min_threshold:
+        raise ParameterError(
+            f'start_positions: singular start pose of {robot.name} (smallest singular value of '
+            f'the flange Jacobian {sigma:.3g} <= {sigma_min_threshold:.3g}); use a bent pose'
+        )
+    return q

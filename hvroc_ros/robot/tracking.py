@@ -3,7 +3,8 @@
 The admittance bridge simulates a 1-D point mass at position s [m] along a horizontal task axis and
 makes the flange follow it: flange origin at ``origin + s * direction`` with the fixed orientation
 of the start pose (`track_axis`). The simulated robot follows joint position commands no faster
-than its joint velocity limits (`clip_joint_step`).
+than its joint velocity limits (`clip_joint_step`). `tracking_error` measures where the flange
+is against where it was sent.
 
 IK failures are operating conditions, not programming errors: `track_axis` returns an `IKResult`
 with ``converged = False`` and the best iterate, and the caller holds its previous command.
@@ -16,16 +17,27 @@ import pinocchio as pin
 
 from hvroc_ros.core._validate import as_array, check_positive
 from hvroc_ros.core.exceptions import ParameterError
-from hvroc_ros.robot.model import RobotModel, flange_jacobian
+from hvroc_ros.robot.model import RobotModel, flange_jacobian, flange_pose, read_only
 
 # |direction_z| above this (after normalising) is not a horizontal axis.
 HORIZONTAL_TOLERANCE = 1e-9
 
 
-def _read_only(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=float)
-    array.setflags(write=False)
-    return array
+def unit_direction(direction: object, name: str = 'direction') -> np.ndarray:
+    """Return the 3-vector ``direction`` normalised to unit length (``name`` for the errors).
+
+    Raises
+    ------
+    DimensionError
+        If it is not a 3-vector.
+    ParameterError
+        If it is zero or not finite.
+    """
+    direction = as_array(direction, (3,), name)
+    norm = float(np.linalg.norm(direction))
+    if norm == 0:
+        raise ParameterError(f'{name}: must not be zero')
+    return direction / norm
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,9 +66,9 @@ class TaskAxis:
             raise ParameterError(f'direction: must have norm 1, got {np.linalg.norm(direction)}')
         if np.max(np.abs(rotation.T @ rotation - np.eye(3))) > 1e-9 or np.linalg.det(rotation) < 0:
             raise ParameterError('rotation: must be a rotation matrix (orthonormal, det +1)')
-        object.__setattr__(self, 'origin', _read_only(origin))
-        object.__setattr__(self, 'direction', _read_only(direction))
-        object.__setattr__(self, 'rotation', _read_only(rotation))
+        object.__setattr__(self, 'origin', read_only(origin))
+        object.__setattr__(self, 'direction', read_only(direction))
+        object.__setattr__(self, 'rotation', read_only(rotation))
 
     def position(self, s: float) -> np.ndarray:
         """Return the point at ``s`` [m] along the axis, (3,) [m]."""
@@ -73,23 +85,11 @@ def horizontal_task_axis(
     q: object = None,
     direction: object = (0.0, 1.0, 0.0),
 ) -> TaskAxis:
-    """Build the horizontal task axis through the flange at a start pose.
+    """Build the horizontal task axis through the flange at a start pose (``robot.q_start``).
 
-    Parameters
-    ----------
-    robot : RobotModel
-    data : pinocchio.Data
-        Workspace of ``robot.model``; overwritten.
-    q : (nq,) array_like, optional
-        Start pose [rad]; ``robot.q_start`` if omitted. Its flange position becomes the axis
-        origin (s = 0) and its flange orientation the fixed orientation.
-    direction : (3,) array_like
-        Horizontal direction in the world frame (z component 0), normalised here. Default world y,
-        across the front of the iiwa in its start pose.
-
-    Returns
-    -------
-    axis : TaskAxis
+    The flange's position there is s = 0 and its orientation the one held along the axis.
+    ``direction`` (world frame, normalised here) must be horizontal; the default, world y, runs
+    across the front of the iiwa in its start pose. ``data`` is overwritten.
 
     Raises
     ------
@@ -99,15 +99,10 @@ def horizontal_task_axis(
         If direction is zero or not horizontal, or an input is not finite.
     """
     q = robot.q_start if q is None else robot.check_configuration(q)
-    direction = as_array(direction, (3,), 'direction')
-    norm = np.linalg.norm(direction)
-    if norm == 0:
-        raise ParameterError('direction: must not be zero')
-    direction = direction / norm
+    direction = unit_direction(direction)
     if abs(direction[2]) > HORIZONTAL_TOLERANCE:
         raise ParameterError(f'direction: must be horizontal (z = 0), got {direction}')
-    pin.forwardKinematics(robot.model, data, q)
-    placement = pin.updateFramePlacement(robot.model, data, robot.ee_frame_id)
+    placement = flange_pose(robot, data, q)
     return TaskAxis(
         origin=placement.translation.copy(),
         direction=direction,
@@ -224,24 +219,8 @@ def track_axis(
     The posture only acts while the task is not yet converged: a call that starts converged
     returns ``q`` unchanged.
 
-    Parameters
-    ----------
-    robot : RobotModel
-    data : pinocchio.Data
-        Workspace of ``robot.model``; overwritten.
-    q : (nq,) array_like
-        Initial joint positions [rad], e.g. the previous solution.
-    axis : TaskAxis
-    s : float
-        Desired position along the axis [m].
-    q_posture : (nq,) array_like, optional
-        Preferred posture [rad]; ``robot.q_start`` if omitted.
-    settings : IKSettings, optional
-        Defaults to ``IKSettings()``.
-
-    Returns
-    -------
-    result : IKResult
+    ``q_posture`` defaults to ``robot.q_start``, ``settings`` to ``IKSettings()``; ``data`` is
+    overwritten. Not converging is returned, not raised (see the module docstring).
 
     Raises
     ------
@@ -316,20 +295,8 @@ def clip_joint_step(
     so a saturated move may leave the straight joint-space line. The result is also clipped to
     the joint position limits.
 
-    Parameters
-    ----------
-    robot : RobotModel
-    q : (nq,) array_like
-        Current joint positions [rad].
-    q_command : (nq,) array_like
-        Commanded joint positions [rad].
-    dt : float
-        Time step [s], > 0.
-
-    Returns
-    -------
-    q_next : (nq,) ndarray
-        Joint positions after ``dt`` [rad].
+    ``q`` and ``q_command`` are (nq,) [rad], ``dt`` > 0 [s]; returns the joint positions after
+    ``dt``.
 
     Raises
     ------
@@ -344,3 +311,40 @@ def clip_joint_step(
     limit = robot.v_max * dt
     step = np.clip(pin.difference(robot.model, q, q_command), -limit, limit)
     return np.clip(pin.integrate(robot.model, q, step), robot.q_min, robot.q_max)
+
+
+@dataclass(frozen=True)
+class TrackingError:
+    """Measured flange pose against a target on the axis.
+
+    Attributes
+    ----------
+    s_target : float
+        Target position along the axis [m].
+    along : float
+        (flange - target) . direction [m].
+    orthogonal : float
+        Norm of the flange position error across the axis [m].
+    orientation : float
+        Rotation angle from the flange orientation to the held one [rad].
+    """
+
+    s_target: float
+    along: float
+    orthogonal: float
+    orientation: float
+
+
+def tracking_error(
+    robot: RobotModel, data: pin.Data, q: np.ndarray, axis: TaskAxis, s: float
+) -> TrackingError:
+    """Return the flange's `TrackingError` at ``q`` (validated by the caller) against ``s``."""
+    placement = flange_pose(robot, data, q)
+    error = placement.translation - axis.position(s)
+    along = float(error @ axis.direction)
+    return TrackingError(
+        s_target=float(s),
+        along=along,
+        orthogonal=float(np.linalg.norm(error - along * axis.direction)),
+        orientation=float(np.linalg.norm(pin.log3(axis.rotation @ placement.rotation.T))),
+    )

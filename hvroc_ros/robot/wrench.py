@@ -18,17 +18,12 @@ import pinocchio as pin
 
 from hvroc_ros.core._validate import as_array
 from hvroc_ros.core.exceptions import ParameterError
-from hvroc_ros.robot.model import RobotModel, flange_jacobian
+
+# DEFAULT_SIGMA_MIN, the estimate's refusal threshold, lives with the kinematics: the start pose
+# is checked against it too.
+from hvroc_ros.robot.model import DEFAULT_SIGMA_MIN, RobotModel, flange_jacobian, sigma_min
 
 WRENCH_SIZE = 6
-
-# Smallest singular value of the flange Jacobian J (6, nv) below which the wrench is refused.
-# J mixes units (m/rad in the linear rows, 1 in the angular rows), so the value is only meaningful
-# for arms of the iiwa's size: the study's start pose has 0.16, q = 0 has 0
-# (docs/ros_notes.md 1.5);
-# libfranka reportedly zeroes its estimate at about 0.08.
-DEFAULT_SIGMA_MIN = 0.05
-
 REASON_SINGULAR = 'singular'
 
 
@@ -61,21 +56,16 @@ class WrenchEstimate:
     residual: float
 
 
-def apply_dead_band(wrench: np.ndarray, threshold: object) -> np.ndarray:
-    """Shrink each component towards zero by its threshold (lbr FTEstimator style).
+def _shrink(wrench: np.ndarray, threshold: np.ndarray) -> np.ndarray:
+    return np.sign(wrench) * np.maximum(np.abs(wrench) - threshold, 0.0)
 
-    f = 0 where |f_raw| <= th, else sign(f_raw) (|f_raw| - th), so the output is continuous.
 
-    Parameters
-    ----------
-    wrench : (6,) array_like
-        Wrench [N, Nm].
-    threshold : float or (6,) array_like
-        Dead band per component [N for 0-2, Nm for 3-5], >= 0; 0 leaves the wrench unchanged.
+def apply_dead_band(wrench: object, threshold: object) -> np.ndarray:
+    """Shrink each component of a (6,) wrench towards zero by its threshold, continuously.
 
-    Returns
-    -------
-    wrench : (6,) ndarray
+    f = 0 where |f_raw| <= th, else sign(f_raw) (|f_raw| - th): the dead band of lbr_fri_ros2's
+    FTEstimator (docs/ros_notes.md section 2.1, step 4). ``threshold`` is a scalar or (6,)
+    [N for 0-2, Nm for 3-5], >= 0; 0 leaves the wrench unchanged.
 
     Raises
     ------
@@ -84,9 +74,7 @@ def apply_dead_band(wrench: np.ndarray, threshold: object) -> np.ndarray:
     ParameterError
         If an input is NaN or infinite, or a threshold is negative.
     """
-    wrench = as_array(wrench, (WRENCH_SIZE,), 'wrench')
-    threshold = _check_dead_band(threshold)
-    return np.sign(wrench) * np.maximum(np.abs(wrench) - threshold, 0.0)
+    return _shrink(as_array(wrench, (WRENCH_SIZE,), 'wrench'), _check_dead_band(threshold))
 
 
 def _check_dead_band(threshold: object) -> np.ndarray:
@@ -107,33 +95,14 @@ def estimate_wrench(
     sigma_min_threshold: float = DEFAULT_SIGMA_MIN,
     dead_band: object = 0.0,
 ) -> WrenchEstimate:
-    """Estimate the flange wrench from external joint torques by least squares.
+    """Estimate the flange wrench from the external joint torques (nv,) [Nm] at ``q`` (nq,).
 
-    Solves F = argmin ||J^T F - tau_ext|| with J the LOCAL_WORLD_ALIGNED flange Jacobian at q,
-    through the SVD J = U S V^T: F = U S^-1 V^T tau_ext. This is unbiased, unlike the damped
-    inverse of lbr_fri_ros2 (lambda = 0.2), which shrinks the estimate by up to 50 % at the
-    study's poses (docs/ros_notes.md 1.5).
-
-    Parameters
-    ----------
-    robot : RobotModel
-    data : pinocchio.Data
-        Workspace of ``robot.model``; overwritten.
-    q : (nq,) array_like
-        Joint positions [rad].
-    tau_ext : (nv,) array_like
-        External joint torques [Nm] (measured minus model torques), sign as tau = J^T F.
-    sigma_min_threshold : float
-        Refuse when the smallest singular value of J is <= this (>= 0; with 0 only an exactly
-        singular J is refused).
-    dead_band : float or (6,) array_like
-        Per-component dead band [N, Nm] applied after the estimate (`apply_dead_band`). The default
-        0 keeps the estimate unbiased for identification; use e.g. 2 N / 0.5 Nm only for "feel".
-
-    Returns
-    -------
-    estimate : WrenchEstimate
-        ``valid`` is False (with a zero wrench and a ``reason``) if sigma_min <= threshold.
+    Plain least squares, F = argmin ||J^T F - tau_ext|| through the SVD of J, because it is
+    unbiased: the damped inverse of lbr_fri_ros2 (lambda = 0.2) shrinks the estimate heavily at
+    the study's poses (docs/ros_notes.md section 1.5), which would bias identification. The
+    singularity guard (``sigma_min_threshold``, >= 0) replaces the damping; the ``dead_band``
+    (`apply_dead_band`) defaults to 0 for the same reason and is for "feel" only. ``data`` is
+    overwritten.
 
     Raises
     ------
@@ -151,8 +120,8 @@ def estimate_wrench(
 
     jacobian = flange_jacobian(robot, data, q)
     u, singular_values, vt = np.linalg.svd(jacobian, full_matrices=False)
-    sigma_min = float(singular_values[-1]) if robot.nv >= WRENCH_SIZE else 0.0
-    if sigma_min <= threshold:
+    smallest = sigma_min(robot, singular_values)
+    if smallest <= threshold:
         zeros = np.zeros(WRENCH_SIZE)
         return WrenchEstimate(
             wrench=zeros,
@@ -160,22 +129,43 @@ def estimate_wrench(
             valid=False,
             reason=(
                 f'{REASON_SINGULAR}: smallest singular value of the flange Jacobian '
-                f'{sigma_min:.3g} <= threshold {threshold:.3g}'
+                f'{smallest:.3g} <= threshold {threshold:.3g}'
             ),
-            sigma_min=sigma_min,
+            sigma_min=smallest,
             residual=float('nan'),
         )
     raw = u @ ((vt @ tau_ext) / singular_values)
     residual = float(np.linalg.norm(jacobian.T @ raw - tau_ext))
-    wrench = np.sign(raw) * np.maximum(np.abs(raw) - dead_band, 0.0)
     return WrenchEstimate(
-        wrench=wrench,
+        wrench=_shrink(raw, dead_band),
         raw_wrench=raw,
         valid=True,
         reason='',
-        sigma_min=sigma_min,
+        sigma_min=smallest,
         residual=residual,
     )
+
+
+def check_torque_noise(
+    robot: RobotModel, noise_std: object, rng: np.random.Generator | None
+) -> np.ndarray:
+    """Return the joint torque noise std (scalar or (nv,)) [Nm] as an array, with its source.
+
+    Raises
+    ------
+    DimensionError
+        If it is neither a scalar nor (nv,).
+    ParameterError
+        If it is not finite, negative, or > 0 without a numpy Generator ``rng``.
+    """
+    noise_std = np.asarray(noise_std, dtype=float)
+    if noise_std.ndim:
+        noise_std = as_array(noise_std, (robot.nv,), 'noise_std')
+    if not np.all(np.isfinite(noise_std)) or np.any(noise_std < 0):
+        raise ParameterError(f'noise_std: must be finite and >= 0, got {noise_std}')
+    if np.any(noise_std > 0) and not isinstance(rng, np.random.Generator):
+        raise ParameterError('rng: a numpy.random.Generator is required when noise_std > 0')
+    return noise_std
 
 
 def joint_torques_from_wrench(
@@ -187,46 +177,20 @@ def joint_torques_from_wrench(
     noise_std: object = 0.0,
     rng: np.random.Generator | None = None,
 ) -> np.ndarray:
-    """Joint torques caused by a flange wrench, tau = J^T F, with optional Gaussian noise.
+    """Return the joint torques (nv,) [Nm] a flange wrench (6,) causes at ``q``: tau = J^T F.
 
-    This is what the simulated robot publishes as external joint torques.
-
-    Parameters
-    ----------
-    robot : RobotModel
-    data : pinocchio.Data
-        Workspace of ``robot.model``; overwritten.
-    q : (nq,) array_like
-        Joint positions [rad].
-    wrench : (6,) array_like
-        Flange wrench [N, Nm] (module convention: world axes, moment about the flange origin).
-    noise_std : float or (nv,) array_like
-        Standard deviation of white Gaussian noise added to each joint torque [Nm], >= 0.
-    rng : numpy.random.Generator, optional
-        Source of the noise; required when any ``noise_std`` > 0.
-
-    Returns
-    -------
-    tau : (nv,) ndarray
-        Joint torques [Nm].
+    What the simulated robot publishes as external joint torques, plus white Gaussian noise of
+    ``noise_std`` from ``rng`` (`check_torque_noise`). ``data`` is overwritten.
 
     Raises
     ------
-    DimensionError
-        If q, wrench or noise_std has the wrong shape.
-    ParameterError
-        If an input is NaN or infinite, noise_std is negative, or noise is asked without ``rng``.
+    DimensionError, ParameterError
+        If q, wrench or noise_std is malformed, or noise is asked without ``rng``.
     """
     q = robot.check_configuration(q)
     wrench = as_array(wrench, (WRENCH_SIZE,), 'wrench')
-    noise_std = np.asarray(noise_std, dtype=float)
-    if noise_std.ndim:
-        noise_std = as_array(noise_std, (robot.nv,), 'noise_std')
-    if not np.all(np.isfinite(noise_std)) or np.any(noise_std < 0):
-        raise ParameterError(f'noise_std: must be finite and >= 0, got {noise_std}')
+    noise_std = check_torque_noise(robot, noise_std, rng)
     tau = flange_jacobian(robot, data, q).T @ wrench
     if np.any(noise_std > 0):
-        if not isinstance(rng, np.random.Generator):
-            raise ParameterError('rng: a numpy.random.Generator is required when noise_std > 0')
         tau = tau + noise_std * rng.standard_normal(robot.nv)
     return tau

@@ -8,10 +8,10 @@ the recorded ``/iiwa/joint_states`` it computes the flange pose with Pinocchio i
 The arm starts at s = 0 and first moves, velocity limited, to p_0 = -0.12 m; tracking is judged
 on the reach that follows.
 
-Bounds achieved (printed with ``pytest -s``): forces equal to ~1e-13 N (asserted 1e-6 N), every
-stamp preserved; the flange at joint state k sits where the command it executed put it to ~1e-10
-m along and across the axis and ~1e-10 rad in orientation (asserted 1e-8), which in the default
-``command_on: joint_states`` is p_(k-1), one step behind the mass (max 4.5 mm = v_max dt).
+Asserted: the forces pass unchanged (1e-6 N, over DDS) with every stamp preserved; the flange at
+joint state k sits where the command it executed put it (1e-8 m, rad), which in the default
+``command_on: joint_states`` is p_(k-1), one step behind the mass (achieved figures: ``pytest
+-s`` and the README).
 """
 
 import json
@@ -25,6 +25,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from hvroc_ros import contract
 from hvroc_ros.nodes._ros import (
     HUMAN_WRENCH_TOPIC,
     STATE_TOPIC,
@@ -37,14 +38,14 @@ from hvroc_ros.nodes._ros import (
     state_message,
     wrench_message,
 )
+from hvroc_ros.robot.model import load_robot
 from hvroc_ros.robot.tracking import horizontal_task_axis
-from hvroc_ros.session.robot_side import load_robot
 from test.robot_nodes.conftest import NodeProcesses
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-JOINT_STATES = '/iiwa/joint_states'
-COMMANDS = '/iiwa/forward_position_controller/commands'
-APPLIED = '/iiwa/ee_wrench_applied'
+JOINT_STATES = contract.JOINT_STATES.name
+COMMANDS = contract.JOINT_COMMANDS.name
+APPLIED = contract.APPLIED_WRENCH.name
 DT_NS = 10_000_000
 EPOCH_NS = 100 * 1_000_000_000  # stamp of the first step; handshake steps come before it
 SETTLE_STEPS = 50  # at p_0 first: the arm moves from s = 0 to -0.12 m (a session's start delay)

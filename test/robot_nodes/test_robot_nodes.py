@@ -13,6 +13,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from hvroc_ros import contract
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.nodes import iiwa_admittance_bridge, iiwa_sim
@@ -31,15 +32,14 @@ from hvroc_ros.nodes._ros import (
 )
 from hvroc_ros.nodes.iiwa_admittance_bridge import IiwaAdmittanceBridge
 from hvroc_ros.nodes.iiwa_sim import IiwaSim, robot_defaults
-from hvroc_ros.robot.model import flange_jacobian
+from hvroc_ros.robot.model import flange_jacobian, load_robot
 from hvroc_ros.robot.wrench import DEFAULT_SIGMA_MIN
-from hvroc_ros.session.robot_side import load_robot
 from test.robot_nodes.conftest import LogProbe, overrides, settle
 
 pytestmark = pytest.mark.ros
-JOINT_STATES = '/iiwa/joint_states'
-COMMANDS = '/iiwa/forward_position_controller/commands'
-APPLIED = '/iiwa/ee_wrench_applied'
+JOINT_STATES = contract.JOINT_STATES.name
+COMMANDS = contract.JOINT_COMMANDS.name
+APPLIED = contract.APPLIED_WRENCH.name
 TIMEOUT = 10.0  # s
 
 

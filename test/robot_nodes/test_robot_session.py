@@ -18,6 +18,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from hvroc_ros import contract
 from hvroc_ros.nodes._ros import (
     HUMAN_WRENCH_TOPIC,
     STATE_TOPIC,
@@ -80,7 +81,7 @@ def session_parameters(report: str, robot: bool) -> dict[str, dict]:
         '/**/sim_human': {'min_subscribers': 1, 'startup_timeout': 30.0},
     }
     if robot:
-        params['/**/sim_human']['wrench_topic'] = '/iiwa/ee_wrench_applied'
+        params['/**/sim_human']['wrench_topic'] = contract.APPLIED_WRENCH.name
         params['/**/iiwa_sim'] = {'min_subscribers': 1, 'startup_timeout': 30.0}
         params['/**/iiwa_admittance_bridge'] = {
             'min_wrench_subscribers': 2,  # mass_damper_sim, this probe

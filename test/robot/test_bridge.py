@@ -1,4 +1,4 @@
-"""Pure logic of the robot nodes (no ROS): the simulated arm and the admittance bridge.
+"""The admittance bridge (no ROS), alone and in the pure lockstep chain with the simulated arm.
 
 Every test runs on the shipped iiwa14 and on the example-robot-data panda, with the same code.
 """
@@ -7,66 +7,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hvroc_ros.core.exceptions import DimensionError, ParameterError
+from hvroc_ros.core.exceptions import ParameterError
+from hvroc_ros.robot.arm_sim import RobotSim
+from hvroc_ros.robot.bridge import Bridge, BridgeSettings, CycleTimes, JointOrder, TrackingStats
 from hvroc_ros.robot.model import flange_jacobian, flange_placement
-from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis
+from hvroc_ros.robot.tracking import IKSettings, TrackingError, tracking_error
 from hvroc_ros.robot.wrench import REASON_SINGULAR
-from hvroc_ros.session.robot_side import (
-    ROBOT_CHOICES,
-    Bridge,
-    BridgeSettings,
-    CycleTimes,
-    JointOrder,
-    RobotSim,
-    TrackingError,
-    TrackingStats,
-    applied_wrench,
-    base_frame,
-    load_robot,
-    start_configuration,
-    tracking_error,
-    unit_direction,
-)
-
-DT = 0.01  # s
-SWEEP = np.round(np.linspace(-0.2, 0.2, 41), 12)  # m, in 1 cm steps
-FORCE_TOL = 1e-9  # N
-POSE_TOL = 1e-9  # m, rad (the IK converges to 1e-10)
-
-
-@pytest.fixture(scope='module', params=ROBOT_CHOICES)
-def robot(request):
-    return load_robot(request.param)
-
-
-@pytest.fixture
-def axis(robot):
-    return horizontal_task_axis(robot, robot.create_data())
-
-
-def reach(n: int = 101, start: float = -0.12, distance: float = 0.24) -> np.ndarray:
-    """A minimum-jerk reach of ``distance`` m sampled at n points (1 s at 100 Hz for 101)."""
-    tau = np.linspace(0.0, 1.0, n)
-    return start + distance * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
-
-
-def test_start_pose_is_bent_and_singular_poses_are_refused(robot):
-    q = start_configuration(robot)
-    np.testing.assert_array_equal(q, robot.q_start)
-    stretched = np.clip(np.zeros(robot.nq), robot.q_min, robot.q_max)  # panda: A4 <= -0.07
-    with pytest.raises(ParameterError, match='singular start pose'):
-        start_configuration(robot, stretched)
-    with pytest.raises(DimensionError, match='start_positions'):
-        start_configuration(robot, [0.1, 0.2])
-    with pytest.raises(ParameterError, match='outside the joint limits'):
-        start_configuration(robot, robot.q_max + 0.1)
-
-
-def test_unknown_robot_and_misplaced_urdf_are_refused():
-    with pytest.raises(ParameterError, match=r"expected one of .*got 'ur5'"):
-        load_robot('ur5')
-    with pytest.raises(ParameterError, match='only for iiwa14'):
-        load_robot('panda', '/tmp/x.urdf')
+from test.robot.conftest import DT, FORCE_TOL, POSE_TOL, SWEEP, reach
 
 
 def test_wrench_to_torques_to_bridge_recovers_the_task_force(robot, axis):
@@ -162,57 +109,6 @@ def test_an_unconverged_ik_holds_the_previous_command(robot, axis):
     assert jump.s == first.s
 
 
-def test_the_sim_respects_the_joint_velocity_limits(robot):
-    sim = RobotSim(robot, DT)
-    target = np.clip(robot.q_start + 1.0, robot.q_min, robot.q_max)  # 1 rad away
-    limit = robot.v_max * DT
-    steps = 0
-    while not np.allclose(sim.q, target, rtol=0, atol=1e-12):
-        before = sim.q
-        after = sim.follow(target)
-        step = np.abs(after - before)
-        assert np.all(step <= limit * (1 + 1e-12))
-        assert np.all(np.abs(sim.v) <= robot.v_max * (1 + 1e-12))
-        steps += 1
-        assert steps < 1000
-    slowest = np.max(np.abs(target - robot.q_start) / limit)
-    assert steps == int(np.ceil(slowest - 1e-9))
-    assert sim.commands == steps
-    sim.follow(target)  # at the target: it holds
-    np.testing.assert_array_equal(sim.v, 0.0)
-
-
-def test_the_sim_refuses_bad_commands_without_moving(robot):
-    sim = RobotSim(robot, DT)
-    with pytest.raises(DimensionError, match='q_command'):
-        sim.follow([0.0, 1.0])
-    with pytest.raises(ParameterError, match='q_command'):
-        sim.follow(np.full(robot.nq, np.nan))
-    np.testing.assert_array_equal(sim.q, robot.q_start)
-
-
-def test_torque_noise_is_seeded_and_the_estimate_noise_matches_the_least_squares_gain(robot, axis):
-    sigma = 0.5  # Nm
-    wrench = np.r_[10.0 * axis.direction, 0, 0, 0]
-
-    def torques(seed, n):
-        sim = RobotSim(robot, DT, torque_noise_std=sigma, rng=np.random.default_rng(seed))
-        return np.array([sim.external_torques(wrench) for _ in range(n)])
-
-    np.testing.assert_array_equal(torques(7, 3), torques(7, 3))
-    assert not np.array_equal(torques(7, 3), torques(8, 3))
-    bridge = Bridge(robot, axis)
-    samples = torques(1, 4000)
-    forces = np.array([bridge.on_joint_state(robot.q_start, tau).force for tau in samples])
-    J = flange_jacobian(robot, robot.create_data(), robot.q_start)
-    e = np.r_[axis.direction, 0, 0, 0]
-    expected_std = sigma * np.sqrt(e @ np.linalg.solve(J @ J.T, e))  # cov = sigma^2 (J J^T)^-1
-    assert forces.std() == pytest.approx(expected_std, rel=0.05)
-    assert abs(forces.mean() - 10.0) < 4 * expected_std / np.sqrt(len(forces))
-    with pytest.raises(ParameterError, match='rng'):
-        RobotSim(robot, DT, torque_noise_std=sigma)
-
-
 def test_the_pure_lockstep_chain_passes_the_force_and_tracks_one_step_behind(robot, axis):
     """The node ordering of command_on joint_states, without ROS, over a 0.24 m reach in 1 s."""
     sim = RobotSim(robot, DT)
@@ -246,37 +142,6 @@ def test_the_pure_lockstep_chain_passes_the_force_and_tracks_one_step_behind(rob
     np.testing.assert_allclose(lags[1:], p[:-1] - p[1:], rtol=0, atol=POSE_TOL)
 
 
-def test_applied_wrench_frames():
-    direction = unit_direction([0.0, 2.0, 0.0])
-    np.testing.assert_array_equal(direction, [0, 1, 0])
-    task = applied_wrench(
-        'world', (5.0, 0, 0), (0, 0, 0), task_frame='world', base='lbr_link_0', direction=direction
-    )
-    assert task.problem == ''
-    np.testing.assert_array_equal(task.wrench, [0, 5, 0, 0, 0, 0])
-    full = applied_wrench(
-        'lbr_link_0',
-        (1, 2, 3),
-        (4, 5, 6),
-        task_frame='world',
-        base='lbr_link_0',
-        direction=direction,
-    )
-    np.testing.assert_array_equal(full.wrench, [1, 2, 3, 4, 5, 6])
-    for frame, force, problem in (
-        ('tool0', (1, 0, 0), "unknown frame 'tool0'"),
-        ('world', (1, 2, 0), 'force.x along the task axis only'),
-        ('world', (float('nan'), 0, 0), 'not finite'),
-    ):
-        bad = applied_wrench(
-            frame, force, (0, 0, 0), task_frame='world', base='lbr_link_0', direction=direction
-        )
-        assert problem in bad.problem
-        np.testing.assert_array_equal(bad.wrench, 0.0)
-    with pytest.raises(ParameterError, match='zero'):
-        unit_direction([0, 0, 0])
-
-
 def test_joint_order_maps_a_driver_order_onto_the_model(robot):
     order = JointOrder(robot.joint_names)
     names = [*reversed(robot.joint_names), 'gripper']
@@ -289,7 +154,6 @@ def test_joint_order_maps_a_driver_order_onto_the_model(robot):
         order.indices([*robot.joint_names, robot.joint_names[0]])
     with pytest.raises(ParameterError, match='3 efforts for'):
         order.take(robot.joint_names, [0.0, 1.0, 2.0], 'efforts')
-    assert base_frame(robot) in ('lbr_link_0', 'panda_link0')
 
 
 def test_tracking_stats_and_cycle_times():

@@ -1,0 +1,350 @@
+"""The admittance bridge of ``iiwa_admittance_bridge``: the arm as the handle of a 1-D mass.
+
+Two paths. Force: from a joint state (q, external torques tau) the flange wrench by least
+squares with a singularity guard and a dead band (`estimate_wrench`); its component along the
+task axis is the human force on the mass. Position: from a mass position p the joint command that
+puts the flange at s = p on the task axis with the start pose's orientation (`track_axis`),
+clamped to the axis limit and slewed so that an arm is never sent a jump. It also keeps what
+the node reports: the tracking error of the measured flange against the command the robot was
+sent, refusals, IK failures and callback times.
+
+Pure: the node (:mod:`hvroc_ros.nodes.iiwa_admittance_bridge`) only translates messages.
+"""
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hvroc_ros.core._validate import check_positive
+from hvroc_ros.core.exceptions import ParameterError
+from hvroc_ros.robot.model import DEFAULT_SIGMA_MIN, RobotModel
+from hvroc_ros.robot.tracking import (
+    IKSettings,
+    TaskAxis,
+    TrackingError,
+    track_axis,
+    tracking_error,
+)
+from hvroc_ros.robot.wrench import WrenchEstimate, estimate_wrench
+
+
+@dataclass(frozen=True)
+class BridgeSettings:
+    """Settings of :class:`Bridge`.
+
+    Attributes
+    ----------
+    sigma_min_threshold : float
+        Refuse the wrench estimate when the flange Jacobian's smallest singular value is <= this.
+    force_dead_band, torque_dead_band : float
+        Dead band per component [N], [Nm] (>= 0; 0: unbiased, for identification).
+    axis_limit : float
+        Largest |s| the flange is sent to [m]; a mass beyond it is followed to the limit only.
+    max_axis_step : float
+        Largest change of s from one command to the next [m] (inf: none). A mass that moves
+        faster, or that starts away from where the arm is, is followed at that pace, so an arm
+        is never sent a jump (the node sets it from ``max_axis_speed`` and dt).
+    ik : IKSettings
+    """
+
+    sigma_min_threshold: float = DEFAULT_SIGMA_MIN
+    force_dead_band: float = 0.0
+    torque_dead_band: float = 0.0
+    axis_limit: float = 0.3
+    max_axis_step: float = math.inf
+    ik: IKSettings = field(default_factory=IKSettings)
+
+    def __post_init__(self) -> None:
+        check_positive(self.axis_limit, 'axis_limit')
+        if not self.max_axis_step > 0:
+            raise ParameterError(
+                f'max_axis_step: must be > 0 (inf: none), got {self.max_axis_step!r}'
+            )
+
+    @property
+    def dead_band(self) -> np.ndarray:
+        """The (6,) dead band [N, N, N, Nm, Nm, Nm]."""
+        return np.repeat([self.force_dead_band, self.torque_dead_band], 3).astype(float)
+
+
+@dataclass(frozen=True, eq=False)
+class Command:
+    """A joint position command of the bridge.
+
+    Attributes
+    ----------
+    q : (nq,) ndarray
+        Joint positions [rad].
+    s : float
+        Where it puts the flange along the task axis [m].
+    p : float
+        The mass position it answers [m] (s = p unless clamped, slewed or held).
+    clamped : bool
+        |p| exceeded ``axis_limit``.
+    slewed : bool
+        s is short of p (or of the limit) by more than ``max_axis_step`` allowed in one step.
+    held : bool
+        The IK did not converge; ``q`` is the previous command.
+    iterations : int
+        Newton steps of the IK.
+    """
+
+    q: np.ndarray
+    s: float
+    p: float
+    clamped: bool
+    slewed: bool
+    held: bool
+    iterations: int
+
+
+class TrackingStats:
+    """Running max and RMS of the tracking errors (no allocation per update)."""
+
+    FIELDS = ('along', 'orthogonal', 'orientation')
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._max = dict.fromkeys(self.FIELDS, 0.0)
+        self._sum_sq = dict.fromkeys(self.FIELDS, 0.0)
+
+    def update(self, error: TrackingError) -> None:
+        """Add one error."""
+        self.count += 1
+        for name in self.FIELDS:
+            value = abs(getattr(error, name))
+            self._max[name] = max(self._max[name], value)
+            self._sum_sq[name] += value * value
+
+    def summary(self) -> dict[str, float]:
+        """Return ``{<field>_max, <field>_rms}`` [m, rad] and ``count``."""
+        out: dict[str, float] = {'count': self.count}
+        for name in self.FIELDS:
+            out[f'{name}_max'] = self._max[name]
+            out[f'{name}_rms'] = np.sqrt(self._sum_sq[name] / self.count) if self.count else 0.0
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class BridgeForce:
+    """What the bridge makes of one joint state.
+
+    Attributes
+    ----------
+    force : float
+        Force on the mass along the task axis [N]; 0 if the estimate was refused.
+    estimate : WrenchEstimate
+    """
+
+    force: float
+    estimate: WrenchEstimate
+
+
+class Bridge:
+    """The admittance bridge between a 1-D simulated mass and an arm.
+
+    ``axis`` has s = 0 at the flange in the start pose ``q_start`` (``robot.q_start`` if
+    omitted), which is also the first IK warm start and the IK posture, and the pose the slew
+    starts from: a real arm must be there when the bridge starts.
+
+    :meth:`on_state` computes the command for a mass position (warm-started from the previous
+    solution; if the IK does not converge the previous command is held). :meth:`take_command`
+    hands out the newest one and makes it the tracking reference, so :meth:`track` measures a
+    joint state against the command the robot was last sent, not against the mass, which the
+    arm follows one step behind. :meth:`on_joint_state` is the force path alone.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        axis: TaskAxis,
+        *,
+        q_start: object = None,
+        settings: BridgeSettings | None = None,
+    ) -> None:
+        if robot.nq != robot.nv:
+            raise ParameterError(f'{robot.name}: joints with nq != nv are not supported')
+        self.robot = robot
+        self.axis = axis
+        self.settings = settings or BridgeSettings()
+        self.q_start = (
+            robot.q_start.copy()
+            if q_start is None
+            else robot.check_configuration(q_start, 'q_start').copy()
+        )
+        self.data = robot.create_data()
+        dead_band = self.settings.dead_band
+        self._dead_band = dead_band if np.any(dead_band > 0) else 0.0  # scalar: faster check
+        self._q_ik = self.q_start.copy()
+        self.latest: Command | None = None
+        self.sent: Command | None = None
+        self.stats = TrackingStats()
+        self.refusals = 0
+        self.ik_failures = 0
+        self.clamped = 0
+        self.slewed = 0
+
+    def on_state(self, p: float) -> Command:
+        """Compute the joint command that puts the flange at s = p (clamped, slewed) on the axis.
+
+        Raises
+        ------
+        ParameterError
+            If ``p`` is not finite.
+        """
+        limit, step = self.settings.axis_limit, self.settings.max_axis_step
+        target = float(np.clip(p, -limit, limit))
+        clamped = target != p
+        previous_s = 0.0 if self.latest is None else self.latest.s  # s = 0: the start pose
+        s = previous_s + float(np.clip(target - previous_s, -step, step))
+        slewed = s != target
+        self.clamped += clamped
+        self.slewed += slewed
+        result = track_axis(
+            self.robot,
+            self.data,
+            self._q_ik,
+            self.axis,
+            s,
+            q_posture=self.q_start,
+            settings=self.settings.ik,
+        )
+        if result.converged:
+            self._q_ik = result.q
+            command = Command(
+                result.q.copy(), s, float(p), clamped, slewed, False, result.iterations
+            )
+        else:
+            self.ik_failures += 1
+            command = Command(
+                self._q_ik.copy(), previous_s, float(p), clamped, slewed, True, result.iterations
+            )
+        self.latest = command
+        return command
+
+    def take_command(self) -> Command | None:
+        """Return the newest command (None before the first state) and mark it as sent."""
+        if self.latest is not None:
+            self.sent = self.latest
+        return self.latest
+
+    def on_joint_state(self, q: object, tau: object) -> BridgeForce:
+        """Estimate the human force along the axis from q (nq,) [rad] and tau (nv,) [Nm].
+
+        Both in model joint order. A refused estimate (near a singularity) gives 0 N, the safe
+        input for the mass: it coasts down under its damping.
+
+        Raises
+        ------
+        DimensionError, ParameterError
+            Wrong shapes or non-finite values.
+        """
+        q = self.robot.check_configuration(q)
+        estimate = estimate_wrench(
+            self.robot,
+            self.data,
+            q,
+            tau,
+            sigma_min_threshold=self.settings.sigma_min_threshold,
+            dead_band=self._dead_band,
+        )
+        if estimate.valid:
+            force = float(estimate.wrench[:3] @ self.axis.direction)
+        else:
+            force = 0.0
+            self.refusals += 1
+        return BridgeForce(force, estimate)
+
+    def track(self, q: object) -> TrackingError:
+        """Return (and add to ``stats``) the tracking error of the measured q (nq,) [rad].
+
+        Measured against the target of the command last handed out by `take_command` (the
+        start pose, s = 0, before the first).
+
+        Raises
+        ------
+        DimensionError, ParameterError
+            Wrong shape or non-finite values.
+        """
+        q = self.robot.check_configuration(q)
+        s_target = 0.0 if self.sent is None else self.sent.s
+        error = tracking_error(self.robot, self.data, q, self.axis, s_target)
+        self.stats.update(error)
+        return error
+
+
+class JointOrder:
+    """Maps the joint names of a joint state message onto the model's configuration order.
+
+    A driver's joint_state_broadcaster may order joints differently from the URDF, and add
+    joints the model does not have (ignored); the mapping is cached per name tuple. The model
+    has nq == nv, so one name per configuration entry.
+    """
+
+    def __init__(self, joint_names: Sequence[str]) -> None:
+        self.joint_names = tuple(joint_names)
+        self._cache: dict[tuple[str, ...], np.ndarray] = {}
+
+    def indices(self, names: Sequence[str]) -> np.ndarray:
+        """Return, for each model joint, its index in ``names``.
+
+        Raises
+        ------
+        ParameterError
+            If a model joint is missing or a name is repeated.
+        """
+        key = tuple(names)
+        found = self._cache.get(key)
+        if found is None:
+            if len(set(key)) != len(key):
+                raise ParameterError(f'joint state: repeated joint names {list(key)}')
+            position = {name: i for i, name in enumerate(key)}
+            missing = [n for n in self.joint_names if n not in position]
+            if missing:
+                raise ParameterError(f'joint state: missing joints {missing} (got {list(key)})')
+            found = np.array([position[n] for n in self.joint_names], dtype=int)
+            self._cache[key] = found
+        return found
+
+    def take(self, names: Sequence[str], values: Sequence[float], what: str) -> np.ndarray:
+        """Return ``values`` (one per name) in model order.
+
+        Raises
+        ------
+        ParameterError
+            Missing or repeated joints, or not one value per name.
+        """
+        if len(values) != len(names):
+            raise ParameterError(f'joint state: {len(values)} {what} for {len(names)} names')
+        return np.asarray(values, dtype=float)[self.indices(names)]
+
+
+class CycleTimes:
+    """Durations of a callback [ns], preallocated so that timing a callback costs no allocation.
+
+    After ``capacity`` durations the later ones are counted, not kept.
+    """
+
+    def __init__(self, capacity: int = 200_000) -> None:
+        self._ns = np.zeros(int(capacity), dtype=np.int64)
+        self.count = 0
+
+    def record(self, duration_ns: int) -> None:
+        """Note one duration."""
+        if self.count < self._ns.shape[0]:
+            self._ns[self.count] = duration_ns
+        self.count += 1
+
+    def summary(self) -> dict[str, float]:
+        """Return count and median / p99 / max [us] (zeros if empty)."""
+        kept = self._ns[: min(self.count, self._ns.shape[0])] / 1e3
+        if kept.size == 0:
+            return {'count': 0, 'median_us': 0.0, 'p99_us': 0.0, 'max_us': 0.0}
+        return {
+            'count': self.count,
+            'median_us': float(np.median(kept)),
+            'p99_us': float(np.percentile(kept, 99)),
+            'max_us': float(kept.max()),
+        }
