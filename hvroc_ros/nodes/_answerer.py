@@ -2,7 +2,8 @@
 
 Each has one WrenchStamped output, follows the trial announcements on ``/hvroc/task/events`` into
 its ``side.clock`` (a :class:`hvroc_ros.session.events.TrialClock`) and answers every
-``/hvroc/state``; only how the force is computed differs.
+``/hvroc/state``; only how the force is computed differs (``side.on_state``). A state that is not
+finite is never computed from: the side abandons the trial and the answer is 0 N.
 """
 
 from geometry_msgs.msg import WrenchStamped
@@ -16,22 +17,37 @@ from hvroc_ros.nodes._ros import (
     EVENTS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
+    read_state,
     wait_for_subscribers,
+    wrench_message,
 )
 from hvroc_ros.session.events import take_event
+from hvroc_ros.session.guards import all_finite
 
 
 class StateAnswerer(Node):
     """Base of the answering nodes.
 
     A subclass declares ``min_subscribers`` and ``startup_timeout`` into ``self.params``, sets
-    ``self.side`` (with a ``clock``), calls :meth:`open_ports` and implements ``_on_state``.
+    ``self.side`` (with a ``clock``, ``on_state(stamp, *measured)``, ``abandon(stamp)``,
+    ``issues`` and ``warnings``) and calls :meth:`open_ports`.
+
+    Attributes
+    ----------
+    measured : int
+        How many of (p, v, f) the side takes.
+    on_invalid : str
+        What a non-finite state makes the node do, for the log.
     """
+
+    measured = 3
+    on_invalid = 'output 0 N'
 
     def __init__(self, node_name: str, **node_kwargs: object) -> None:
         super().__init__(node_name, **node_kwargs)
         self.errors = 0
         self.state_sub = None
+        self._valid_state = True
 
     def open_ports(self, output_topic: str) -> None:
         """Create the force publisher and the events subscription (not yet the state's)."""
@@ -70,4 +86,27 @@ class StateAnswerer(Node):
             self._error(problem)
 
     def _on_state(self, msg: JointState) -> None:
-        raise NotImplementedError
+        try:
+            stamp_ns, *state = read_state(msg)
+        except ValueError as error:
+            self._error(f'state ignored: {error}')
+            return
+        values = state[: self.measured]
+        valid = all_finite(*values)
+        force = self.side.on_state(stamp_ns, *values) if valid else self.side.abandon(stamp_ns)
+        if valid != self._valid_state:
+            self._valid_state = valid
+            if valid:
+                self.get_logger().info(f'state finite again at {stamp_ns} ns')
+            else:
+                self._error(
+                    f'state stamped {stamp_ns} ns is not finite {tuple(values)}; '
+                    f'{self.on_invalid}'
+                )
+        for issue in self.side.issues:
+            self._error(issue)
+        for warning in self.side.warnings:
+            self.get_logger().warning(warning)
+        self.side.issues.clear()
+        self.side.warnings.clear()
+        self.pub.publish(wrench_message(stamp_ns, force))

@@ -14,8 +14,7 @@ session's condition, or condition high/low without a file. A non-finite state gi
 abandons the trial in progress.
 """
 
-from sensor_msgs.msg import JointState
-
+from hvroc_ros.contract import CONDITIONS, DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.automation import AutomationGains
 from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.core.plant import build_plant
@@ -26,17 +25,12 @@ from hvroc_ros.nodes._answerer import StateAnswerer
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     AUTOMATION_WRENCH_TOPIC,
-    read_state,
     run_node,
-    wrench_message,
 )
 from hvroc_ros.session.automation_side import TrialAutomation
 from hvroc_ros.session.events import TrialClock
-from hvroc_ros.session.guards import all_finite
 
 NODE_NAME = 'hvroc_automation'
-DEFAULT_SUBJECT = 'subject_paper.yaml'
-CONDITIONS = ('human', 'high', 'low')
 PARAMETERS = (
     Param('subject_file', "Subject YAML the gains must have been made for (empty: the paper's)"),
     Param('gains_file', 'Automation gains (.npz from hvroc synthesize); empty: zero output'),
@@ -79,12 +73,14 @@ def _select_gains(
 class HvrocAutomation(StateAnswerer):
     """The automation node."""
 
+    measured = 2  # the automation measures p and v only (H_A)
+    on_invalid = 'output 0 N and no assistance for the rest of this trial'
+
     def __init__(self, **node_kwargs: object) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.params = declare_parameters(self, PARAMETERS)
         log_parameters(self, PARAMETERS, self.params)
-        self._valid_state = True
-        path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT))
+        path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT_FILE))
         subject = load_subject(path).subject
         gains, problem, description = _select_gains(
             self.params['gains_file'], subject, self.params['condition']
@@ -101,31 +97,6 @@ class HvrocAutomation(StateAnswerer):
     def active(self) -> bool:
         """True if gains are loaded (the output can be non-zero)."""
         return self.side.gains is not None
-
-    def _on_state(self, msg: JointState) -> None:
-        try:
-            stamp_ns, p, v, _ = read_state(msg)
-        except ValueError as error:
-            self._error(f'state ignored: {error}')
-            return
-        valid = all_finite(p, v)
-        u_A = self.side.on_state(stamp_ns, p, v) if valid else self.side.abandon(stamp_ns)
-        if valid != self._valid_state:
-            self._valid_state = valid
-            if valid:
-                self.get_logger().info(f'state finite again at {stamp_ns} ns')
-            else:
-                self._error(
-                    f'state stamped {stamp_ns} ns is not finite ({p}, {v}); output 0 N '
-                    'and no assistance for the rest of this trial'
-                )
-        for issue in self.side.issues:
-            self._error(issue)
-        for warning in self.side.warnings:
-            self.get_logger().warning(warning)
-        self.side.issues.clear()
-        self.side.warnings.clear()
-        self.pub.publish(wrench_message(stamp_ns, u_A))
 
 
 def main(args: list[str] | None = None) -> None:

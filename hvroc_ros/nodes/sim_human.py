@@ -11,25 +11,21 @@ A state with a non-finite value is not answered from: the participant relaxes it
 """
 
 import numpy as np
-from sensor_msgs.msg import JointState
 
+from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.nodes._answerer import StateAnswerer
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
-    read_state,
     run_node,
-    wrench_message,
 )
 from hvroc_ros.session.events import TrialClock
-from hvroc_ros.session.guards import all_finite
 from hvroc_ros.session.human_side import HumanSide, SimulatedParticipant
 
 NODE_NAME = 'sim_human'
 RNG_STREAM = 2
-DEFAULT_SUBJECT = 'subject_paper.yaml'
 PARAMETERS = (
     Param('subject_file', "Subject YAML of the simulated participant (empty: the paper's)"),
     Param('seed', "Seed of the participant's noise generator [-]", 0, 2**31 - 1),
@@ -47,11 +43,13 @@ PARAMETERS = (
 class SimHuman(StateAnswerer):
     """The simulated participant node."""
 
+    on_invalid = 'relaxing (0 N) and abandoning the trial'
+
     def __init__(self, **node_kwargs: object) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.params = declare_parameters(self, PARAMETERS)
         log_parameters(self, PARAMETERS, self.params)
-        path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT))
+        path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT_FILE))
         subject = load_subject(path).subject
         model = solve_human(subject)
         self.get_logger().info(
@@ -64,36 +62,7 @@ class SimHuman(StateAnswerer):
             TrialClock(subject.dt),
             reset_at_start=self.params['reset_at_trial_start'],
         )
-        self._valid_state = True
         self.open_ports(self.params['wrench_topic'])
-
-    def _drain_issues(self) -> None:
-        for issue in self.side.issues:
-            self._error(issue)
-        self.side.issues.clear()
-
-    def _on_state(self, msg: JointState) -> None:
-        try:
-            stamp_ns, p, v, f = read_state(msg)
-        except ValueError as error:
-            self._error(f'state ignored: {error}')
-            return
-        valid = all_finite(p, v, f)
-        if valid:
-            force = self.side.on_state(stamp_ns, p, v, f)
-        else:
-            force = self.side.abandon(stamp_ns)
-        if valid != self._valid_state:
-            self._valid_state = valid
-            if valid:
-                self.get_logger().info(f'state finite again at {stamp_ns} ns')
-            else:
-                self._error(
-                    f'state stamped {stamp_ns} ns is not finite ({p}, {v}, {f}); '
-                    'relaxing (0 N) and abandoning the trial'
-                )
-        self._drain_issues()
-        self.pub.publish(wrench_message(stamp_ns, force))
 
 
 def main(args: list[str] | None = None) -> None:

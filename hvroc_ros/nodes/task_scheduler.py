@@ -20,7 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from hvroc_ros.contract import encode_event
+from hvroc_ros.contract import CONDITIONS, encode_event
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     EVENTS_QOS,
@@ -47,7 +47,6 @@ from hvroc_ros.session.schedule import (
 )
 
 NODE_NAME = 'task_scheduler'
-CONDITIONS = ('human', 'high', 'low')
 PARAMETERS = (
     Param('dt', 'Sample time of the plant [s]', 1e-4, 0.1),
     Param('condition', 'Session condition written into every event', choices=CONDITIONS),

@@ -29,11 +29,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
+from hvroc_ros.contract import NS_PER_S
 from hvroc_ros.io.qos import qos_to_rclpy
 from hvroc_ros.replay.schedule import (
     CLOCK_TOPIC,
     LATE_THRESHOLD_NS,
-    NS_PER_S,
     SPIN_WINDOW_NS,
     LateStats,
     ReplayError,

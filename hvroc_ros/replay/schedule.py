@@ -19,9 +19,9 @@ from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TypeVar
 
+from hvroc_ros.contract import NS_PER_S
 from hvroc_ros.core.exceptions import HvrocError
 
-NS_PER_S = 1_000_000_000
 SPIN_WINDOW_NS = 1_000_000  # the last 1 ms before a deadline is busy-waited, not slept
 MAX_SLEEP_NS = 50_000_000  # a long wait is cut into 50 ms sleeps so a stop request is seen
 LATE_THRESHOLD_NS = 1_000_000  # a message sent more than 1 ms after its deadline counts as late

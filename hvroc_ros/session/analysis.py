@@ -5,18 +5,16 @@ from the announcements and cut out of ``/hvroc/state`` by stamp (``due_ns + t * 
 missing state shows up as a gap, not as a shifted trial.
 """
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from hvroc_ros import contract
 from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.io.bag import read_messages
 from hvroc_ros.session.events import Trial, trial_from_event
 
-STATE_TOPIC = '/hvroc/state'
-EVENTS_TOPIC = '/hvroc/task/events'
 ROSOUT_TOPIC = '/rosout'
 ERROR_LEVEL = 40  # rcl_interfaces/msg/Log ERROR
 
@@ -57,15 +55,15 @@ def load_recording(bag: str | Path) -> Recording:
     recording = Recording()
     for topic, _, msg in read_messages(bag):
         recording.counts[topic] = recording.counts.get(topic, 0) + 1
-        if topic == STATE_TOPIC:
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if topic == contract.STATE.name:
+            stamp = msg.header.stamp.sec * contract.NS_PER_S + msg.header.stamp.nanosec
             recording.states[stamp] = (
                 float(msg.position[0]),
                 float(msg.velocity[0]),
                 float(msg.effort[0]),
             )
-        elif topic == EVENTS_TOPIC:
-            event = json.loads(msg.data)
+        elif topic == contract.EVENTS.name:
+            event = contract.decode_event(msg.data)
             recording.events.append(event)
             if event['phase'] == 'announce':
                 recording.trials.append(trial_from_event(event))

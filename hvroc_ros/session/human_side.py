@@ -104,7 +104,8 @@ class HumanSide:
         self.origin: float | None = None
         self._active_trial: int | None = None
         self._skipped: set[int] = set()
-        self.issues: list[str] = []
+        self.issues: list[str] = []  # errors for the node to log
+        self.warnings: list[str] = []
 
     def on_state(self, stamp_ns: int, p: float, v: float, f: float) -> float:
         """Return f_H [N] for the step after the state stamped ``stamp_ns`` (world p, v, f)."""

@@ -16,12 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from hvroc_ros.contract import dt_to_ns
+from hvroc_ros.contract import ANALYSED_TRANSITION_M, TARGETS_M, dt_to_ns
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.session.events import Trial
 
-TARGETS = (-0.12, 0.0, 0.12)  # m, the study's block positions (paper, "Numerical example")
-ANALYSED = (-0.12, 0.12)  # m, start and target of the analysed reaches
 PAPER_REPETITIONS = 75
 PAPER_ANALYSED = 17
 SEQUENCE_MODES = ('alternate', 'paper', 'explicit')
@@ -41,7 +39,7 @@ def paper_targets(seed: int = 0) -> list[float]:
     This is a fixed shuffle of 17 cycles (+0.12, -0.12) and 10 cycles (0, +0.12, 0, -0.12), each
     starting and ending at -0.12 m, then a last reach to 0 m.
     """
-    low, mid, high = TARGETS
+    low, mid, high = TARGETS_M
     cycles = [(high, low)] * PAPER_ANALYSED + [(mid, high, mid, low)] * 10
     order = np.random.default_rng(seed).permutation(len(cycles))
     targets = [target for i in order for target in cycles[i]] + [mid]
@@ -79,7 +77,7 @@ class ScheduleConfig:
     hold: float = 0.5
     announce_lead: float = 0.5
     condition: str = 'human'
-    analysed: tuple[float, float] = ANALYSED
+    analysed: tuple[float, float] = ANALYSED_TRANSITION_M
 
     def __post_init__(self) -> None:
         if not self.targets:

@@ -1,23 +1,22 @@
 """Parameters: every spec has its one default in config/session.yaml, within range; descriptors
 carry description and range; rclpy refuses out-of-range overrides."""
 
+import importlib
+
 import pytest
 import yaml
 from rclpy.exceptions import InvalidParameterValueException
 
+from hvroc_ros.graph import NODES as GRAPH_NODES
+from hvroc_ros.io.node_config import SHARED_KEY, node_defaults
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.nodes import (
-    hvroc_automation,
-    mass_damper_sim,
-    recorder,
-    sim_human,
-    task_scheduler,
-)
-from hvroc_ros.nodes._params import SHARED_KEY, node_defaults
 from hvroc_ros.nodes.mass_damper_sim import MassDamperSim
 from test.nodes.conftest import overrides
 
-NODES = (mass_damper_sim, sim_human, hvroc_automation, task_scheduler, recorder)
+# The robot nodes take their defaults from config/robot.yaml (test/robot_nodes).
+NODES = tuple(
+    importlib.import_module(node.module) for node in GRAPH_NODES if 'iiwa' not in node.name
+)
 
 
 @pytest.mark.parametrize('module', NODES, ids=lambda m: m.NODE_NAME)
