@@ -6,12 +6,19 @@ its ``side.clock`` (a :class:`hvroc_ros.session.events.TrialClock`) and answers 
 finite is never computed from: the side abandons the trial and the answer is 0 N.
 """
 
+from collections.abc import Sequence
+
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import Executor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
+from hvroc_ros.core.human import SubjectParameters
+from hvroc_ros.io.paths import config_file
+from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     EVENTS_QOS,
     EVENTS_TOPIC,
@@ -28,7 +35,8 @@ from hvroc_ros.session.guards import all_finite
 class StateAnswerer(Node):
     """Base of the answering nodes.
 
-    A subclass declares ``min_subscribers`` and ``startup_timeout`` into ``self.params``, sets
+    A subclass passes its parameter specs (with ``subject_file``, ``min_subscribers`` and
+    ``startup_timeout``), sets
     ``self.side`` (with a ``clock``, ``on_state(stamp, *measured)``, ``abandon(stamp)``,
     ``issues`` and ``warnings``) and calls :meth:`open_ports`.
 
@@ -43,11 +51,20 @@ class StateAnswerer(Node):
     measured = 3
     on_invalid = 'output 0 N'
 
-    def __init__(self, node_name: str, **node_kwargs: object) -> None:
+    def __init__(
+        self, node_name: str, parameters: Sequence[Param], **node_kwargs: object
+    ) -> None:
         super().__init__(node_name, **node_kwargs)
+        self.params = declare_parameters(self, parameters)
+        log_parameters(self, parameters, self.params)
         self.errors = 0
         self.state_sub = None
         self._valid_state = True
+
+    def load_subject(self) -> tuple[str, SubjectParameters]:
+        """Return the path and the content of ``subject_file`` (default: the paper's subject)."""
+        path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT_FILE))
+        return path, load_subject(path).subject
 
     def open_ports(self, output_topic: str) -> None:
         """Create the force publisher and the events subscription (not yet the state's)."""

@@ -14,15 +14,13 @@ session's condition, or condition high/low without a file. A non-finite state gi
 abandons the trial in progress.
 """
 
-from hvroc_ros.contract import CONDITIONS, DEFAULT_SUBJECT_FILE
+from hvroc_ros.contract import CONDITIONS
 from hvroc_ros.core.automation import AutomationGains
 from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.core.plant import build_plant
 from hvroc_ros.io.gains_file import GainsFileError, load_gains
-from hvroc_ros.io.paths import config_file
-from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.nodes._answerer import StateAnswerer
-from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._params import Param
 from hvroc_ros.nodes._ros import (
     AUTOMATION_WRENCH_TOPIC,
     run_node,
@@ -77,11 +75,8 @@ class HvrocAutomation(StateAnswerer):
     on_invalid = 'output 0 N and no assistance for the rest of this trial'
 
     def __init__(self, **node_kwargs: object) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
-        self.params = declare_parameters(self, PARAMETERS)
-        log_parameters(self, PARAMETERS, self.params)
-        path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT_FILE))
-        subject = load_subject(path).subject
+        super().__init__(NODE_NAME, PARAMETERS, **node_kwargs)
+        path, subject = self.load_subject()
         gains, problem, description = _select_gains(
             self.params['gains_file'], subject, self.params['condition']
         )

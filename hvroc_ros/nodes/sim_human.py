@@ -12,12 +12,9 @@ A state with a non-finite value is not answered from: the participant relaxes it
 
 import numpy as np
 
-from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.human import solve_human
-from hvroc_ros.io.paths import config_file
-from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.nodes._answerer import StateAnswerer
-from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._params import Param
 from hvroc_ros.nodes._ros import (
     run_node,
 )
@@ -46,11 +43,8 @@ class SimHuman(StateAnswerer):
     on_invalid = 'relaxing (0 N) and abandoning the trial'
 
     def __init__(self, **node_kwargs: object) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
-        self.params = declare_parameters(self, PARAMETERS)
-        log_parameters(self, PARAMETERS, self.params)
-        path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT_FILE))
-        subject = load_subject(path).subject
+        super().__init__(NODE_NAME, PARAMETERS, **node_kwargs)
+        path, subject = self.load_subject()
         model = solve_human(subject)
         self.get_logger().info(
             f'subject {path}: dt {subject.dt} s, N {subject.horizon}, '
