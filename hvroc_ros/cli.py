@@ -1,42 +1,40 @@
 """The ``hvroc`` command line: one subcommand per module in :mod:`hvroc_ros.commands`."""
 
-import argparse
 import sys
 from collections.abc import Sequence
+from importlib import import_module
 
-from hvroc_ros.commands import (
-    analyze,
-    identify,
-    replay,
-    session,
-    simulate,
-    study,
-    synthesize,
+from hvroc_ros.commands._args import Parser
+
+# The registration table: a subcommand is the module hvroc_ros/commands/<name>.py, whose
+# add_parser(subparsers) registers it; adding one is adding its name here.
+SUBCOMMANDS = (
+    'study',
+    'session',
+    'simulate',
+    'synthesize',
+    'identify',
+    'analyze',
+    'replay',
+    'questionnaire',
 )
-from hvroc_ros.core.exceptions import HvrocError
-
-SUBCOMMANDS = (study, session, simulate, synthesize, identify, analyze, replay)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Return the parser with every subcommand registered."""
-    parser = argparse.ArgumentParser(
+def build_parser() -> Parser:
+    """Return the parser with every subcommand registered (errors are one line, exit code 2)."""
+    parser = Parser(
         prog='hvroc', description='HVROC haptic study: model, synthesis, sessions, analysis.'
     )
     subparsers = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
-    for module in SUBCOMMANDS:
-        module.add_parser(subparsers)
+    for name in SUBCOMMANDS:
+        import_module(f'hvroc_ros.commands.{name}').add_parser(subparsers)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; maps the package's errors to one line on stderr and exit code 2."""
+    """Entry point; every subcommand's ``run`` maps bad input to one line and exit code 2."""
     args = build_parser().parse_args(argv)
-    try:
-        return args.run(args)
-    except HvrocError as error:
-        print(f'hvroc: error: {error}', file=sys.stderr)
-        return 2
+    return args.run(args)
 
 
 if __name__ == '__main__':

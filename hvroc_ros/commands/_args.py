@@ -1,7 +1,76 @@
-"""Argument types shared by the subcommands (they validate at parse time)."""
+"""Argument set-up shared by the subcommands: the parser, the option types, the common options.
+
+The types check at parse time, so that bad input (a missing file, an output path that cannot be
+written) ends with one line and exit code 2 before anything is computed or written.
+"""
 
 import argparse
+import re
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import fields
 from pathlib import Path
+from typing import Any, NoReturn, TypeVar
+
+from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.session_layout import LayoutError, validate_pseudonym
+
+T = TypeVar('T')
+
+NEW_FOLDERS = 'created if missing, with its missing parents, owner-only (0700)'
+
+# A word that argparse would take for an option but is a value: '-0.12:0.12', '-.5'. None of our
+# options starts with '-' and a digit, so after an option that takes a value it is that value.
+_DASH_VALUE = re.compile(r'-\.?\d')
+
+
+class OutputPathError(HvrocError, argparse.ArgumentTypeError):
+    """An output path cannot be written; argparse reports it as a bad option value."""
+
+
+class Parser(argparse.ArgumentParser):
+    """``ArgumentParser`` with one-line errors and values that start with '-'.
+
+    The project's rule for bad input is one line on stderr, so :meth:`error` drops the usage
+    text. argparse reads ``--transition -0.12:0.12`` as two options; such a value right after an
+    option that takes one is joined to it (``--transition=-0.12:0.12``) before parsing, so the
+    form the README shows works.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.valued_options: set[str] = set()  # before super(), which adds --help
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *args: Any, **kwargs: Any) -> argparse.Action:
+        """Add an argument as argparse does; remember option strings that take one value."""
+        action = super().add_argument(*args, **kwargs)
+        if action.option_strings and action.nargs in (None, '?'):
+            self.valued_options.update(action.option_strings)
+        return action
+
+    def parse_known_args(
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """Parse as argparse does, after joining dash-leading values to their options."""
+        words: list[str] = []
+        for word in sys.argv[1:] if args is None else args:
+            if words and words[-1] in self.valued_options and _DASH_VALUE.match(word):
+                words[-1] = f'{words[-1]}={word}'
+            else:
+                words.append(word)
+        return super().parse_known_args(words, namespace)
+
+    def error(self, message: str) -> NoReturn:
+        """Exit with code 2 and the one line ``<prog>: error: <message>``."""
+        self.exit(2, f'{self.prog}: error: {message}\n')
+
+
+def _number(value: str, convert: Callable[[str], T], expected: str) -> T:
+    try:
+        return convert(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected {expected}, got {value!r}') from None
 
 
 def existing_file(value: str) -> Path:
@@ -14,10 +83,7 @@ def existing_file(value: str) -> Path:
 
 def positive_int(value: str) -> int:
     """Argparse type: an integer >= 1."""
-    try:
-        number = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected an integer, got {value!r}') from None
+    number = _number(value, int, 'an integer')
     if number < 1:
         raise argparse.ArgumentTypeError(f'must be >= 1, got {number}')
     return number
@@ -47,10 +113,7 @@ def transition(value: str) -> tuple[float, float]:
 
 def positive_float(value: str) -> float:
     """Argparse type: a number > 0."""
-    try:
-        number = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number, got {value!r}') from None
+    number = _number(value, float, 'a number')
     if not number > 0:
         raise argparse.ArgumentTypeError(f'must be > 0, got {number}')
     return number
@@ -58,10 +121,137 @@ def positive_float(value: str) -> float:
 
 def seed(value: str) -> int:
     """Argparse type: a seed in 0 .. 2**31 - 1."""
-    try:
-        number = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected an integer, got {value!r}') from None
+    number = _number(value, int, 'an integer')
     if not 0 <= number < 2**31:
         raise argparse.ArgumentTypeError(f'must be in 0 .. 2**31 - 1, got {number}')
     return number
+
+
+def pseudonym(value: str) -> str:
+    """Argparse type: a participant pseudonym (checked before any folder is named after it)."""
+    try:
+        return validate_pseudonym(value)
+    except LayoutError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def missing_folders(path: Path) -> list[Path]:
+    """Return ``path`` and its parents that do not exist, deepest first."""
+    missing = []
+    for folder in (path, *path.parents):
+        if folder.exists():
+            break
+        missing.append(folder)
+    return missing
+
+
+def _check_writable_folder(path: Path, folder: Path) -> None:
+    if not folder.is_dir():
+        raise OutputPathError(f'cannot write {path}: {folder} is a file, not a folder')
+    # A probe, not os.access: access() says yes to root even where nothing can be created (/proc).
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError:
+        raise OutputPathError(f'cannot write {path}: cannot create files in {folder}') from None
+
+
+def output_file(value: str | Path) -> Path:
+    """Argparse type: a file to write; its folder must exist and be writable, it not a folder.
+
+    Raises :class:`OutputPathError`, which is also an ``HvrocError`` for checks of derived paths.
+    """
+    path = Path(value)
+    if path.is_dir():
+        raise OutputPathError(f'cannot write {path}: it is a folder')
+    if not path.parent.exists():
+        raise OutputPathError(f'cannot write {path}: no such folder {path.parent}')
+    _check_writable_folder(path, path.parent)
+    return path
+
+
+def output_file_or_stdout(value: str) -> str | Path:
+    """Argparse type: ``-`` (standard output) or an :func:`output_file`."""
+    return value if value == '-' else output_file(value)
+
+
+def output_dir(value: str) -> Path:
+    """Argparse type: a folder to write into, existing or to be created with its parents.
+
+    Nothing is created here (only once the input is known good); the nearest existing folder on
+    the way must be a writable folder.
+    """
+    path = Path(value)
+    missing = missing_folders(path)
+    if not missing and not path.is_dir():
+        raise OutputPathError(f'cannot write into {path}: it is a file, not a folder')
+    _check_writable_folder(path, missing[-1].parent if missing else path)
+    return path
+
+
+# The options several subcommands share: name -> (flags, argparse settings).
+COMMON: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
+    'participant': (('--participant',), {
+        'required': True, 'type': pseudonym, 'metavar': 'ID',
+        'help': 'pseudonym of the participant (study code, e.g. P07)',
+    }),
+    'seed': (('--seed',), {'type': seed, 'default': 0, 'metavar': 'S'}),
+    'subject': (('--subject',), {
+        'type': existing_file, 'default': None, 'metavar': 'FILE',
+        'help': "subject YAML (default: the paper's subject)",
+    }),
+    'gains': (('--gains',), {
+        'type': existing_file, 'default': None, 'metavar': 'FILE',
+        'help': 'automation gains file (.npz) from `hvroc synthesize`',
+    }),
+    'trials': (('--trials',), {'type': positive_int, 'default': None, 'metavar': 'N'}),
+    'horizon': (('--horizon',), {'type': horizon, 'default': None, 'metavar': 'N'}),
+    'bags': (('bags',), {'nargs': '+', 'type': Path, 'metavar': 'BAG', 'help': 'bag directories'}),
+    'transition': (('--transition',), {
+        'type': transition, 'default': None, 'metavar': 'START:TARGET',
+    }),
+    'out_file': (('--out',), {'required': True, 'type': output_file, 'metavar': 'FILE'}),
+    'out_dir': (('--out',), {'required': True, 'type': output_dir, 'metavar': 'DIR'}),
+    'plot': (('--plot',), {'type': output_file, 'default': None, 'metavar': 'PNG'}),
+}
+
+
+def add_option(
+    parser: argparse.ArgumentParser, name: str, *flags: str, **changes: Any
+) -> argparse.Action:
+    """Add the common option ``name`` of :data:`COMMON` to ``parser``.
+
+    ``flags`` replace its option strings (the same kind of value under another name), ``changes``
+    its settings (a command's own help, default or ``dest``).
+    """
+    default_flags, settings = COMMON[name]
+    return parser.add_argument(*(flags or default_flags), **{**settings, **changes})
+
+
+def add_subcommand(
+    subparsers: argparse._SubParsersAction,
+    run: Callable[[argparse.Namespace], int],
+    help: str | None = None,
+    description: str | None = None,
+) -> argparse.ArgumentParser:
+    """Add the subparser of ``run``, named after its module (``commands/<name>.py``).
+
+    ``help`` and ``description`` default to the module docstring's first line (the part after the
+    colon) and its first paragraph, so that a command's summary is written once.
+    """
+    name = run.__module__.rsplit('.', 1)[-1]
+    summary, _, body = (sys.modules[run.__module__].__doc__ or '').partition('\n\n')
+    help = help or summary.partition(': ')[2].strip().rstrip('.')
+    description = description or ' '.join(body.split('\n\n')[0].split()) or help
+    parser = subparsers.add_parser(name, help=help, description=description)
+    parser.set_defaults(run=run)
+    return parser
+
+
+def from_args(cls: type[T], args: argparse.Namespace, **values: Any) -> T:
+    """Build dataclass ``cls`` from the parsed arguments named like its fields, then ``values``.
+
+    The options' ``dest`` names are the fields' names, so no command copies them one by one.
+    """
+    known = {f.name: getattr(args, f.name) for f in fields(cls) if hasattr(args, f.name)}
+    return cls(**{**known, **values})

@@ -1,4 +1,8 @@
-"""``hvroc simulate``: exact mean and variance of the human-alone or human-automation loop."""
+"""``hvroc simulate``: exact moments of the human-only or assisted reach.
+
+Solve the subject's LQS model and print (or write as JSON) the exact mean and variance of p, v, f
+over one reach, human-only or with an automation gains file.
+"""
 
 import argparse
 import json
@@ -9,12 +13,19 @@ from typing import Any
 
 import numpy as np
 
-from hvroc_ros.commands._args import existing_file, horizon
+from hvroc_ros.commands._args import (
+    add_option,
+    add_subcommand,
+    existing_file,
+    output_file_or_stdout,
+)
+from hvroc_ros.commands._run import command
 from hvroc_ros.core.automation import coupled_loop
 from hvroc_ros.core.human import HumanModel, solve_human
 from hvroc_ros.core.metrics import peak, time_to_target
 from hvroc_ros.core.moments import Moments, expected_cost, propagate_moments
 from hvroc_ros.core.plant import STATE_NAMES
+from hvroc_ros.io.files import write_json
 from hvroc_ros.io.gains_file import load_gains
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
@@ -24,26 +35,16 @@ REPORTED_STATES = ('p', 'v', 'f')
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register the subcommand."""
-    parser = subparsers.add_parser(
-        'simulate',
-        help='exact moments of the human-only or assisted reach',
-        description='Solve the subject\'s LQS model and print (or write as JSON) the exact mean '
-        'and variance of p, v, f over one reach, human-only or with an automation gains file.',
-    )
-    parser.add_argument('--subject', type=existing_file, default=None,
-                        help='subject YAML (default: the paper\'s subject)')
-    parser.add_argument('--horizon', type=horizon, default=None,
-                        help='state samples N (default: the subject file\'s)')
-    parser.add_argument('--gains', type=existing_file, default=None,
-                        help='automation gains file (.npz) from `hvroc synthesize`')
-    parser.add_argument('--json', metavar='PATH|-', default=None,
+    parser = add_subcommand(subparsers, run)
+    add_option(parser, 'subject')
+    add_option(parser, 'horizon', help='state samples N (default: the subject file\'s)')
+    add_option(parser, 'gains')
+    parser.add_argument('--json', type=output_file_or_stdout, metavar='PATH|-', default=None,
                         help='write the result as JSON to PATH, or to stdout with -')
     parser.add_argument('--compare', type=existing_file, nargs='+', default=[], metavar='GAINS',
                         help='more gains files to show in the summary and the figure')
-    parser.add_argument('--plot', metavar='PNG', type=Path, default=None,
-                        help='write a figure of mean and variance of p: human-only and every '
-                        'gains file (the paper\'s Fig. 2b)')
-    parser.set_defaults(run=run)
+    add_option(parser, 'plot', help='write a figure of mean and variance of p: human-only and '
+               'every gains file (the paper\'s Fig. 2b)')
 
 
 def _assisted_document(model: HumanModel, gains_path: Path) -> dict[str, Any]:
@@ -91,6 +92,7 @@ def _summary(document: dict[str, Any]) -> str:
     )
 
 
+@command
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
     subject = load_subject(args.subject or config_file('subject_paper.yaml')).subject
@@ -113,5 +115,5 @@ def run(args: argparse.Namespace) -> int:
         json.dump(document, sys.stdout)
         sys.stdout.write('\n')
     else:
-        Path(args.json).write_text(json.dumps(document))
+        write_json(args.json, document)
     return 0

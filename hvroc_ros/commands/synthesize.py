@@ -1,33 +1,32 @@
-"""``hvroc synthesize``: HVROC automation gains ("high" or "low" variability) for a subject."""
+"""``hvroc synthesize``: HVROC automation gains for a subject.
+
+Choose the automation's LQR weights by the HVROC upper level and write the time-indexed gains (L_A,
+K_A) with the metadata needed to check them later.
+"""
 
 import argparse
-from pathlib import Path
 
-from hvroc_ros.commands._args import existing_file
+from hvroc_ros.commands._args import add_option, add_subcommand, existing_file
+from hvroc_ros.commands._run import command
 from hvroc_ros.io.hvroc_config import VARIANTS
 from hvroc_ros.workflow import synthesize_to_file
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register the subcommand."""
-    parser = subparsers.add_parser(
-        'synthesize',
-        help='HVROC automation gains for a subject',
-        description='Choose the automation\'s LQR weights by the HVROC upper level and write the '
-        'time-indexed gains (L_A, K_A) with the metadata needed to check them later.',
-    )
-    parser.add_argument('--subject', type=existing_file, required=True, help='subject YAML')
+    parser = add_subcommand(subparsers, run)
+    add_option(parser, 'subject', required=True, help='subject YAML')
     parser.add_argument('--variability', choices=VARIANTS, required=True)
-    parser.add_argument('--out', type=Path, required=True, help='gains file to write (.npz)')
-    parser.add_argument('--seed', type=int, default=None, help='optimiser seed (default: config)')
+    add_option(parser, 'out_file', metavar='GAINS', help='gains file to write (.npz)')
+    add_option(parser, 'seed', default=None, help='optimiser seed (default: config)')
     parser.add_argument('--rho-end', type=float, default=None,
                         help='target endpoint-variance ratio: 1 keeps it human-like, 0 is the '
                         'literal reading of Proposition 1 (default: config)')
-    parser.add_argument('--config', type=existing_file, default=None,
+    parser.add_argument('--config', type=existing_file, default=None, metavar='FILE',
                         help='HVROC settings YAML (default: the shipped config/hvroc.yaml)')
-    parser.set_defaults(run=run)
 
 
+@command
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
     overrides = {
