@@ -40,6 +40,7 @@ def test_simulate_horizon_and_summary(tmp_path):
     out = tmp_path / 'sim.json'
     hvroc('simulate', '--horizon', '150', '--json', str(out))
     document = json.loads(out.read_text())
+    assert out.stat().st_mode & 0o777 == 0o600  # written through io/files, owner-only
     assert document['mean']['p'][-1] == pytest.approx(float(SUBJECT_TABLE[150]['E_pN']), abs=5e-5)
     summary = hvroc('simulate').stdout
     assert 'end mean p 0.2291 m' in summary and 'peak SD p 1.823 cm' in summary
@@ -57,15 +58,18 @@ def test_bad_subject_file_gives_one_clear_line(tmp_path, old, new, message):
     path = tmp_path / 'subject.yaml'
     path.write_text(PAPER_YAML.replace(old, new, 1))
     result = hvroc('simulate', '--subject', str(path), check=False)
-    assert result.returncode != 0
+    assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
+    assert lines[0].startswith('hvroc simulate: error: '), lines[0]
 
 
 def test_missing_subject_file():
     result = hvroc('simulate', '--subject', '/nonexistent/subject.yaml', check=False)
-    assert result.returncode != 0
-    assert 'no such file: /nonexistent/subject.yaml' in result.stderr
+    assert result.returncode == 2
+    assert result.stderr == (
+        'hvroc simulate: error: argument --subject: no such file: /nonexistent/subject.yaml\n'
+    )
 
 
 @pytest.fixture(scope='module')
