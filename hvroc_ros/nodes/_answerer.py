@@ -24,8 +24,8 @@ from hvroc_ros.nodes._ros import (
     EVENTS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
+    connect_when_matched,
     read_state,
-    wait_for_subscribers,
     wrench_message,
 )
 from hvroc_ros.session.events import take_event
@@ -80,18 +80,19 @@ class StateAnswerer(Node):
         Without the events matched first, a state could be answered for a trial this node has
         not been told of yet (see docs/session.md).
         """
-        problem = wait_for_subscribers(
+        return connect_when_matched(
             executor,
             [(self.pub, self.params['min_subscribers'], self.output_topic)],
             self.params['startup_timeout'],
+            self._subscribe_state,
+            lambda problem: self._error(f'{problem}; answering anyway'),
             inputs=[(self.events_sub, EVENTS_TOPIC)],
         )
-        if problem:
-            self._error(f'{problem}; answering anyway')
+
+    def _subscribe_state(self) -> None:
         self.state_sub = self.create_subscription(
             JointState, STATE_TOPIC, self._on_state, STREAM_QOS
         )
-        return problem is None
 
     def _error(self, text: str) -> None:
         self.errors += 1

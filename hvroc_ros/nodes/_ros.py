@@ -133,6 +133,28 @@ def wait_for_subscribers(
     return f'{", ".join(counts)} after {timeout_s} s'
 
 
+def connect_when_matched(
+    executor: Executor,
+    outputs: Iterable[tuple[object, int, str]],
+    timeout_s: float,
+    subscribe: Callable[[], None],
+    complain: Callable[[str], None],
+    *,
+    inputs: Iterable[tuple[object, str]] = (),
+) -> bool:
+    """Call ``subscribe`` once the outputs (and inputs) have matched, or after the timeout.
+
+    A node's inputs wait for its outputs so that nothing it answers is lost (docs/session.md,
+    "Lockstep protocol", start-up order); on timeout ``complain`` gets what is missing and the
+    node goes on. Returns whether everything matched.
+    """
+    problem = wait_for_subscribers(executor, outputs, timeout_s, inputs)
+    if problem:
+        complain(problem)
+    subscribe()
+    return problem is None
+
+
 def stamp_to_ns(stamp: Time) -> int:
     """Return a builtin_interfaces/Time as integer ns."""
     return stamp.sec * NS_PER_S + stamp.nanosec

@@ -77,8 +77,8 @@ from std_msgs.msg import Float64MultiArray
 
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.nodes._params import Param
+from hvroc_ros.nodes._robot import DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
 from hvroc_ros.nodes._ros import read_state, run_node, stamp_to_ns, wrench_message
-from hvroc_ros.nodes.iiwa_sim import DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
 from hvroc_ros.robot.bridge import Bridge, BridgeSettings, Command, CycleTimes, JointOrder
 from hvroc_ros.robot.model import start_configuration
 from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis, unit_direction

@@ -18,6 +18,7 @@ from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.nodes import iiwa_admittance_bridge, iiwa_sim
 from hvroc_ros.nodes._params import node_defaults
+from hvroc_ros.nodes._robot import robot_defaults
 from hvroc_ros.nodes._ros import (
     HUMAN_WRENCH_TOPIC,
     STATE_TOPIC,
@@ -31,7 +32,7 @@ from hvroc_ros.nodes._ros import (
     wrench_message,
 )
 from hvroc_ros.nodes.iiwa_admittance_bridge import IiwaAdmittanceBridge
-from hvroc_ros.nodes.iiwa_sim import IiwaSim, robot_defaults
+from hvroc_ros.nodes.iiwa_sim import IiwaSim
 from hvroc_ros.robot.model import flange_jacobian, load_robot
 from hvroc_ros.robot.wrench import DEFAULT_SIGMA_MIN
 from test.robot_nodes.conftest import LogProbe, overrides, settle
