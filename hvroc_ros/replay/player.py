@@ -7,9 +7,9 @@ offers) and the recorded bytes are published unchanged (``Publisher.publish(byte
 
 Reading happens in the same loop, one message ahead: the next message (and, at the end of a
 pass, the start of the next pass) is fetched in the slack before the current one is due. rosbags
-decompresses and parses a whole MCAP chunk when the replay reaches it: about 1.3 ms for a 0.5 s
-chunk of a 3 kHz bag (our recorder closes a chunk every 0.5 s) [measured here]; when messages are
-denser than that, the one after a chunk boundary is late, and the report counts it.
+decompresses and parses a whole MCAP chunk when the replay reaches it (bench/bench_replay.py
+measures how long); when messages are denser than that, the one after a chunk boundary is late,
+and the report counts it.
 
 With a clock rate, the same loop publishes the bag time on ``/clock`` between the messages, with
 rclcpp's ``ClockQoS`` (best effort, depth 1), which rclpy's time source subscribes with.
