@@ -10,6 +10,7 @@ from hvroc_ros.analysis.segment import TrialSet
 from hvroc_ros.core.human import SubjectParameters, solve_human
 from hvroc_ros.core.metrics import reach_metrics
 from hvroc_ros.io.figures import plot_conditions, plot_trials
+from hvroc_ros.io.files import private_dir
 
 
 def transition_label(trial_set: TrialSet) -> str:
@@ -56,7 +57,7 @@ def write_session_analysis(
     the human-only model of ``subject`` in red for the human condition) and
     ``fig2b_<transition>.png`` (conditions compared, when a transition has several).
     """
-    out.mkdir(parents=True, exist_ok=True)
+    private_dir(out)
     document: dict[str, Any] = {'conditions': {}, 'figures': []}
     by_transition: dict[str, list[dict[str, Any]]] = {}
     for trial_set in sets:

@@ -44,6 +44,7 @@ from hvroc_ros.display.scene import (
     build_scene,
     prune_blocks,
 )
+from hvroc_ros.io.files import private_dir
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import EVENTS_QOS, qos_profile, run_node
 
@@ -91,7 +92,7 @@ class DisplayNode(Node):
         png_dir = params['png_dir']
         self._png_dir = Path(png_dir) if png_dir and self._png_every else None
         if self._png_dir is not None:
-            self._png_dir.mkdir(parents=True, exist_ok=True)
+            private_dir(self._png_dir)
 
         self._pacer = FramePacer(params['rate_hz'])
         self._renderer = Renderer(

@@ -21,6 +21,7 @@ from hvroc_ros.display.scene import (
     Scene,
     SceneConfig,
 )
+from hvroc_ros.io.files import atomic_writer
 
 MODES = ('headless', 'windowed', 'fullscreen')
 
@@ -154,11 +155,7 @@ class Renderer:
         target = Path(path)
         if target.suffix.lower() != '.png':
             raise RenderError(f'{target}: frame dumps must end in .png')
-        try:
-            self._pygame.image.save(self.surface, str(target))
-        except (self._pygame.error, OSError) as exc:
-            raise RenderError(f'cannot save frame to {target}: {exc}') from None
-        return target
+        return _save_png(self._pygame, self.surface, target)
 
     def close(self) -> None:
         """Close the display."""
@@ -180,9 +177,14 @@ def render_png(config: SceneConfig, scene: Scene, path: str | os.PathLike) -> Pa
     pygame = _pygame()
     surface = pygame.Surface((config.width_px, config.height_px))
     draw_primitives(surface, scene)
-    target = Path(path)
+    return _save_png(pygame, surface, Path(path))
+
+
+def _save_png(pygame: Any, surface: Any, target: Path) -> Path:
+    """Save a surface as an owner-only PNG, atomically (a frame is participant data too)."""
     try:
-        pygame.image.save(surface, str(target))
+        with atomic_writer(target) as stream:
+            pygame.image.save(surface, stream, target.name)
     except (pygame.error, OSError) as exc:
         raise RenderError(f'cannot save frame to {target}: {exc}') from None
     return target

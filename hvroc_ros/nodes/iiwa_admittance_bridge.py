@@ -63,10 +63,8 @@ lockstep).
 Parameter defaults: ``config/robot.yaml`` (see :func:`hvroc_ros.nodes.iiwa_sim.robot_defaults`).
 """
 
-import json
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -76,6 +74,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.files import write_json
 from hvroc_ros.nodes._params import Param
 from hvroc_ros.nodes._robot import DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
 from hvroc_ros.nodes._ros import read_state, run_node, stamp_to_ns, wrench_message
@@ -327,7 +326,7 @@ class IiwaAdmittanceBridge(RobotNode):
             f'orientation max {tracking["orientation_max"]:.3g} rad'
         )
         if self.params['report_file']:
-            Path(self.params['report_file']).write_text(json.dumps(report, indent=2) + '\n')
+            write_json(self.params['report_file'], report, indent=2)
 
 
 def main(args: list[str] | None = None) -> None:

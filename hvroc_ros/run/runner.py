@@ -26,7 +26,7 @@ from pathlib import Path
 
 from hvroc_ros import graph
 from hvroc_ros.io.files import private_dir
-from hvroc_ros.io.session_layout import allocate_run, open_session, update_run
+from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, update_run
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
 from hvroc_ros.run.run_file import write_run_parameters
@@ -157,10 +157,10 @@ def _run(spec: SessionSpec, env: dict[str, str], domain: str) -> SessionResult:
         extra={'simulated_participant': spec.sim_human},
     )
     run, bag = allocate_run(session_dir)
-    stem = session_dir / f'run-{run:02d}'
-    params_file, report_file = Path(f'{stem}_params.yaml'), Path(f'{stem}_report.json')
-    write_run_parameters(spec, params_file, bag, report_file)
-    processes = NodeProcesses(params_file, private_dir(Path(f'{stem}_logs')), env)
+    paths = run_paths(session_dir, run)
+    report_file = paths.report
+    write_run_parameters(spec, paths.params, bag, report_file)
+    processes = NodeProcesses(paths.params, private_dir(paths.logs), env)
     update_run(session_dir, run, status='recording', ros_domain_id=domain)
     failure = _supervise(spec, processes, mode)
     report = json.loads(report_file.read_text()) if report_file.exists() else {}
