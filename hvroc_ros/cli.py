@@ -17,6 +17,7 @@ SUBCOMMANDS = (
     'analyze',
     'replay',
     'questionnaire',
+    'graph',
 )
 
 

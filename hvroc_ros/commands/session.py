@@ -19,14 +19,10 @@ from hvroc_ros.commands._args import (
     positive_int,
 )
 from hvroc_ros.commands._run import command, output_root, run_alone
-from hvroc_ros.session.runner import (
-    CONDITIONS,
-    DISCOVERY_ENV,
-    DISCOVERY_RANGES,
-    DISPLAY_MODES,
-    SessionSpec,
-)
-from hvroc_ros.session.runner import run_session as run_graph
+from hvroc_ros.contract import CONDITIONS
+from hvroc_ros.graph import DISPLAY_MODES
+from hvroc_ros.run.runner import run_session as run_graph
+from hvroc_ros.run.spec import DISCOVERY_ENV, DISCOVERY_RANGES, SessionSpec
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -110,6 +106,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
         'iiwa and the admittance bridge (for debugging)',
     )
     parser.add_argument(
+        '--robot-driver',
+        action='store_true',
+        help='a person at a real robot: start the admittance bridge (not the simulated iiwa) '
+        'against the driver topics of config/robot.yaml',
+    )
+    parser.add_argument(
         '--display',
         choices=DISPLAY_MODES,
         help='also start the falling-block display (headless renders off-screen)',
@@ -140,8 +142,10 @@ def spec_from_args(args: argparse.Namespace) -> SessionSpec:
 def run(args: argparse.Namespace) -> int:
     """Run the session of parsed arguments; print the summary; return the exit code.
 
-    0: finished and recorded; 1: the session failed (summary says why); 2: bad arguments or files
-    (one ``hvroc session: error:`` line, nothing started, no folder left behind).
+    0: finished and recorded, and no node logged an error; 1: the session failed or a node
+    logged errors (the summary says how many and whose); 2: bad arguments or files, or a DDS
+    domain holding another graph (one ``hvroc session: error:`` line, nothing started, no
+    folder left behind).
     """
     with output_root(args.out):
         result = run_graph(spec_from_args(args))

@@ -126,13 +126,13 @@ def test_command_refuses_bad_input_with_exit_code_2(session_bag, capsys, argv, m
     captured = capsys.readouterr()
     assert captured.out == ''
     lines = captured.err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith('hvroc: error: '), captured.err
+    assert len(lines) == 1 and lines[0].startswith('hvroc replay: error: '), captured.err
     assert re.search(message, lines[0]), lines[0]
 
 
 def test_command_refuses_a_missing_bag_and_a_directory_that_is_not_one(tmp_path, capsys):
     assert replay_command.main([str(tmp_path / 'nope')]) == 2
-    assert capsys.readouterr().err == f'hvroc: error: no such bag: {tmp_path / "nope"}\n'
+    assert capsys.readouterr().err == f'hvroc replay: error: no such bag: {tmp_path / "nope"}\n'
     assert replay_command.main([str(tmp_path)]) == 2
     assert 'not a rosbag2 bag' in capsys.readouterr().err
 
@@ -153,5 +153,6 @@ def test_the_module_entry_point_exits_2_for_an_unknown_topic_and_a_bad_rate(sess
         )
         assert done.returncode == 2, done
         assert done.stdout == ''
-        assert done.stderr.startswith('hvroc: error: ') and expected in done.stderr, done.stderr
+        assert done.stderr.startswith('hvroc replay: error: '), done.stderr
+        assert expected in done.stderr, done.stderr
         assert done.stderr.count('\n') == 1
