@@ -45,7 +45,7 @@ import rclpy
 import yaml
 from geometry_msgs.msg import WrenchStamped
 
-from hvroc_ros import contract
+from hvroc_ros import contract, graph
 from hvroc_ros.nodes._ros import (
     HUMAN_WRENCH_TOPIC,
     STATE_TOPIC,
@@ -181,7 +181,7 @@ def main() -> None:
             [
                 sys.executable,
                 '-m',
-                f'hvroc_ros.nodes.{name}',
+                graph.node(name).module,
                 '--ros-args',
                 '--params-file',
                 str(params),

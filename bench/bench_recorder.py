@@ -19,9 +19,9 @@ Measured, all in the same run:
 - recorder throughput: recorded messages (bag log_time inside the window) / window wall time,
   where the window runs from the sim's first step to its last (sampled every ``--sample-s``).
 - CPU share: utime + stime from ``/proc/<pid>/stat`` of each node process (children of this
-  process, found by their ``-m hvroc_ros.nodes.<name>`` command line), CPU s / wall s over the
-  window, in % of one core; plus the whole machine (``/proc/stat``) and what the other
-  processes on it used (the VM is shared; other engineers run tests).
+  process, found by their ``-m <module>`` command line, nodes from hvroc_ros.graph), CPU s /
+  wall s over the window, in % of one core; plus the whole machine (``/proc/stat``) and what
+  the other processes on it used (the VM is shared; other engineers run tests).
 - recorder receive lag: bag log_time (recorder's receive time) - the state's nominal stamp.
 - baseline: ``bench/bench_recorder_io.py``'s ``run_writer`` (BagWriter alone, zstd, flush +
   fsync every 0.5 s of data, as the recorder is configured) on this session's topic mix, and on
@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from hvroc_ros import graph
 from hvroc_ros.io.bag import bag_info
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.nodes._ros import (
@@ -70,7 +71,9 @@ from hvroc_ros.session.schedule import ScheduleConfig, TaskSchedule, alternating
 DT = 0.001
 HORIZON = 1000
 PARTICIPANT = 'B01'
-NODES = ('recorder', 'mass_damper_sim', 'sim_human', 'hvroc_automation', 'task_scheduler')
+MODE = graph.Mode()  # what SessionSpec(sim_human=True) starts: the robot chain included
+NODES = tuple(node.name for node in graph.nodes(MODE))
+MODULES = {node.module: node.name for node in graph.nodes(MODE)}
 WRENCH_TOPICS = (HUMAN_WRENCH_TOPIC, AUTOMATION_WRENCH_TOPIC)
 STAMPED_TOPICS = (STATE_TOPIC, *WRENCH_TOPICS, TARGET_TOPIC)
 CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -201,8 +204,8 @@ def node_name(pid: int) -> str | None:
     except OSError:
         return None
     for k, arg in enumerate(argv[:-1]):
-        if arg == b'-m' and argv[k + 1].startswith(b'hvroc_ros.nodes.'):
-            return argv[k + 1].decode()[len('hvroc_ros.nodes.') :]
+        if arg == b'-m' and argv[k + 1].decode() in MODULES:
+            return MODULES[argv[k + 1].decode()]
     return None
 
 
@@ -607,14 +610,7 @@ def main() -> None:
         load_window,
     )
     line('  recorder capacity if it had one core [msg/s]', f'{1e6 / rec_cpu_us:,.0f}', load_window)
-    for name in (
-        'recorder',
-        'mass_damper_sim',
-        'sim_human',
-        'hvroc_automation',
-        'task_scheduler',
-        'probe',
-    ):
+    for name in (*NODES, 'probe'):
         if name in cpu:
             line(f'CPU share {name} [% of one core]', f'{100 * cpu[name]:.1f} %', load_window)
     line(

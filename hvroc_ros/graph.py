@@ -169,6 +169,9 @@ NODES = (
 )
 
 
+NODE_NAMES = frozenset(node.name for node in NODES)
+
+
 def nodes(mode: Mode) -> tuple[NodeSpec, ...]:
     """Return the nodes a mode starts, in start order."""
     return tuple(node for node in NODES if node.runs_in(mode))
@@ -235,6 +238,10 @@ def foreign_endpoints(
 ) -> list[str]:
     """Return one line per endpoint on a contract topic that is not this session's.
 
+    Any foreign publisher counts (it would feed the session's nodes and bag), and so does any
+    subscriber named like one of the table's nodes (another session's); a subscriber with
+    another name only watches and is let be.
+
     Parameters
     ----------
     mode : Mode
@@ -262,6 +269,8 @@ def foreign_endpoints(
         ):
             seen = Counter(names)
             for name, count in sorted(seen.items()):
+                if role == 'subscribes' and name not in NODE_NAMES:
+                    continue  # an observer (ros2 topic echo, rqt, a monitor) changes no data
                 limit = allowed[name] if name in allowed_names else 0
                 if count > limit:
                     problems.append(

@@ -128,10 +128,12 @@ def test_the_own_graph_is_not_foreign_and_a_second_session_is(mode):
     assert len(graph.foreign_endpoints(mode, observed, ours=())) == expected
 
 
-def test_external_endpoints_and_other_topics_are_not_foreign():
+def test_external_endpoints_observers_and_other_topics_are_not_foreign():
     person = graph.Mode(sim_human=False, robot='none')
     observed = {
         '/hvroc/human/wrench': (['some_driver_bridge'], ['recorder', 'mass_damper_sim']),
+        '/hvroc/state': (['mass_damper_sim'], ['recorder', '_ros2cli_4242', 'task_scheduler',
+                                               'hvroc_automation']),
         '/chatter': (['talker'], ['listener']),
     }
     assert graph.foreign_endpoints(person, observed) == []
