@@ -65,8 +65,12 @@ class Qos:
 
 # One message per step. Reliable, because a lockstep sim waits for every answer and the
 # estimators need every step; the depth (1 s at 100 Hz) exceeds the lead a lockstep sim may take
-# over a follower, so a follower that falls behind catches up without losing a state.
-STREAM_QOS = Qos(depth=100)
+# over a follower, so a follower that falls behind catches up without losing a state. Kept for
+# late joiners (transient local) because discovery is not symmetric: a publisher can count a
+# subscription, and the session start, before that subscription has matched the publisher, and
+# a volatile message sent in between would be lost for good (the first answer of a robot-chain
+# session with the display was, every time).
+STREAM_QOS = Qos(depth=100, durability='transient_local')
 # Every announcement must reach a node that starts late (display, recorder).
 EVENTS_QOS = Qos(depth=1000, durability='transient_local')
 # The newest value, latched.

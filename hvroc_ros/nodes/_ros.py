@@ -275,6 +275,9 @@ def run_node(
     return result
 
 
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # what rmw reports before a node's name is discovered
+
+
 def observe_endpoints(node: Node, topics: Iterable[str]) -> dict[str, tuple[list, list]]:
     """Return, per topic, the node names of its publishers and subscribers in the live graph."""
     return {
@@ -284,3 +287,29 @@ def observe_endpoints(node: Node, topics: Iterable[str]) -> dict[str, tuple[list
         )
         for topic in topics
     }
+
+
+def observe_named_endpoints(
+    node: Node, executor: Executor, topics: Iterable[str], timeout_s: float
+) -> tuple[dict[str, tuple[list, list]], int]:
+    """Like :func:`observe_endpoints`, once every endpoint's node name is known.
+
+    Endpoints are discovered before the names of their nodes (Fast DDS sends those on a topic
+    of their own), so a node that has just started shows as ``_NODE_NAME_UNKNOWN_`` for a while.
+    Returns the endpoints with known names and how many were still unnamed after ``timeout_s``.
+    """
+    topics = list(topics)
+
+    def unnamed(observed: dict[str, tuple[list, list]]) -> int:
+        return sum(ends.count(UNKNOWN_NODE) for pair in observed.values() for ends in pair)
+
+    deadline = time.monotonic() + timeout_s
+    observed = observe_endpoints(node, topics)
+    while unnamed(observed) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        observed = observe_endpoints(node, topics)
+    named = {
+        topic: tuple([name for name in ends if name != UNKNOWN_NODE] for ends in pair)
+        for topic, pair in observed.items()
+    }
+    return named, unnamed(observed)

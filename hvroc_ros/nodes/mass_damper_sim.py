@@ -49,7 +49,7 @@ from hvroc_ros.nodes._ros import (
     STATE_TOPIC,
     STREAM_QOS,
     matched,
-    observe_endpoints,
+    observe_named_endpoints,
     read_wrench,
     run_node,
     spin_until,
@@ -122,6 +122,9 @@ PARAMETERS = (
         item_type=str,
     ),
 )
+
+# The session's own nodes were matched a moment ago; their names follow within about a second.
+NAME_DISCOVERY_TIMEOUT_S = 5.0
 
 
 class MassDamperSim(Node):
@@ -243,11 +246,18 @@ class MassDamperSim(Node):
 
         return spin_until(executor, ready, timeout_s=self.params['startup_timeout'])
 
-    def _foreign_endpoints(self) -> list[str]:
+    def _foreign_endpoints(self, executor: Executor) -> list[str]:
         names = self.params['graph_nodes']
         if not names:
             return []
-        observed = observe_endpoints(self, contract.TOPICS)
+        observed, unnamed = observe_named_endpoints(
+            self, executor, contract.TOPICS, NAME_DISCOVERY_TIMEOUT_S
+        )
+        if unnamed:
+            self.get_logger().warning(
+                f'{unnamed} endpoints on contract topics still have no node name after '
+                f'{NAME_DISCOVERY_TIMEOUT_S} s; checking the others'
+            )
         return graph.foreign_endpoints(graph.mode_from_nodes(names), observed)
 
     def run(self, executor: Executor) -> bool:
@@ -261,7 +271,7 @@ class MassDamperSim(Node):
                 f'{self.events_sub.get_publisher_count()} of {EVENTS_TOPIC}'
             )
             return False
-        foreign = self._foreign_endpoints()
+        foreign = self._foreign_endpoints(executor)
         if foreign:
             refusal = (
                 'another graph on this DDS domain, refusing to step: '

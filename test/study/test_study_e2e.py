@@ -68,6 +68,16 @@ def test_study_completes_with_every_output(tmp_path):
     assert os.stat(root).st_mode & 0o777 == 0o700
 
 
+def recording(out: Path, participant: str) -> bool:
+    """Whether the first assisted block (session 2) has a run being recorded."""
+    sidecar = out / f'sub-{participant}' / 'ses-02' / 'session.json'
+    try:
+        runs = json.loads(sidecar.read_text())['runs']
+    except (OSError, ValueError):
+        return False
+    return any(run.get('status') == 'recording' for run in runs)
+
+
 def test_study_killed_mid_way_resumes_without_loss_or_duplication(tmp_path):
     process = subprocess.Popen(study_command(tmp_path, 'P04'), stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True)
@@ -76,7 +86,7 @@ def test_study_killed_mid_way_resumes_without_loss_or_duplication(tmp_path):
     while time.monotonic() < deadline and process.poll() is None:
         current = state(tmp_path, 'P04')
         block = (current or {}).get('steps', {}).get('block_1', {})
-        if block.get('started') and not block.get('done'):
+        if block.get('started') and not block.get('done') and recording(tmp_path, 'P04'):
             time.sleep(1.0)  # inside the first assisted block's recording
             killed_in = [name for name, s in state(tmp_path, 'P04')['steps'].items()
                          if not s.get('done')]
