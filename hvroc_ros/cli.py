@@ -18,6 +18,7 @@ SUBCOMMANDS = (
     'replay',
     'questionnaire',
     'graph',
+    'bag',
 )
 
 

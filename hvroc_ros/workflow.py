@@ -19,6 +19,7 @@ from hvroc_ros.core.hvroc import HvrocResult, synthesize
 from hvroc_ros.core.isoc import IdentificationResult, identify, trial_moments
 from hvroc_ros.core.metrics import time_to_target
 from hvroc_ros.core.plant import P_REF, P
+from hvroc_ros.io.bag import require_closed
 from hvroc_ros.io.figures import plot_trials
 from hvroc_ros.io.gains_file import save_gains
 from hvroc_ros.io.hvroc_config import load_hvroc_settings
@@ -59,7 +60,11 @@ def identify_from_bags(
     ------
     SegmentationError, IdentifyError, ParameterError
         No human-only trials of ``transition``, another dt, fewer than 5 trials, ...
+    UnclosedBagError
+        A bag whose recorder was killed (before anything is loaded).
     """
+    for bag in bags:
+        require_closed(bag)
     start = load_subject(start_file or config_file('subject_paper.yaml')).subject
     trials = segment(bags, condition='human', transition=transition)[0]
     if abs(trials.dt - start.dt) > 1e-12:

@@ -16,6 +16,7 @@ import numpy as np
 
 from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.bag import require_closed
 from hvroc_ros.session.analysis import load_recording
 from hvroc_ros.session.events import Trial
 
@@ -103,7 +104,12 @@ def segment(
     ------
     SegmentationError
         If no trial is left, or trials of one group disagree on dt or N.
+    UnclosedBagError
+        If a bag was not closed by its recorder (checked for every bag before any is read).
     """
+    bags = list(bags)
+    for bag in bags:
+        require_closed(bag)
     groups: dict[tuple[str, float, float], list[tuple[str, Trial, np.ndarray]]] = defaultdict(list)
     for bag in bags:
         trials, complete = read_trials(bag)

@@ -5,7 +5,15 @@ See :mod:`hvroc_ros.io.bag_writer`, :mod:`hvroc_ros.io.bag_reader` and
 """
 
 from hvroc_ros.io.bag_reader import BagInfo, bag_info, load_metadata, read_messages
-from hvroc_ros.io.bag_repair import RepairSummary, repair_bag
+from hvroc_ros.io.bag_repair import (
+    RepairSummary,
+    UnclosedBagError,
+    describe_repair,
+    needs_repair,
+    repair_bag,
+    repair_if_needed,
+    require_closed,
+)
 from hvroc_ros.io.bag_writer import BagError, BagTopic, BagWriter
 
 __all__ = [
@@ -14,8 +22,13 @@ __all__ = [
     'BagTopic',
     'BagWriter',
     'RepairSummary',
+    'UnclosedBagError',
     'bag_info',
+    'describe_repair',
     'load_metadata',
+    'needs_repair',
     'read_messages',
     'repair_bag',
+    'repair_if_needed',
+    'require_closed',
 ]

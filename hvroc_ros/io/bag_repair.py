@@ -8,6 +8,10 @@ schema, channel and message into a fresh MCAP with summary and indexes, renames 
 ``<name>.orig`` and regenerates ``metadata.yaml`` (old one kept as ``metadata.yaml.orig``).
 A bag that is already complete is left alone; only a missing or provisional ``metadata.yaml`` is
 regenerated. Nothing is ever overwritten.
+
+:func:`needs_repair` tells such a bag from a closed one, :func:`require_closed` refuses it with the
+command that repairs it (readers call it before any work), and :func:`repair_if_needed` is what the
+session runner calls after a recorder died.
 """
 
 import os
@@ -148,7 +152,8 @@ def _is_complete(path: Path) -> bool:
     return tail[0] == _OP_FOOTER and tail.endswith(_MAGIC)
 
 
-def _free_name(path: Path) -> Path:
+def free_name(path: Path) -> Path:
+    """Return ``path`` or the first free ``path.1``, ``path.2``, ...: nothing is overwritten."""
     candidate, index = path, 0
     while candidate.exists():
         index += 1
@@ -246,7 +251,7 @@ def _rewrite(path: Path, custom_data: Mapping[str, str], ros_distro: str) -> _Fi
             elif isinstance(record, Metadata):
                 embedded = _rosbag2_record(record) or embedded
         out = out or McapBagFile(path, compression=scanner.compression or 'zstd', stream=stream)
-        original = _free_name(path.with_name(f'{path.name}.orig'))
+        original = free_name(path.with_name(f'{path.name}.orig'))
         custom = {**custom_data, STATE_KEY: 'repaired', 'hvroc_repaired_from': original.name}
         stats = out.stats()._replace(path=path.name)
         metadata = build_metadata(
@@ -340,7 +345,7 @@ def repair_bag(path: str | os.PathLike) -> RepairSummary:
         custom['hvroc_repaired_from'] = ', '.join(p.name for p in originals)
     meta_path = bag / 'metadata.yaml'
     if meta_path.exists():
-        kept = _free_name(meta_path.with_name('metadata.yaml.orig'))
+        kept = free_name(meta_path.with_name('metadata.yaml.orig'))
         os.rename(meta_path, kept)
         originals.append(kept)
     metadata = build_metadata(
@@ -373,3 +378,88 @@ def _embedded_of_torn(path: Path) -> dict[str, Any] | None:
     except BagError:
         return None
     return None
+
+
+class UnclosedBagError(BagError):
+    """A bag whose writer did not close it (killed, or still recording): repair it first."""
+
+
+def needs_repair(path: str | os.PathLike) -> bool:
+    """Tell whether a bag's writer did not close it (readers can neither trust nor open it).
+
+    That is: provisional or missing ``metadata.yaml`` next to an MCAP file, or an MCAP file
+    without footer (the summary a reader needs is written last).
+
+    Raises
+    ------
+    BagError
+        If ``path`` is not a bag directory with an MCAP file.
+    """
+    bag = Path(path)
+    if not bag.is_dir():
+        raise BagError(f'{bag} is not a bag directory')
+    try:
+        meta = load_metadata(bag)
+    except BagError:
+        meta = None
+    files = _mcap_files(bag, meta)
+    if not files:
+        if meta is None:
+            raise BagError(f'{bag} is not a bag: no metadata.yaml and no .mcap file')
+        return False  # another storage (sqlite3): not ours to judge
+    if meta is None or (meta.get('custom_data') or {}).get(STATE_KEY) == 'recording':
+        return True
+    return not all(_is_complete(mcap) for mcap in files)
+
+
+def require_closed(path: str | os.PathLike) -> None:
+    """Refuse a bag that :func:`needs_repair`, with the command that repairs it.
+
+    Readers call this up front, so that a killed recording ends in one line instead of an
+    exception deep in the reader (or, worse, a silently short analysis).
+
+    Raises
+    ------
+    UnclosedBagError
+        If the bag needs repair; BagError if it is not a bag.
+    """
+    if needs_repair(path):
+        raise UnclosedBagError(
+            f'{path} was not closed by its recorder (killed, or still recording); '
+            f'repair it with: hvroc bag repair {path}'
+        )
+
+
+def describe_repair(result: RepairSummary) -> str:
+    """Return one line saying what :func:`repair_bag` recovered and where the originals are."""
+    if not result.repaired:
+        return f'{result.path}: already closed, nothing to repair'
+    info = result.info
+    kept = ', '.join(path.name for path in result.originals) or 'nothing'
+    lost = [
+        text
+        for count, text in (
+            (result.dropped_bytes, f'{result.dropped_bytes:,} torn bytes dropped'),
+            (result.skipped_chunks, f'{result.skipped_chunks} bad chunks skipped'),
+            (result.orphan_messages, f'{result.orphan_messages} messages without channel'),
+        )
+        if count
+    ]
+    return (
+        f'{result.path}: repaired, {info.message_count:,} messages on {len(info.topics)} '
+        f'topic{"" if len(info.topics) == 1 else "s"} '
+        f'recovered ({info.duration_ns / 1e9:.2f} s), '
+        + (', '.join(lost) + ', ' if lost else '')
+        + f'originals kept: {kept}'
+    )
+
+
+def repair_if_needed(path: str | os.PathLike) -> str | None:
+    """Repair a bag that :func:`needs_repair` and return the one-line note; None if it was closed.
+
+    For the runner after a recorder exited non-zero: the summary is then read from the repaired
+    bag instead of failing as unreadable, and nobody has to repair it by hand.
+    """
+    if not needs_repair(path):
+        return None
+    return describe_repair(repair_bag(path))

@@ -19,6 +19,11 @@ SHA-256 of the configuration and gains files, ``hvroc_ros.__version__``, start a
 ISO 8601) and the run list. Read-modify-write of the sidecar is serialised with ``flock`` on
 ``.session.lock`` so that two processes cannot allocate the same run. :class:`StudyPaths` names
 the files of one participant, so that no other module builds a study path by hand.
+
+A run being allocated or recorded carries the pid, its start time and the boot id of the process
+recording it: a later allocation marks such a run ``interrupted`` only once that process is gone,
+so a session still recording beside another one on the same ``--out`` is never shown as
+interrupted.
 """
 import copy
 import datetime as dt
@@ -350,6 +355,51 @@ def open_session(
     return directory
 
 
+def _boot_id() -> str | None:
+    try:
+        return Path('/proc/sys/kernel/random/boot_id').read_text().strip()
+    except OSError:
+        return None
+
+
+def _process_started(pid: int) -> int | None:
+    """Return a process's start time [clock ticks after boot] (tells a reused pid apart)."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rpartition(')')[2].split()
+    except OSError:
+        return None
+    return int(fields[19])  # field 22, starttime; field 3 (state) is the first after the name
+
+
+def _recording_process() -> dict[str, Any]:
+    """Return the fields that name this process in a run entry it allocates or records."""
+    pid = os.getpid()
+    return {'pid': pid, 'pid_started': _process_started(pid), 'boot_id': _boot_id()}
+
+
+def run_is_live(entry: Mapping[str, Any]) -> bool:
+    """Tell whether a run entry is being allocated or recorded by another process that is alive.
+
+    An entry without a pid (written before pids were recorded), of an earlier boot, or of this
+    very process (which runs one session at a time, so its earlier run is over) is not live.
+    """
+    pid = entry.get('pid')
+    if entry.get('status') not in ('allocated', 'recording') or not isinstance(pid, int):
+        return False
+    if pid == os.getpid() or entry.get('boot_id') != _boot_id():
+        return False
+    started = _process_started(pid)
+    if started is not None or entry.get('pid_started') is not None:
+        return started == entry.get('pid_started')
+    try:  # no /proc: the pid alone
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def _existing_runs(directory: Path, content: Mapping[str, Any]) -> set[int]:
     numbers = {int(run['run']) for run in content.get('runs', [])}
     for entry in directory.iterdir():
@@ -363,8 +413,9 @@ def allocate_run(directory: str | os.PathLike) -> tuple[int, Path]:
 
     The number is one above every run in the sidecar and every ``run-NN*`` entry on disk, so a
     restarted session never reuses or overwrites a run. Earlier runs still marked ``allocated`` or
-    ``recording`` become ``interrupted``. The bag directory itself is NOT created (``BagWriter``
-    creates it and refuses an existing one).
+    ``recording`` become ``interrupted`` unless their process is alive (:func:`run_is_live`). The
+    new entry records this process (pid, start time, boot id). The bag directory itself is NOT
+    created (``BagWriter`` creates it and refuses an existing one).
 
     Raises
     ------
@@ -379,7 +430,7 @@ def allocate_run(directory: str | os.PathLike) -> tuple[int, Path]:
         if number > MAX_INDEX:
             raise LayoutError(f'{directory}: no run number left (max {MAX_INDEX})')
         for run in content['runs']:
-            if run.get('status') in ('allocated', 'recording'):
+            if run.get('status') in ('allocated', 'recording') and not run_is_live(run):
                 run['status'] = 'interrupted'
         content['runs'].append(
             {
@@ -388,6 +439,7 @@ def allocate_run(directory: str | os.PathLike) -> tuple[int, Path]:
                 'status': 'allocated',
                 'start_time': _utc_now(),
                 'stop_time': None,
+                **_recording_process(),
             }
         )
         allocated.append(number)
@@ -399,7 +451,8 @@ def allocate_run(directory: str | os.PathLike) -> tuple[int, Path]:
 def update_run(directory: str | os.PathLike, run: int, **fields: Any) -> dict[str, Any]:
     """Set fields of one run entry (e.g. ``status='complete'``, ``message_count=...``).
 
-    ``status`` must be one of :data:`RUN_STATES`; ``status='complete'`` also sets ``stop_time``.
+    ``status`` must be one of :data:`RUN_STATES`; ``status='complete'`` also sets ``stop_time``,
+    ``status='recording'`` records the calling process (see :func:`run_is_live`).
 
     Raises
     ------
@@ -408,6 +461,8 @@ def update_run(directory: str | os.PathLike, run: int, **fields: Any) -> dict[st
     """
     if 'status' in fields and fields['status'] not in RUN_STATES:
         raise LayoutError(f'run status must be one of {RUN_STATES}, got {fields["status"]!r}')
+    if fields.get('status') == 'recording':
+        fields = {**_recording_process(), **fields}
 
     def change(content: dict[str, Any]) -> None:
         entry = next((r for r in content['runs'] if r['run'] == run), None)

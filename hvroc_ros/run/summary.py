@@ -1,4 +1,8 @@
-"""The one-line summary of a run, from one reading of its bag and the sim's report."""
+"""The one-line summary of a run, from one reading of its bag and the sim's report.
+
+The counts (trials, steps, messages, errors) are the bag's, never the report's: after a kill the
+sim may have written no report, and what the summary promises must be what the bag holds.
+"""
 
 from collections import Counter
 from dataclasses import dataclass
@@ -22,32 +26,47 @@ class RunSummary:
         Messages in the bag (0 if unreadable).
     errors : dict of str to int
         Logged errors per node.
+    steps : int
+        States recorded (one per sim step).
+    trials : int
+        Trials announced in the bag.
+    complete_trials : int
+        Trials with every state recorded.
     """
 
     line: str
     ok: bool
     message_count: int
     errors: dict[str, int]
+    steps: int = 0
+    trials: int = 0
+    complete_trials: int = 0
 
 
-def summarise(head: str, bag: Path, report: dict, failure: str) -> RunSummary:
-    """Summarise a run: ``head`` (who and what), the bag, the sim's report, why it failed."""
+def summarise(
+    head: str, bag: Path, report: dict, failure: str, note: str | None = None
+) -> RunSummary:
+    """Summarise a run: ``head`` (who and what), the bag, the sim's report, why it failed.
+
+    ``note`` (e.g. what :func:`~hvroc_ros.io.bag.repair_if_needed` recovered) ends the line.
+    """
+    tail = (f' ({failure})' if failure else '') + (f' [{note}]' if note else '')
     try:
         count = bag_info(bag).message_count
         recording = load_recording(bag)
     except BagError as error:
-        return RunSummary(f'{head}: FAILED, bag unreadable ({error}) ({failure})', False, 0, {})
+        return RunSummary(f'{head}: FAILED, bag unreadable ({error}){tail}', False, 0, {})
     complete, _ = trial_positions(recording, analysed_only=False)
     analysed = sum(trial.analysed for trial in complete)
     errors = dict(Counter(node for node, _ in recording.errors))
-    steps, wall = report.get('steps', 0), report.get('wall_s', 0.0)
-    rate = f'{steps / wall:,.0f} steps/s' if wall else 'no steps'
+    steps, wall = len(recording.states), report.get('wall_s', 0.0)
     timing = report.get('timing')
     late = (
         f', p99 lateness {timing["lateness_p99_ms"]:.2f} ms, {timing["misses"]} misses'
         if timing
         else ''
     )
+    pace = f' in {wall:.1f} s ({steps / wall:,.0f} steps/s{late})' if wall else ''
     ok = not failure and bool(report.get('finished')) and not errors
     if ok:
         status = 'ok'
@@ -58,9 +77,9 @@ def summarise(head: str, bag: Path, report: dict, failure: str) -> RunSummary:
     logged = ', '.join(f'{node} {n}' for node, n in sorted(errors.items()))
     line = (
         f'{head}: {status}, {len(complete)}/{len(recording.trials)} trials recorded '
-        f'({analysed} analysed), {steps:,} steps in {wall:.1f} s ({rate}{late}), '
+        f'({analysed} analysed), {steps:,} steps recorded{pace}, '
         f'{count:,} messages in {bag}, {sum(errors.values())} errors logged'
         + (f' ({logged})' if logged else '')
-        + (f' ({failure})' if failure else '')
+        + tail
     )
-    return RunSummary(line, ok, count, errors)
+    return RunSummary(line, ok, count, errors, steps, len(recording.trials), len(complete))

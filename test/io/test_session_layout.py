@@ -229,3 +229,32 @@ def test_study_paths_name_every_file_of_a_participant(tmp_path):
     )
     with pytest.raises(LayoutError, match='pseudonym'):
         StudyPaths(tmp_path, 'John Doe')
+
+
+def test_a_run_recorded_by_a_live_process_is_never_marked_interrupted(session):
+    """Two sessions on one --out: the first, still recording, keeps 'recording' (issue 16)."""
+    import subprocess
+    import sys
+
+    script = (
+        'import sys, time\n'
+        'from hvroc_ros.io.session_layout import allocate_run, update_run\n'
+        'run, _ = allocate_run(sys.argv[1])\n'
+        "update_run(sys.argv[1], run, status='recording', ros_domain_id='7')\n"
+        "print(run, flush=True)\n"
+        'sys.stdin.read()\n'  # records until told to stop
+    )
+    other = subprocess.Popen([sys.executable, '-c', script, str(session)],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert other.stdout.readline().strip() == '1'
+        entry = read_session(session)['runs'][0]
+        assert entry['pid'] == other.pid and entry['status'] == 'recording'
+        assert entry['boot_id'] and entry['pid_started'] > 0
+        assert allocate_run(session)[0] == 2  # a second session beside it
+        assert read_session(session)['runs'][0]['status'] == 'recording'
+    finally:
+        other.communicate('', timeout=30)
+    assert allocate_run(session)[0] == 3  # its process is gone: now it is stale
+    statuses = [r['status'] for r in read_session(session)['runs']]
+    assert statuses == ['interrupted', 'interrupted', 'allocated']  # run 2 was this process's
