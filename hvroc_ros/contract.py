@@ -144,11 +144,15 @@ def finite_or_none(value: object) -> float | None:
 
 # Task events: one JSON object per message. ``announce`` / ``start`` / ``end`` carry a trial's
 # fields (TRIAL_FIELDS, plus ``due`` [s] and ``analysed``; start / end also ``position`` and
-# ``stamp``); ``finished`` names the session's last step.
-PHASES = ('announce', 'start', 'end', 'finished')
+# ``stamp``); ``finished`` names the session's last step; ``invalid`` says that a node could not
+# act on a trial as the model assumes (a refused announcement, an input missing or stale during
+# it), so analysis and identification leave the trial out instead of fitting a corrupted reach.
+PHASES = ('announce', 'start', 'end', 'finished', 'invalid')
 TRIAL_FIELDS = ('trial', 'start', 'target', 'condition', 'step', 'due_ns', 'samples', 'dt')
 FINISHED_FIELDS = ('trial', 'step', 'due_ns')
-_TEXT_FIELDS = ('condition',)
+INVALID_FIELDS = ('trial', 'node', 'reason')
+_TEXT_FIELDS = ('condition', 'node', 'reason')
+_REQUIRED = {'finished': FINISHED_FIELDS, 'invalid': INVALID_FIELDS}
 
 
 class EventError(HvrocError, ValueError):
@@ -179,7 +183,7 @@ def decode_event(text: str) -> dict[str, Any]:
     phase = event.get('phase')
     if phase not in PHASES:
         raise EventError(f'phase: expected one of {PHASES}, got {phase!r}')
-    required = FINISHED_FIELDS if phase == 'finished' else TRIAL_FIELDS
+    required = _REQUIRED.get(phase, TRIAL_FIELDS)
     for key in required:
         if key not in event:
             raise EventError(f'{phase} event: missing {key!r}')

@@ -121,7 +121,8 @@ SIM = 'mass_damper_sim'
 RECORDER = 'recorder'
 
 # Start order is the table's order: the recorder first (it subscribes to everything), the sim
-# last (it takes the first step once everything it waits for has matched).
+# last (it takes the first step once everything it waits for has matched). The force's topic
+# comes first in a node's publishes; the sim and the answerers also publish ``invalid`` events.
 NODES = (
     NodeSpec(
         RECORDER, 'recorder', 'hvroc_ros.nodes.recorder', _always,
@@ -134,12 +135,12 @@ NODES = (
     ),
     NodeSpec(
         'hvroc_automation', 'hvroc_automation', 'hvroc_ros.nodes.hvroc_automation', _always,
-        publishes=lambda m: (contract.AUTOMATION_WRENCH,),
+        publishes=lambda m: (contract.AUTOMATION_WRENCH, contract.EVENTS),
         subscribes=lambda m: (contract.STATE, contract.EVENTS), stop_rank=2,
     ),
     NodeSpec(
         'sim_human', 'sim_human', 'hvroc_ros.nodes.sim_human', lambda m: m.sim_human,
-        publishes=lambda m: (_human_force(m),),
+        publishes=lambda m: (_human_force(m), contract.EVENTS),
         subscribes=lambda m: (contract.STATE, contract.EVENTS), stop_rank=1,
     ),
     NodeSpec(
@@ -160,7 +161,7 @@ NODES = (
     ),
     NodeSpec(
         SIM, 'mass_damper_sim', 'hvroc_ros.nodes.mass_damper_sim', _always,
-        publishes=lambda m: (contract.STATE,),
+        publishes=lambda m: (contract.STATE, contract.EVENTS),
         subscribes=lambda m: (
             contract.HUMAN_WRENCH, contract.AUTOMATION_WRENCH, contract.EVENTS, contract.PROGRESS
         ),

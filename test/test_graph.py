@@ -165,7 +165,7 @@ def test_hvroc_graph_json_lists_nodes_and_edges():
     by_name = {node['name']: node for node in described['nodes']}
     assert list(by_name) == names(MODES[1])
     assert by_name['display']['executable'] == 'hvroc_display'
-    assert by_name['sim_human']['publishes'] == ['/iiwa/ee_wrench_applied']
+    assert by_name['sim_human']['publishes'] == ['/iiwa/ee_wrench_applied', '/hvroc/task/events']
     assert set(by_name['mass_damper_sim']['subscribes']) == {
         '/hvroc/human/wrench', '/hvroc/automation/wrench', '/hvroc/task/events',
         '/hvroc/session/progress',

@@ -24,6 +24,7 @@ from hvroc_ros.nodes._ros import (
     EVENTS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
+    InvalidTrialReporter,
     connect_when_matched,
     read_state,
     wrench_message,
@@ -73,6 +74,7 @@ class StateAnswerer(Node):
         self.events_sub = self.create_subscription(
             String, EVENTS_TOPIC, self._on_event, EVENTS_QOS
         )
+        self.invalid = InvalidTrialReporter(self)
 
     def connect(self, executor: Executor) -> bool:
         """Subscribe to the state once the force has its subscribers and the events a publisher.
@@ -102,6 +104,9 @@ class StateAnswerer(Node):
         problem = take_event(self.side.clock, msg.data)
         if problem:
             self._error(problem)
+        refused, self.side.clock.refused = self.side.clock.refused, []
+        for trial in refused:
+            self.invalid.mark(trial, problem or 'announcement refused')
 
     def _on_state(self, msg: JointState) -> None:
         try:

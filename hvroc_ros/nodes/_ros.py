@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros import contract
+from hvroc_ros.session.events import InvalidTrials
 
 STATE_TOPIC = contract.STATE.name
 HUMAN_WRENCH_TOPIC = contract.HUMAN_WRENCH.name
@@ -54,6 +55,29 @@ def qos_profile(qos: contract.Qos) -> QoSProfile:
 STREAM_QOS = qos_profile(contract.STREAM_QOS)
 EVENTS_QOS = qos_profile(contract.EVENTS_QOS)
 LATCHED_QOS = qos_profile(contract.LATCHED_QOS)
+
+
+class InvalidTrialReporter:
+    """Publishes a node's ``invalid`` events (:class:`hvroc_ros.session.events.InvalidTrials`).
+
+    The publisher is created at the first event, not before: the node's own events subscription
+    would otherwise count it as the scheduler in the start-up wait. Events are latched, so the
+    recorder gets one published before it has matched the new publisher.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.trials = InvalidTrials(node.get_name())
+        self.pub = None
+
+    def mark(self, trial: int, reason: str) -> None:
+        """Report ``trial`` as invalid, once."""
+        text = self.trials.mark(trial, reason)
+        if text is None:
+            return
+        if self.pub is None:
+            self.pub = self.node.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
+        self.pub.publish(String(data=text))
 
 
 def make_executor() -> Executor:

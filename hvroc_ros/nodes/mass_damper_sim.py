@@ -48,7 +48,9 @@ from hvroc_ros.nodes._ros import (
     PROGRESS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
+    InvalidTrialReporter,
     matched,
+    observe_endpoints,
     observe_named_endpoints,
     read_wrench,
     run_node,
@@ -158,6 +160,7 @@ class MassDamperSim(Node):
         )
         self.errors = 0
         self.late_inputs = dict.fromkeys(INPUTS, 0)
+        self.stalls = 0  # lockstep waits for a stalled follower
         self.step_index = 0
         self.epoch_ns = 0
         self.loop_timer = LoopTimer(self.dt_ns)
@@ -179,6 +182,7 @@ class MassDamperSim(Node):
         self.events_sub = self.create_subscription(
             String, EVENTS_TOPIC, self._on_event, EVENTS_QOS
         )
+        self.invalid = InvalidTrialReporter(self)
         self.progress_sub = self.create_subscription(
             Header,
             PROGRESS_TOPIC,
@@ -225,6 +229,12 @@ class MassDamperSim(Node):
             elif report:
                 self._error(report)
         where = self.trial_clock.locate(self.stamp_ns)
+        bad = [name for name, reading in readings.items() if not reading.ok]
+        if where is not None and bad:
+            self.invalid.mark(
+                where.trial.index,
+                f'{", ".join(bad)} input {readings[bad[0]].status.value} at t = {where.t}',
+            )
         noisy = self.noisy and where is not None and where.t < where.trial.samples - 1
         self.plant.step(readings['automation'].value, readings['human'].value, noisy=noisy)
         self.step_index += 1
@@ -318,18 +328,36 @@ class MassDamperSim(Node):
         return False
 
     def _wait_for_followers(self, executor: Executor, next_stamp: int, deadline: int) -> None:
-        """Hold the next state while a follower is more than the window behind."""
+        """Hold the next state while a follower is more than the window behind.
+
+        A follower that is behind but still in the graph is stalled, not gone (a stopped
+        recorder would otherwise miss every state sent meanwhile), so the sim waits for it as
+        long as it takes and says so once; only a follower whose progress publisher has left
+        the graph is dropped.
+        """
+        warned = False
         while rclpy.ok() and self.followers.lagging(next_stamp, self.epoch_ns):
             remaining = deadline - time.monotonic_ns()
             if remaining <= 0:
                 lagging = self.followers.lagging(next_stamp, self.epoch_ns)
-                self.followers.drop(lagging)
-                self._error(
-                    f'lockstep followers {lagging} more than '
-                    f'{self.params["follower_window"]} steps behind for '
-                    f'{self.params["lockstep_timeout"]} s; no longer waiting for them'
-                )
-                return
+                alive = set(observe_endpoints(self, [PROGRESS_TOPIC])[PROGRESS_TOPIC][0])
+                gone = [name for name in lagging if name not in alive]
+                if gone:
+                    self.followers.drop(gone)
+                    self._error(
+                        f'lockstep followers {gone} left the graph; no longer waiting for them'
+                    )
+                elif not warned:
+                    warned = True
+                    self.stalls += 1
+                    self.get_logger().warning(
+                        f'lockstep followers {lagging} more than '
+                        f'{self.params["follower_window"]} steps behind for '
+                        f'{self.params["lockstep_timeout"]} s but still in the graph; waiting'
+                    )
+                remaining = round(self.params['lockstep_timeout'] * 1e9)
+                deadline = time.monotonic_ns() + remaining
+                continue
             executor.spin_once(timeout_sec=remaining / 1e9)
 
     def _run_realtime(self, executor: Executor) -> bool:
@@ -357,6 +385,7 @@ class MassDamperSim(Node):
             'wall_s': wall_s,
             'steps_per_s': steps / wall_s if wall_s > 0 else 0.0,
             'errors': self.errors,
+            'follower_stalls': self.stalls,
             'dt': self.params['dt'],
         }
         if not self.params['lockstep']:

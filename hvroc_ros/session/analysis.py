@@ -44,6 +44,11 @@ class Recording:
     counts: dict[str, int] = field(default_factory=dict)
 
     @property
+    def invalid(self) -> set[int]:
+        """Return the trials a node marked invalid (it could not act on them)."""
+        return {int(e['trial']) for e in self.events if e['phase'] == 'invalid'}
+
+    @property
     def finished(self) -> bool:
         """Return whether the session's last step was recorded."""
         last = next((e for e in self.events if e['phase'] == 'finished'), None)
@@ -76,7 +81,9 @@ def load_recording(bag: str | Path) -> Recording:
 def trial_positions(
     recording: Recording, *, analysed_only: bool = True
 ) -> tuple[list[Trial], np.ndarray]:
-    """Cut out the complete trials' positions, re-referenced to each trial's first sample.
+    """Cut out the complete, valid trials' positions, re-referenced to each trial's first sample.
+
+    A trial some node marked ``invalid`` is left out: its reach is not the model's.
 
     Returns
     -------
@@ -86,8 +93,9 @@ def trial_positions(
         p(t) - p(0) [m] in world direction.
     """
     kept, rows = [], []
+    invalid = recording.invalid
     for trial in recording.trials:
-        if analysed_only and not trial.analysed:
+        if (analysed_only and not trial.analysed) or trial.index in invalid:
             continue
         dt_ns = dt_to_ns(trial.dt)
         stamps = [trial.due_ns + t * dt_ns for t in range(trial.samples)]

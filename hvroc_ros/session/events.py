@@ -21,13 +21,16 @@ stamp of that step), ``samples`` (N), ``dt`` [s] and ``analysed``:
 ``finished``
     The last step of the session (``step``, ``due_ns``), announced ``announce_lead`` ahead;
     ``trial`` is the number of trials.
+``invalid``
+    Published by the node that could not act on ``trial`` (``node``, ``reason``); analysis
+    leaves the trial out.
 """
 
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from hvroc_ros.contract import NS_PER_S, EventError, decode_event, dt_to_ns
+from hvroc_ros.contract import NS_PER_S, EventError, decode_event, dt_to_ns, encode_event
 
 
 @dataclass(frozen=True)
@@ -141,6 +144,7 @@ class TrialClock:
         self.dt = dt
         self.dt_ns = dt_to_ns(dt)
         self._trials: dict[int, Trial] = {}
+        self.refused: list[int] = []  # trials announced but not taken; the node marks them invalid
         self.finished_ns: int | None = None
         self.latest_stamp_ns: int | None = None
 
@@ -158,11 +162,13 @@ class TrialClock:
             return None
         trial = trial_from_event(event)
         if dt_to_ns(trial.dt) != self.dt_ns:
+            self.refused.append(trial.index)
             return (
                 f'trial {trial.index}: announced with dt {trial.dt} s but this node runs at '
                 f'{self.dt} s; ignoring the trial'
             )
         if self.latest_stamp_ns is not None and trial.due_ns <= self.latest_stamp_ns:
+            self.refused.append(trial.index)
             return (
                 f'trial {trial.index}: announced too late (due {trial.due_ns} ns, already at '
                 f'{self.latest_stamp_ns} ns); ignoring the trial'
@@ -195,6 +201,27 @@ class TrialClock:
     def is_finished(self, stamp_ns: int) -> bool:
         """Return whether ``stamp_ns`` has reached the announced last step of the session."""
         return self.finished_ns is not None and stamp_ns >= self.finished_ns
+
+
+class InvalidTrials:
+    """The trials a node could not act on, each reported once as an ``invalid`` event.
+
+    Parameters
+    ----------
+    node : str
+        The reporting node's name, written into the event.
+    """
+
+    def __init__(self, node: str) -> None:
+        self.node = node
+        self.marked: set[int] = set()
+
+    def mark(self, trial: int, reason: str) -> str | None:
+        """Return the event text for a newly invalid trial, or None if it was marked before."""
+        if trial in self.marked:
+            return None
+        self.marked.add(trial)
+        return encode_event('invalid', {'trial': trial, 'node': self.node, 'reason': reason})
 
 
 def take_event(clock: TrialClock, text: str) -> str | None:
