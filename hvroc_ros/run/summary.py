@@ -21,7 +21,7 @@ class RunSummary:
     line : str
         The summary line.
     ok : bool
-        Finished, bag readable, and no error logged.
+        Finished, bag readable, no error logged and no state lost.
     message_count : int
         Messages in the bag (0 if unreadable).
     errors : dict of str to int
@@ -67,7 +67,10 @@ def summarise(
         else ''
     )
     pace = f' in {wall:.1f} s ({steps / wall:,.0f} steps/s{late})' if wall else ''
-    ok = not failure and bool(report.get('finished')) and not errors
+    # The sim publishes one state per step plus the initial one; what the bag lacks was lost.
+    lost = max(report['steps'] + 1 - steps, 0) if 'steps' in report else 0
+    invalid = len(recording.invalid)
+    ok = not failure and bool(report.get('finished')) and not errors and not lost
     if ok:
         status = 'ok'
     elif failure or not report.get('finished'):
@@ -77,7 +80,8 @@ def summarise(
     logged = ', '.join(f'{node} {n}' for node, n in sorted(errors.items()))
     line = (
         f'{head}: {status}, {len(complete)}/{len(recording.trials)} trials recorded '
-        f'({analysed} analysed), {steps:,} steps recorded{pace}, '
+        f'({analysed} analysed{f", {invalid} marked invalid" if invalid else ""}), '
+        f'{steps:,} steps recorded{pace}{f", {lost:,} states lost" if lost else ""}, '
         f'{count:,} messages in {bag}, {sum(errors.values())} errors logged'
         + (f' ({logged})' if logged else '')
         + tail
