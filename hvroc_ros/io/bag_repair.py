@@ -458,8 +458,10 @@ def repair_if_needed(path: str | os.PathLike) -> str | None:
     """Repair a bag that :func:`needs_repair` and return the one-line note; None if it was closed.
 
     For the runner after a recorder exited non-zero: the summary is then read from the repaired
-    bag instead of failing as unreadable, and nobody has to repair it by hand.
+    bag instead of failing as unreadable, and nobody has to repair it by hand. It never raises
+    (the runner still has a run to close): what cannot be repaired is said in the note.
     """
-    if not needs_repair(path):
-        return None
-    return describe_repair(repair_bag(path))
+    try:
+        return describe_repair(repair_bag(path)) if needs_repair(path) else None
+    except BagError as error:
+        return f'not repaired: {error}'

@@ -1,0 +1,175 @@
+"""SIGKILL of each node of a session, and bags whose recorder was killed (issue 16).
+
+The ROS part kills one node of a real lockstep session (direct path) about 1 s into stepping and
+checks what the user found wrong: the summary's counts must be the bag's (read here
+independently with ``mcap_ros2``), the run ``interrupted``, the bag readable (repaired by the
+runner after a recorder kill) and no node process left. The pure part checks ``hvroc bag repair``
+and the refusal of an unclosed bag by ``hvroc analyze`` and ``hvroc identify``.
+"""
+
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap_ros2.reader import read_ros2_messages
+from rclpy.serialization import serialize_message
+from std_msgs.msg import String
+
+from hvroc_ros.io.bag import BagWriter, bag_info, needs_repair
+
+NODES = ('recorder', 'mass_damper_sim', 'sim_human', 'task_scheduler', 'hvroc_automation')
+TRIALS = 40
+SUMMARY = re.compile(r'(\d+)/(\d+) trials recorded \(\d+ analysed\), ([\d,]+) steps recorded')
+
+
+def hvroc(*argv: str, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'hvroc_ros.cli', *argv], capture_output=True,
+                          text=True, timeout=120, **kwargs)
+
+
+def node_processes(params_file: Path) -> dict[str, int]:
+    """Return {module: pid} of every live process started with this run's parameter file."""
+    found = {}
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / 'cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if str(params_file).encode() in argv and b'-m' in argv:
+            found[argv[argv.index(b'-m') + 1].decode()] = int(entry.name)
+    return found
+
+
+def read_independently(bag: Path) -> tuple[int, int, int]:
+    """Return (complete trials, announced trials, states) of a bag, read with mcap_ros2."""
+    states, trials = set(), []
+    for mcap in sorted(bag.glob('*.mcap')):
+        for message in read_ros2_messages(str(mcap), topics=['/hvroc/state',
+                                                             '/hvroc/task/events']):
+            if message.channel.topic == '/hvroc/state':
+                stamp = message.ros_msg.header.stamp
+                states.add(stamp.sec * 1_000_000_000 + stamp.nanosec)
+            elif (event := json.loads(message.ros_msg.data))['phase'] == 'announce':
+                trials.append(event)
+    complete = sum(
+        all(e['due_ns'] + t * round(e['dt'] * 1e9) in states for t in range(e['samples']))
+        for e in trials
+    )
+    return complete, len(trials), len(states)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize('node', NODES)
+def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_path, node):
+    command = [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
+               '--condition', 'human', '--sim-human', '--no-robot', '--lockstep',
+               '--trials', str(TRIALS), '--out', str(tmp_path)]
+    session = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True)
+    run_dir = tmp_path / 'sub-P01' / 'ses-01'
+    sim_log = run_dir / 'run-01_logs' / 'mass_damper_sim.log'
+    params = run_dir / 'run-01_params.yaml'
+    deadline = time.monotonic() + 60
+    while session.poll() is None and time.monotonic() < deadline:
+        if sim_log.is_file() and 'starting (' in sim_log.read_text():
+            break
+        time.sleep(0.02)
+    time.sleep(1.0)  # about 1 s into stepping
+    pids = node_processes(params)
+    module = f'hvroc_ros.nodes.{node}'
+    assert session.poll() is None and module in pids, 'the session ended before the kill'
+    killed = time.monotonic()
+    os.kill(pids[module], signal.SIGKILL)
+    output, _ = session.communicate(timeout=60)
+    ended_s = time.monotonic() - killed
+    print(f'\nSIGKILL {node}: the session ended {ended_s:.2f} s later; {output.strip()}')
+
+    assert session.returncode == 1, output
+    assert node_processes(params) == {}  # no node outlived its session
+    entry = json.loads((run_dir / 'session.json').read_text())['runs'][0]
+    assert entry['status'] == 'interrupted'
+    bag = run_dir / 'run-01'
+    assert not needs_repair(bag)
+    if node == 'recorder':
+        assert (bag / 'run-01_0.mcap.orig').is_file() and 'repaired' in output, output
+    complete, announced, states = read_independently(bag)
+    match = SUMMARY.search(output)
+    assert match, output
+    assert (int(match[1]), int(match[2]), int(match[3].replace(',', ''))) == (
+        complete, announced, states)
+    assert states > 50 and announced < TRIALS  # killed while stepping, not after
+    assert f'{bag_info(bag).message_count:,} messages' in output
+    assert ended_s < 15
+
+
+# -- unclosed bags, without ROS ---------------------------------------------------------------
+
+
+@pytest.fixture
+def torn_bag(tmp_path) -> Path:
+    """A bag cut inside its last chunk and without metadata, as a killed recorder leaves it."""
+    closed = tmp_path / 'closed'
+    with BagWriter(closed) as bag:
+        bag.add_connection('/hvroc/task/events', 'std_msgs/msg/String')
+        for i in range(400):
+            bag.write('/hvroc/task/events', 1 + i, serialize_message(String(data=f'{i:0200d}')))
+            if i % 100 == 99:
+                bag.flush()
+    torn = tmp_path / 'run-01'
+    torn.mkdir()
+    data = (closed / 'closed_0.mcap').read_bytes()
+    (torn / 'run-01_0.mcap').write_bytes(data[: len(data) * 7 // 10])
+    shutil.rmtree(closed)
+    return torn
+
+
+@pytest.mark.parametrize('command', [['analyze', '--out', 'OUT'], ['identify', '--out', 'S.yaml']])
+def test_analyze_and_identify_refuse_an_unclosed_bag_with_the_repair_command(
+    torn_bag, tmp_path, command
+):
+    name, *options = command
+    out = tmp_path / options[1]
+    result = hvroc(name, str(torn_bag), options[0], str(out))
+    assert result.returncode == 2 and result.stdout == ''
+    assert result.stderr.splitlines() == [
+        f'hvroc {name}: error: {torn_bag} was not closed by its recorder (killed, or still '
+        f'recording); repair it with: hvroc bag repair {torn_bag}'
+    ]
+    assert not out.exists() and not (torn_bag / 'run-01_0.mcap.orig').exists()
+
+
+def test_bag_repair_recovers_and_keeps_the_original_then_leaves_the_bag_alone(torn_bag):
+    original = (torn_bag / 'run-01_0.mcap').read_bytes()
+    result = hvroc('bag', 'repair', str(torn_bag))
+    assert result.returncode == 0, result.stderr
+    info = bag_info(torn_bag)
+    assert info.message_count in (200, 300) and not needs_repair(torn_bag)
+    assert result.stdout.startswith(
+        f'{torn_bag}: repaired, {info.message_count} messages on 1 topic recovered')
+    assert 'originals kept: run-01_0.mcap.orig' in result.stdout
+    assert (torn_bag / 'run-01_0.mcap.orig').read_bytes() == original
+    again = hvroc('bag', 'repair', str(torn_bag))
+    assert again.stdout == f'{torn_bag}: already closed, nothing to repair\n'
+
+
+@pytest.mark.parametrize('what', ['missing', 'file', 'not mcap'])
+def test_bag_repair_of_what_is_not_a_bag_is_one_line_and_exit_2(tmp_path, what):
+    path = tmp_path / 'run-01'
+    if what == 'file':
+        path.write_text('x')
+    elif what == 'not mcap':
+        path.mkdir()
+        (path / 'run-01_0.mcap').write_text('not an mcap file')
+    result = hvroc('bag', 'repair', str(path))
+    assert result.returncode == 2 and result.stdout == ''
+    assert len(result.stderr.splitlines()) == 1 and result.stderr.startswith('hvroc bag: error: ')
