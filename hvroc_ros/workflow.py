@@ -80,6 +80,7 @@ def identify_from_bags(
     report(
         f'identifying from {data.n_trials} human-only trials {trials.start:+.2f} -> '
         f'{trials.target:+.2f} m, N = {N}, dt = {trials.dt} s'
+        + (f' ({trials.excluded} marked invalid left out)' if trials.excluded else '')
     )
 
     def progress(entry: dict[str, Any]) -> None:

@@ -44,6 +44,9 @@ class TrialSet:
         Trial numbers, in the order of ``data``.
     sources : tuple of str
         The bags the trials came from.
+    excluded : int
+        Complete trials of this condition and transition left out because a node marked them
+        ``invalid`` (it could not act on them as the model assumes).
     """
 
     condition: str
@@ -53,6 +56,7 @@ class TrialSet:
     data: np.ndarray
     trials: tuple[int, ...]
     sources: tuple[str, ...]
+    excluded: int = 0
 
     @property
     def reach(self) -> float:
@@ -60,11 +64,11 @@ class TrialSet:
         return self.target - self.start
 
 
-def read_trials(bag: str | Path) -> tuple[list[Trial], dict[int, np.ndarray]]:
-    """Return the trials a bag announces and, per trial number, its samples (N, 3), complete only.
+def read_trials(bag: str | Path) -> tuple[list[Trial], dict[int, np.ndarray], set[int]]:
+    """Return the trials a bag announces, per trial number its samples (N, 3), and the invalid.
 
     A trial whose recording misses any of its samples (the session stopped, a message was lost)
-    is left out rather than padded.
+    is left out rather than padded; the third value holds the trials a node marked invalid.
     """
     recording = load_recording(bag)
     complete = {}
@@ -73,7 +77,7 @@ def read_trials(bag: str | Path) -> tuple[list[Trial], dict[int, np.ndarray]]:
         stamps = [trial.due_ns + t * dt_ns for t in range(trial.samples)]
         if all(stamp in recording.states for stamp in stamps):
             complete[trial.index] = np.array([recording.states[stamp] for stamp in stamps])
-    return recording.trials, complete
+    return recording.trials, complete, recording.invalid
 
 
 def segment(
@@ -111,8 +115,9 @@ def segment(
     for bag in bags:
         require_closed(bag)
     groups: dict[tuple[str, float, float], list[tuple[str, Trial, np.ndarray]]] = defaultdict(list)
+    excluded: dict[tuple[str, float, float], int] = defaultdict(int)
     for bag in bags:
-        trials, complete = read_trials(bag)
+        trials, complete, invalid = read_trials(bag)
         for trial in trials:
             if trial.index not in complete:
                 continue
@@ -122,6 +127,9 @@ def segment(
                 continue
             key = (trial.condition, round(trial.start, 3), round(trial.target, 3))
             if transition is not None and key[1:] != tuple(round(x, 3) for x in transition):
+                continue
+            if trial.index in invalid:
+                excluded[key] += 1
                 continue
             groups[key].append((str(bag), trial, complete[trial.index]))
     if not groups:
@@ -150,5 +158,6 @@ def segment(
             data=data,
             trials=tuple(trial.index for _, trial, _ in members),
             sources=tuple(sorted({source for source, _, _ in members})),
+            excluded=excluded[(name, start, target)],
         ))
     return sets

@@ -28,6 +28,12 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code. Nothing is written unless the bags segment."""
     subject = None if args.subject is None else load_subject(args.subject).subject
     sets = segment(args.bags, transition=args.transition)
+    for trial_set in sets:
+        if trial_set.excluded:
+            print(
+                f'{trial_set.condition} {trial_set.start:+.2f}->{trial_set.target:+.2f} m: '
+                f'{trial_set.excluded} trials marked invalid left out'
+            )
     with output_root(args.out):
         document = write_session_analysis(sets, args.out, subject)
         metrics = write_json(args.out / 'metrics.json', document, indent=1)

@@ -1,0 +1,105 @@
+"""Stalled nodes (SIGSTOP) on real sessions: nothing lost in lockstep, loss and bad trials said."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hvroc_ros.session.analysis import load_recording, trial_positions
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+STALL_S = 2.5
+
+
+def node_pid(parent: int, module: str) -> int | None:
+    """Return the pid of the node process started as ``-m module`` below ``parent``."""
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / 'cmdline').read_bytes().split(b'\0')
+            ppid = int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent and module.encode() in argv:
+            return int(entry.name)
+    return None
+
+
+def stalled_session(out: Path, module: str, *mode: str, trials: int = 12):
+    """Run a session, stop ``module``'s node for STALL_S once it steps; return the result."""
+    command = [
+        sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
+        '--condition', 'human', '--sim-human', '--no-robot', '--trials', str(trials),
+        '--out', str(out), *mode,
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = out / 'sub-P01' / 'ses-01' / 'run-01_logs' / 'mass_damper_sim.log'
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (log.exists() and 'starting' in log.read_text()):
+        time.sleep(0.05)
+    time.sleep(2.0)  # inside the first trials
+    pid = node_pid(process.pid, module)
+    assert pid is not None, f'no {module} process'
+    os.kill(pid, signal.SIGSTOP)
+    time.sleep(STALL_S)
+    os.kill(pid, signal.SIGCONT)
+    stdout, stderr = process.communicate(timeout=300)
+    report = json.loads((out / 'sub-P01' / 'ses-01' / 'run-01_report.json').read_text())
+    bag = out / 'sub-P01' / 'ses-01' / 'run-01'
+    return process.returncode, stdout + stderr, report, load_recording(bag)
+
+
+def test_a_stalled_recorder_loses_nothing_in_lockstep(tmp_path):
+    code, output, report, recording = stalled_session(
+        tmp_path, 'hvroc_ros.nodes.recorder', trials=60
+    )
+    assert code == 0, output
+    assert report['follower_stalls'] >= 1  # the sim waited for it
+    assert len(recording.states) == report['steps'] + 1  # every published state is in the bag
+    assert ' ok, ' in output
+
+
+def test_a_stalled_recorder_in_realtime_is_reported_as_loss(tmp_path):
+    code, output, report, recording = stalled_session(
+        tmp_path, 'hvroc_ros.nodes.recorder', '--realtime'
+    )
+    lost = report['steps'] + 1 - len(recording.states)
+    assert code == 1, output
+    if lost:
+        assert f'{lost:,} states lost' in output, output
+    else:  # the reliable stream's history carried the stall: then nothing may be missing
+        assert ' ok, ' in output, output
+
+
+def test_a_stalled_participant_marks_the_trials_it_could_not_act_on(tmp_path):
+    code, output, report, recording = stalled_session(
+        tmp_path, 'hvroc_ros.nodes.sim_human', '--realtime'
+    )
+    invalid = recording.invalid
+    assert report['finished'] and invalid, 'the stall hit no trial'
+    assert code == 1 and 'invalid' in output, output
+    kept, p = trial_positions(recording)
+    assert not {trial.index for trial in kept} & invalid
+    # Every analysed trial kept is a real reach of about 0.24 m, none a participant standing still.
+    assert len(kept) >= 2 and np.all(p[:, -1] > 0.15), p[:, -1]
+    # hvroc analyze leaves them out too, and says how many.
+    analysed = subprocess.run(
+        [sys.executable, '-m', 'hvroc_ros.cli', 'analyze', str(tmp_path / 'sub-P01' / 'ses-01' /
+         'run-01'), '--out', str(tmp_path / 'analysis')],
+        capture_output=True, text=True, timeout=120, check=False,
+    )
+    assert analysed.returncode == 0, analysed.stderr
+    said = [int(line.split(': ')[1].split()[0]) for line in analysed.stdout.splitlines()
+            if 'marked invalid left out' in line]
+    complete_invalid = [
+        t for t in recording.trials if t.index in invalid
+        and all(t.due_ns + k * round(t.dt * 1e9) in recording.states for k in range(t.samples))
+    ]
+    assert sum(said) == len(complete_invalid)
