@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hvroc_ros import graph
+from hvroc_ros.io.bag_repair import repair_if_needed
 from hvroc_ros.io.files import private_dir
 from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, update_run
 from hvroc_ros.run.domain import session_domain
@@ -167,7 +168,10 @@ def _run(spec: SessionSpec, env: dict[str, str], domain: str) -> SessionResult:
     failure = report.get('refused', failure)
     label = f'{session_dir.parent.name}/{session_dir.name}/run-{run:02d}'
     head = f'hvroc session: {label} {spec.condition} {"lockstep" if spec.lockstep else "realtime"}'
-    summary = summarise(head, bag, report, failure)
+    # A killed recorder leaves an unclosed bag: repair it here, so the summary and the next
+    # reader see what it holds.
+    killed = processes.procs[graph.RECORDER].returncode != 0
+    summary = summarise(head, bag, report, failure, repair_if_needed(bag) if killed else None)
     update_run(
         session_dir,
         run,
