@@ -277,6 +277,18 @@ def _mcap_files(bag: Path, meta: Mapping[str, Any] | None) -> list[Path]:
     return files or sorted(bag.glob('*.mcap'))
 
 
+def _bag_files(path: str | os.PathLike) -> tuple[Path, dict[str, Any] | None, list[Path]]:
+    """Return a bag directory, its metadata (None if missing or unreadable) and MCAP files."""
+    bag = Path(path)
+    if not bag.is_dir():
+        raise BagError(f'{bag} is not a bag directory')
+    try:
+        meta = load_metadata(bag)
+    except BagError:
+        meta = None
+    return bag, meta, _mcap_files(bag, meta)
+
+
 def _merge_topics(results: list[_FileResult]) -> list[BagTopic]:
     merged: dict[str, BagTopic] = {}
     for result in results:
@@ -306,14 +318,7 @@ def repair_bag(path: str | os.PathLike) -> RepairSummary:
     BagError
         If ``path`` is not a directory with an MCAP file, or a file is not MCAP.
     """
-    bag = Path(path)
-    if not bag.is_dir():
-        raise BagError(f'{bag} is not a bag directory')
-    try:
-        old_meta = load_metadata(bag)
-    except BagError:
-        old_meta = None
-    files = _mcap_files(bag, old_meta)
+    bag, old_meta, files = _bag_files(path)
     if not files:
         raise BagError(
             f'no .mcap file in {bag}; nothing to repair (sqlite3 bags: ros2 bag reindex)'
@@ -395,14 +400,7 @@ def needs_repair(path: str | os.PathLike) -> bool:
     BagError
         If ``path`` is not a bag directory with an MCAP file.
     """
-    bag = Path(path)
-    if not bag.is_dir():
-        raise BagError(f'{bag} is not a bag directory')
-    try:
-        meta = load_metadata(bag)
-    except BagError:
-        meta = None
-    files = _mcap_files(bag, meta)
+    bag, meta, files = _bag_files(path)
     if not files:
         if meta is None:
             raise BagError(f'{bag} is not a bag: no metadata.yaml and no .mcap file')

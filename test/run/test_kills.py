@@ -26,7 +26,7 @@ from hvroc_ros.io.bag import BagWriter, bag_info, needs_repair
 
 NODES = ('recorder', 'mass_damper_sim', 'sim_human', 'task_scheduler', 'hvroc_automation')
 TRIALS = 40
-SUMMARY = re.compile(r'(\d+)/(\d+) trials recorded \(\d+ analysed\), ([\d,]+) steps recorded')
+SUMMARY = re.compile(r'(\d+)/(\d+) trials recorded \(\d+ analysed[^)]*\), ([\d,]+) steps recorded')
 
 
 def hvroc(*argv: str, **kwargs) -> subprocess.CompletedProcess:
@@ -50,8 +50,12 @@ def node_processes(params_file: Path) -> dict[str, int]:
 
 
 def read_independently(bag: Path) -> tuple[int, int, int]:
-    """Return (complete trials, announced trials, states) of a bag, read with mcap_ros2."""
-    states, trials = set(), []
+    """Return (complete trials, announced trials, states) of a bag, read with mcap_ros2.
+
+    A trial counts as complete if every state it announced is in the bag and no node marked it
+    invalid.
+    """
+    states, trials, invalid = set(), [], set()
     for mcap in sorted(bag.glob('*.mcap')):
         for message in read_ros2_messages(str(mcap), topics=['/hvroc/state',
                                                              '/hvroc/task/events']):
@@ -60,8 +64,11 @@ def read_independently(bag: Path) -> tuple[int, int, int]:
                 states.add(stamp.sec * 1_000_000_000 + stamp.nanosec)
             elif (event := json.loads(message.ros_msg.data))['phase'] == 'announce':
                 trials.append(event)
+            elif event['phase'] == 'invalid':
+                invalid.add(event['trial'])
     complete = sum(
-        all(e['due_ns'] + t * round(e['dt'] * 1e9) in states for t in range(e['samples']))
+        e['trial'] not in invalid
+        and all(e['due_ns'] + t * round(e['dt'] * 1e9) in states for t in range(e['samples']))
         for e in trials
     )
     return complete, len(trials), len(states)
