@@ -28,6 +28,7 @@ from hvroc_ros import graph
 from hvroc_ros.io.bag_repair import repair_if_needed
 from hvroc_ros.io.files import private_dir
 from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, update_run
+from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
 from hvroc_ros.run.run_file import write_run_parameters
@@ -88,6 +89,7 @@ def node_environment(spec: SessionSpec) -> dict[str, str]:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[choice]
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    env.update(dds_environment(spec.sim_human, env))
     return env
 
 

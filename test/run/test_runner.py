@@ -145,7 +145,11 @@ def test_discovery_range(tmp_path, monkeypatch):
     monkeypatch.delenv('HVROC_DISCOVERY_RANGE', raising=False)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
     sim = SessionSpec('P01', 'human', tmp_path)
-    assert node_environment(sim)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    # Localhost through the loopback-only Fast DDS profile: with LOCALHOST the rmw would add a
+    # transport of its own on every interface (test/run/test_sockets.py).
+    local = node_environment(sim)
+    assert local['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+    assert local['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('fastdds_loopback.xml')
     person = SessionSpec('P01', 'human', tmp_path, sim_human=False, lockstep=False)
     assert node_environment(person)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'  # inherited
     lab = SessionSpec('P01', 'human', tmp_path, discovery='subnet')
