@@ -32,6 +32,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                help='the simulated participant\'s parameters (default: the paper\'s)')
     parser.add_argument('--display', choices=DISPLAY_MODES, default=None,
                         help='start the falling-block display in every block')
+    parser.add_argument('--repair-checkpoint', action='store_true',
+                        help='rebuild study.json from the files on disk (the sessions\' '
+                        'sidecars and bags, model/, the answers, report/), keeping the old one '
+                        'as study.json.orig, then go on')
 
 
 @command
@@ -43,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
             stdin=sys.stdin,
             stdout=sys.stdout,
             report=partial(print, flush=True),
+            repair_checkpoint=args.repair_checkpoint,
         )
         report = study.run()
     print(f'study of {args.participant} complete: report {report}')

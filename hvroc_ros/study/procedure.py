@@ -10,9 +10,16 @@ configuration hashes are fixed before the first trial and never re-drawn; each s
 done with its outputs. Running the same command again skips what is done and redoes the step
 that was interrupted; an interrupted block is recorded again as the next run of its session
 (the layout never overwrites a run), and its unfinished run is marked ``interrupted``.
+
+On resume a setting may differ from the recorded one only if no completed step used it
+(:data:`SETTING_USERS`). A ``study.json`` that cannot be read is never overwritten: the study
+refuses to go on, naming the file and the last step the files on disk show done, and
+``--repair-checkpoint`` rebuilds it from those files (the sessions' sidecars and bags, the model
+files, the answers, the report), keeping the unreadable one as ``study.json.orig``.
 """
 
 import json
+import os
 import re
 from collections.abc import Callable
 from dataclasses import MISSING, asdict, dataclass, fields
@@ -25,11 +32,15 @@ import hvroc_ros
 from hvroc_ros.analysis.segment import segment
 from hvroc_ros.analysis.summary import write_session_analysis
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.bag_repair import free_name
 from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.session_layout import (
     STUDY_STATE,
+    LayoutError,
     StudyPaths,
+    read_session,
+    run_paths,
     sha256_file,
     validate_pseudonym,
 )
@@ -44,6 +55,18 @@ from hvroc_ros.workflow import PAPER_TRANSITION, identify_from_bags, synthesize_
 STATE_FILE = STUDY_STATE
 ASSISTED = ('high', 'low')
 HUMAN_SESSION = 1
+_BLOCKS = ('human_block', 'block_1', 'block_2')
+_QUESTIONNAIRES = ('questionnaire_1', 'questionnaire_2')
+# The steps each setting goes into; on resume a setting may change while none of them is done.
+# A setting missing here (participant, out) is taken as used by every step.
+SETTING_USERS: dict[str, tuple[str, ...]] = {
+    'human_trials': ('human_block',),
+    'assisted_trials': ('block_1', 'block_2'),
+    'sim_human': _BLOCKS + _QUESTIONNAIRES,
+    'seed': (*_BLOCKS, 'synthesis_high', 'synthesis_low', *_QUESTIONNAIRES, 'report'),
+    'subject': _BLOCKS,
+    'display': _BLOCKS,
+}
 
 
 class StudyError(HvrocError, RuntimeError):
@@ -97,6 +120,18 @@ def _with_defaults(settings: dict[str, Any]) -> dict[str, Any]:
     return {**defaults, **settings}
 
 
+def _is_checkpoint(state: Any) -> bool:
+    """Tell whether parsed JSON has the shape of a checkpoint :class:`Study` writes."""
+    return (
+        isinstance(state, dict)
+        and isinstance(state.get('settings'), dict)
+        and isinstance(state.get('steps'), dict)
+        and all(isinstance(step, dict) for step in state['steps'].values())
+        and isinstance(state.get('order'), list)
+        and isinstance(state.get('hashes'), dict)
+    )
+
+
 def _hashes(spec: StudySpec) -> dict[str, str]:
     files = {
         'config/session.yaml': config_file('session.yaml'),
@@ -116,12 +151,13 @@ class Study:
         stdin: TextIO | None = None,
         stdout: TextIO | None = None,
         report: Callable[[str], None] = print,
+        repair_checkpoint: bool = False,
     ) -> None:
         self.spec = spec
         self.stdin, self.stdout, self.say = stdin, stdout, report
         self.paths = StudyPaths(Path(spec.out), spec.participant)
         self.root = self.paths.participant_dir
-        self.state = self._open()
+        self.state = self._repair() if repair_checkpoint else self._open()
 
     def _settings(self) -> dict[str, Any]:
         settings = asdict(self.spec)
@@ -131,17 +167,59 @@ class Study:
 
     def _open(self) -> dict[str, Any]:
         path = self.paths.state
-        if path.is_file():
-            state = json.loads(path.read_text())
-            if _with_defaults(state['settings']) != self._settings():
-                raise StudyError(
-                    f'{path} was started with other settings {state["settings"]}; a study is '
-                    f'resumed with the same command (refusing {self._settings()})'
-                )
+        if path.exists():
+            state = self._read_state()
+            self._resume_settings(state)
             done = [name for name, step in state['steps'].items() if step.get('done')]
             self.say(f'resuming the study of {self.spec.participant}: done {", ".join(done)}'
                      if done else f'resuming the study of {self.spec.participant}: nothing done')
             return state
+        return self._new_state({})
+
+    def _read_state(self) -> dict[str, Any]:
+        """Return the checkpoint; refuse (never overwrite) one that cannot be read."""
+        path = self.paths.state
+        try:
+            state = json.loads(path.read_text(encoding='utf-8'))
+            problem = '' if _is_checkpoint(state) else 'not a study checkpoint'
+        except (OSError, ValueError) as error:  # JSONDecodeError, UnicodeDecodeError
+            problem = f'{type(error).__name__}: {error}'
+        if problem:
+            done = list(self._steps_on_disk())
+            raise StudyError(
+                f'{path} cannot be read ({problem}); it was left as it is. The last step the '
+                f'files on disk show done is {done[-1] if done else "none"}; rebuild the '
+                'checkpoint from them with the same command and --repair-checkpoint'
+            )
+        return state
+
+    def _resume_settings(self, state: dict[str, Any]) -> None:
+        """Accept changed settings that no completed step used; refuse the others."""
+        recorded, given = _with_defaults(state['settings']), self._settings()
+        changed = {k: (recorded.get(k), v) for k, v in given.items() if recorded.get(k) != v}
+        done = {name for name, step in state['steps'].items() if step.get('done')}
+        used = {
+            name: sorted(done & set(SETTING_USERS.get(name, state['steps'])))
+            for name in changed
+        }
+        refused = {name: steps for name, steps in used.items() if steps}
+        if refused:
+            raise StudyError(
+                f'{self.paths.state} was started with other settings {state["settings"]}; a '
+                'study is resumed with the settings its completed steps used: '
+                + '; '.join(f'{name} {changed[name][0]!r} -> {changed[name][1]!r} (used by '
+                            f'{", ".join(steps)})' for name, steps in refused.items())
+            )
+        if changed:
+            state['settings'] = given
+            if 'subject' in changed:
+                hashes = _hashes(self.spec)
+                state['hashes']['simulated participant'] = hashes['simulated participant']
+            self._write_state(state)
+            self.say('changed settings no completed step used: ' + ', '.join(
+                f'{name} {old!r} -> {new!r}' for name, (old, new) in changed.items()))
+
+    def _new_state(self, steps: dict[str, dict[str, Any]]) -> dict[str, Any]:
         private_dir(self.paths.participant_dir)
         state = {
             'participant': self.spec.participant,
@@ -149,12 +227,83 @@ class Study:
             'order': list(condition_order(self.spec.participant)),
             'hashes': _hashes(self.spec),
             'software_version': hvroc_ros.__version__,
-            'steps': {},
+            'steps': steps,
         }
         self._write_state(state)
         order = ' then '.join(state['order'])
         self.say(f'study of {self.spec.participant}: assisted order {order}')
         return state
+
+    def _repair(self) -> dict[str, Any]:
+        """Rebuild the checkpoint from the files on disk; keep the old one as ``.orig``."""
+        path = self.paths.state
+        kept = free_name(path.with_name(f'{path.name}.orig')) if path.exists() else None
+        steps = self._steps_on_disk()
+        if kept is not None:
+            os.rename(path, kept)
+        self.say(f'rebuilt {path} from the files on disk: done {", ".join(steps) or "nothing"}'
+                 + (f'; the old checkpoint is kept as {kept.name}' if kept else ''))
+        return self._new_state(steps)
+
+    def _steps_on_disk(self) -> dict[str, dict[str, Any]]:
+        """Return the done steps, in order, with the outputs the files on disk show.
+
+        A step counts only if every earlier one does and its outputs are there: a block needs a
+        run its session's sidecar marks complete without errors (an assisted one with the gains
+        the synthesis wrote), the other steps their files (all written atomically).
+        """
+        steps: dict[str, dict[str, Any]] = {}
+        paths, participant = self.paths, self.spec.participant
+
+        def done(name: str, outputs: dict[str, Any] | None) -> bool:
+            if outputs is not None:
+                steps[name] = {'started': True, 'done': True, **outputs}
+            return outputs is not None
+
+        def files(**named: Path) -> dict[str, Any] | None:
+            return {k: str(v) for k, v in named.items()} if all(
+                v.is_file() for v in named.values()) else None
+
+        if not done('human_block', self._recorded_block(HUMAN_SESSION, 'human', None)):
+            return steps
+        if not done('identification', files(subject=paths.identified_subject,
+                                            figure=paths.identified_figure)):
+            return steps
+        for variability in ASSISTED:
+            gains = paths.gains(variability)
+            made = files(gains=gains)
+            if made is not None:
+                made['gains_sha256'] = sha256_file(gains)
+            if not done(f'synthesis_{variability}', made):
+                return steps
+        for index, condition in enumerate(condition_order(participant), start=1):
+            session = index + 1
+            gains_sha = steps[f'synthesis_{condition}']['gains_sha256']
+            if not done(f'block_{index}', self._recorded_block(session, condition, gains_sha)):
+                return steps
+            answers = paths.questionnaire_dir(session) / answers_filename(
+                participant, condition, session)
+            if not done(f'questionnaire_{index}', files(answers=answers)):
+                return steps
+        done('report', files(report=paths.report, metrics=paths.metrics))
+        return steps
+
+    def _recorded_block(
+        self, session: int, condition: str, gains_sha256: str | None
+    ) -> dict[str, Any] | None:
+        """Return the outputs of a block as ``_block`` gives them, from its session's sidecar."""
+        directory = self.paths.session(session)
+        try:
+            content = read_session(directory)
+        except LayoutError:
+            return None
+        if (content.get('condition'), content.get('gains_sha256')) != (condition, gains_sha256):
+            return None
+        good = [run['run'] for run in content.get('runs', [])
+                if run.get('status') == 'complete' and not run.get('errors')]
+        if not good:
+            return None
+        return {'bag': str(run_paths(directory, good[-1]).bag), 'run': good[-1]}
 
     def _write_state(self, state: dict[str, Any]) -> None:
         write_json(self.paths.state, state, indent=2, ensure_ascii=False)
