@@ -124,15 +124,18 @@ def test_study_killed_mid_way_resumes_without_loss_or_duplication(tmp_path):
     assert 'interrupted' in statuses
 
 
-def test_resume_with_other_settings_is_refused(tmp_path):
+def test_resume_with_a_setting_a_done_step_used_is_refused(tmp_path):
     first = subprocess.Popen(study_command(tmp_path, 'P05'), stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    while state(tmp_path, 'P05') is None and time.monotonic() < deadline:
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and first.poll() is None:
+        done = (state(tmp_path, 'P05') or {}).get('steps', {}).get('human_block', {})
+        if done.get('done'):
+            break
         time.sleep(0.05)
     first.send_signal(signal.SIGKILL)
     first.wait(timeout=30)
-    other = [*study_command(tmp_path, 'P05')[:-1], '4']  # another seed
+    other = [*study_command(tmp_path, 'P05')[:-1], '4']  # another seed; the human block used it
     result = subprocess.run(other, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert 'was started with other settings' in result.stderr
