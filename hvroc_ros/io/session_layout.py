@@ -46,7 +46,7 @@ SIDECAR = 'session.json'
 SIDECAR_FORMAT = 1
 STUDY_STATE = 'study.json'
 MAX_INDEX = 99  # ses-NN, run-NN
-_LABEL_RE = re.compile(r'^[A-Za-z0-9]{1,16}$')
+_LABEL_RE = re.compile(r'[A-Za-z0-9]{1,16}')  # fullmatch: '$' would let a trailing newline in
 _RUN_RE = re.compile(r'^run-(\d+)')
 _DIGIT_RUN_RE = re.compile(r'\d{6,}')
 _DATE_FORMATS = ('%Y%m%d', '%d%m%Y', '%y%m%d', '%d%m%y')
@@ -90,7 +90,7 @@ def validate_pseudonym(participant_id: str) -> str:
     hint = "use the study code only, e.g. 'P07' (names and birth dates are personal data)"
     if participant_id.startswith('sub-'):
         raise LayoutError(f"participant ID {participant_id!r}: give the label without 'sub-'")
-    if not _LABEL_RE.match(participant_id):
+    if not _LABEL_RE.fullmatch(participant_id):
         raise LayoutError(
             f'participant ID {participant_id!r} is not a pseudonym: only 1-16 letters and digits '
             f'are allowed (no spaces, dots, @, hyphens or underscores); {hint}'

@@ -3,24 +3,35 @@
 Keys every tool reads and writes: ``dt``, ``horizon``, ``reach``, ``plant.{mass, damping, tau1,
 tau2}``, ``cost.R``, ``cost.Q_N`` (5 weights, error coordinates), ``noise.sigma`` (9 values). Any
 other top-level block (e.g. ``identification``) is kept as metadata.
+
+Every way a file can be wrong (not a regular file, not UTF-8, not YAML, not a mapping, a missing
+key, a wrong type or shape) ends as :class:`SubjectFileError` naming the file and the key, so that
+the commands refuse it in one line. :func:`read_yaml` is the reading half the other YAML inputs
+(the HVROC settings) share.
 """
 
 import hashlib
 import json
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import yaml
 
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.human import SubjectParameters
-from hvroc_ros.core.plant import PlantParameters
+from hvroc_ros.core.plant import STATE_NAMES, PlantParameters
 from hvroc_ros.io.files import write_text
 
 _MODEL_KEYS = ('dt', 'horizon', 'reach', 'plant', 'cost', 'noise')
 _PLANT_DEFAULTS = PlantParameters()
+# Longest horizon any command accepts (a subject file's or --horizon): the exact moments alone
+# take N x 5 x 5 doubles (100000 samples: 20 MB); a typo of 50000000 would ask for 9.3 GiB.
+MAX_HORIZON = 100_000
+
+E = TypeVar('E', bound=Exception)
 
 
 class SubjectFileError(HvrocError, ValueError):
@@ -42,6 +53,58 @@ class SubjectFile:
     subject: SubjectParameters
     metadata: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
+
+
+def horizon_bytes(horizon: int) -> int:
+    """Bytes of the state covariance over ``horizon`` samples, for the too-long message."""
+    return horizon * len(STATE_NAMES) ** 2 * np.dtype(float).itemsize
+
+
+def check_horizon(horizon: int) -> str | None:
+    """Return why ``horizon`` state samples cannot be used (2 .. MAX_HORIZON), or None."""
+    if horizon < 2:
+        return f'a horizon needs at least 2 samples, got {horizon}'
+    if horizon > MAX_HORIZON:
+        return (
+            f'at most {MAX_HORIZON} samples, got {horizon} (its moments alone would take '
+            f'{horizon_bytes(horizon) / 2**30:.1f} GiB)'
+        )
+    return None
+
+
+def check_regular_file(path: Path, error: type[E], what: str) -> None:
+    """Raise ``error`` unless ``path`` is a regular file (not a folder, FIFO or device).
+
+    A FIFO or ``/dev/zero`` given as an input would block or never end instead of failing.
+    """
+    try:
+        mode = path.stat().st_mode
+    except OSError as problem:
+        raise error(f'{path}: cannot read {what} ({problem.strerror})') from None
+    if stat.S_ISDIR(mode):
+        raise error(f'{path}: cannot read {what}: it is a folder')
+    if not stat.S_ISREG(mode):
+        raise error(f'{path}: cannot read {what}: not a regular file')
+
+
+def read_yaml(path: Path, error: type[E], what: str) -> object:
+    """Return the parsed YAML document of the regular UTF-8 file ``path``.
+
+    Raises ``error`` naming the file and the problem (where: the line, the byte offset).
+    """
+    check_regular_file(path, error, what)
+    try:
+        text = path.read_bytes().decode('utf-8')
+    except OSError as problem:
+        raise error(f'{path}: cannot read {what} ({problem.strerror})') from None
+    except UnicodeDecodeError as problem:
+        raise error(f'{path}: {what} is not UTF-8 text (byte {problem.start})') from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as problem:
+        mark = getattr(problem, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark is not None else ''
+        raise error(f'{path}: malformed YAML{where}') from None
 
 
 def _number(value: object, key: str) -> float:
@@ -86,8 +149,10 @@ def subject_from_dict(document: object) -> SubjectFile:
         if key not in document:
             raise SubjectFileError(f'{key}: missing')
     horizon = _number(document['horizon'], 'horizon')
-    if horizon != int(horizon) or horizon < 2:
-        raise SubjectFileError(f'horizon: must be an integer >= 2, got {document["horizon"]!r}')
+    if horizon != int(horizon):
+        raise SubjectFileError(f'horizon: must be an integer, got {document["horizon"]!r}')
+    if (problem := check_horizon(int(horizon))) is not None:
+        raise SubjectFileError(f'horizon: {problem}')
     dt = _number(document['dt'], 'dt')
     if dt <= 0:
         raise SubjectFileError(f'dt: must be > 0, got {document["dt"]!r}')
@@ -111,14 +176,17 @@ def subject_from_dict(document: object) -> SubjectFile:
     if np.any(sigma < 0):
         bad = int(np.flatnonzero(sigma < 0)[0])
         raise SubjectFileError(f'noise.sigma[{bad}]: standard deviation must be >= 0')
-    subject = SubjectParameters(
-        R=R,
-        Q_N=Q_N,
-        sigma=sigma,
-        horizon=int(horizon),
-        reach=_number(document.get('reach', 0.24), 'reach'),
-        plant=PlantParameters(dt=dt, **plant_values),
-    )
+    try:
+        subject = SubjectParameters(
+            R=R,
+            Q_N=Q_N,
+            sigma=sigma,
+            horizon=int(horizon),
+            reach=_number(document.get('reach', 0.24), 'reach'),
+            plant=PlantParameters(dt=dt, **plant_values),
+        )
+    except HvrocError as error:  # a check of the model itself; its message names the key
+        raise SubjectFileError(str(error)) from None
     metadata = {k: v for k, v in document.items() if k not in _MODEL_KEYS}
     return SubjectFile(subject, metadata)
 
@@ -129,19 +197,11 @@ def load_subject(path: str | Path) -> SubjectFile:
     Raises
     ------
     SubjectFileError
-        If the file is missing, not YAML, or a value is invalid (the message names the key).
+        If the file is missing, not a regular UTF-8 file, not YAML, or a value is invalid (the
+        message names the file and the key).
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise SubjectFileError(f'{path}: cannot read subject file ({error.strerror})') from None
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        raise SubjectFileError(f'{path}: malformed YAML{where}') from None
+    document = read_yaml(path, SubjectFileError, 'subject file')
     try:
         loaded = subject_from_dict(document)
     except SubjectFileError as error:

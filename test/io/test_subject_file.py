@@ -71,3 +71,36 @@ def test_missing_and_malformed_files(tmp_path):
     path.write_text('dt: [0.01\nhorizon: 100\n')
     with pytest.raises(SubjectFileError, match='malformed YAML at line'):
         load_subject(path)
+
+
+@pytest.mark.parametrize(
+    ('content', 'message'),
+    [
+        (PAPER_YAML.encode() + b'# \xff\n', r'subject file is not UTF-8 text \(byte \d+\)'),
+        (b'', 'top level must be a mapping'),
+        (b'- 1\n', 'top level must be a mapping'),
+        (PAPER_YAML.replace('horizon: 100', 'horizon: 50000000').encode(),
+         r'horizon: at most 100000 samples, got 50000000 \(.* 9\.3 GiB\)'),
+        (PAPER_YAML.replace('horizon: 100', 'horizon: 1').encode(), 'horizon: a horizon needs'),
+        (PAPER_YAML.replace('Q_N: [1.0,', 'Q_N: [[1.0],').encode(), r'cost\.Q_N\[0\]: expected'),
+        (PAPER_YAML.replace('mass: 50.0', 'mass: [50]').encode(), r'plant\.mass: expected'),
+    ],
+)
+def test_malformed_content_ends_as_a_subject_file_error_naming_file_and_key(tmp_path, content,
+                                                                           message):
+    path = tmp_path / 'subject.yaml'
+    path.write_bytes(content)
+    with pytest.raises(SubjectFileError, match=message) as info:
+        load_subject(path)
+    assert str(info.value).startswith(f'{path}: ')
+
+
+def test_a_folder_or_a_fifo_is_refused_without_reading(tmp_path):
+    import os
+
+    with pytest.raises(SubjectFileError, match='it is a folder'):
+        load_subject(tmp_path)
+    fifo = tmp_path / 'subject.yaml'
+    os.mkfifo(fifo)  # reading it would block
+    with pytest.raises(SubjectFileError, match='not a regular file'):
+        load_subject(fifo)
