@@ -5,6 +5,7 @@ written) ends with one line and exit code 2 before anything is computed or writt
 """
 
 import argparse
+import math
 import re
 import sys
 import tempfile
@@ -14,11 +15,19 @@ from pathlib import Path
 from typing import Any, NoReturn, TypeVar
 
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.hvroc_config import MAX_SEED
 from hvroc_ros.io.session_layout import LayoutError, validate_pseudonym
+from hvroc_ros.io.subject_file import MAX_HORIZON, check_horizon
 
 T = TypeVar('T')
 
 NEW_FOLDERS = 'created if missing, with its missing parents, owner-only (0700)'
+# Most reaches of one block: the task_scheduler's trials parameter allows no more, and a session
+# refused there would already have created its run and bag.
+MAX_TRIALS = 100_000
+TRIALS_RANGE = f'1 .. {MAX_TRIALS}'
+HORIZON_RANGE = f'2 .. {MAX_HORIZON}'
+SEED_RANGE = f'0 .. {MAX_SEED}'
 
 # A word that argparse would take for an option but is a value: '-0.12:0.12', '-.5'. None of our
 # options starts with '-' and a digit, so after an option that takes a value it is that value.
@@ -89,11 +98,27 @@ def positive_int(value: str) -> int:
     return number
 
 
-def horizon(value: str) -> int:
-    """Argparse type: a horizon of at least 2 state samples."""
+def trials(value: str) -> int:
+    """Argparse type: reaches of a block, 1 .. MAX_TRIALS (checked before a run is created)."""
     number = positive_int(value)
-    if number < 2:
-        raise argparse.ArgumentTypeError(f'a horizon needs at least 2 samples, got {number}')
+    if number > MAX_TRIALS:
+        raise argparse.ArgumentTypeError(f'must be in {TRIALS_RANGE}, got {number}')
+    return number
+
+
+def horizon(value: str) -> int:
+    """Argparse type: state samples 2 .. MAX_HORIZON (a typo must not allocate gigabytes)."""
+    number = _number(value, int, 'an integer')
+    if (problem := check_horizon(number)) is not None:
+        raise argparse.ArgumentTypeError(problem)
+    return number
+
+
+def finite_float(value: str) -> float:
+    """Argparse type: a finite number (``nan`` and ``inf`` parse as floats but mean nothing)."""
+    number = _number(value, float, 'a number')
+    if not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f'must be a finite number, got {value!r}')
     return number
 
 
@@ -106,6 +131,8 @@ def transition(value: str) -> tuple[float, float]:
         raise argparse.ArgumentTypeError(
             f'expected START:TARGET in metres, e.g. -0.12:0.12, got {value!r}'
         ) from None
+    if not (math.isfinite(start) and math.isfinite(target)):
+        raise argparse.ArgumentTypeError(f'start and target must be finite: {value!r}')
     if start == target:
         raise argparse.ArgumentTypeError(f'start and target are the same: {value!r}')
     return start, target
@@ -120,10 +147,10 @@ def positive_float(value: str) -> float:
 
 
 def seed(value: str) -> int:
-    """Argparse type: a seed in 0 .. 2**31 - 1."""
+    """Argparse type: a seed in 0 .. MAX_SEED, the range the nodes' seed parameter takes."""
     number = _number(value, int, 'an integer')
-    if not 0 <= number < 2**31:
-        raise argparse.ArgumentTypeError(f'must be in 0 .. 2**31 - 1, got {number}')
+    if not 0 <= number <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f'must be in {SEED_RANGE}, got {number}')
     return number
 
 
@@ -195,7 +222,9 @@ COMMON: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
         'required': True, 'type': pseudonym, 'metavar': 'ID',
         'help': 'pseudonym of the participant (study code, e.g. P07)',
     }),
-    'seed': (('--seed',), {'type': seed, 'default': 0, 'metavar': 'S'}),
+    'seed': (('--seed',), {
+        'type': seed, 'default': 0, 'metavar': 'S', 'help': f'seed, {SEED_RANGE} (default 0)',
+    }),
     'subject': (('--subject',), {
         'type': existing_file, 'default': None, 'metavar': 'FILE',
         'help': "subject YAML (default: the paper's subject)",
@@ -204,7 +233,7 @@ COMMON: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
         'type': existing_file, 'default': None, 'metavar': 'FILE',
         'help': 'automation gains file (.npz) from `hvroc synthesize`',
     }),
-    'trials': (('--trials',), {'type': positive_int, 'default': None, 'metavar': 'N'}),
+    'trials': (('--trials',), {'type': trials, 'default': None, 'metavar': 'N'}),
     'horizon': (('--horizon',), {'type': horizon, 'default': None, 'metavar': 'N'}),
     'bags': (('bags',), {'nargs': '+', 'type': Path, 'metavar': 'BAG', 'help': 'bag directories'}),
     'transition': (('--transition',), {

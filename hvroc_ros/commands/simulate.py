@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from hvroc_ros.commands._args import (
+    HORIZON_RANGE,
     add_option,
     add_subcommand,
     existing_file,
@@ -28,7 +29,7 @@ from hvroc_ros.core.plant import STATE_NAMES
 from hvroc_ros.io.files import write_json
 from hvroc_ros.io.gains_file import load_gains
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.io.subject_file import horizon_bytes, load_subject
 
 REPORTED_STATES = ('p', 'v', 'f')
 
@@ -37,7 +38,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register the subcommand."""
     parser = add_subcommand(subparsers, run)
     add_option(parser, 'subject')
-    add_option(parser, 'horizon', help='state samples N (default: the subject file\'s)')
+    add_option(parser, 'horizon', help=f'state samples N, {HORIZON_RANGE} (the moments take '
+               f'N x {horizon_bytes(1)} bytes; default: the subject file\'s)')
     add_option(parser, 'gains')
     parser.add_argument('--json', type=output_file_or_stdout, metavar='PATH|-', default=None,
                         help='write the result as JSON to PATH, or to stdout with -')

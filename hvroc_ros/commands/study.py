@@ -9,7 +9,14 @@ import argparse
 import sys
 from functools import partial
 
-from hvroc_ros.commands._args import NEW_FOLDERS, add_option, add_subcommand, from_args
+from hvroc_ros.commands._args import (
+    NEW_FOLDERS,
+    SEED_RANGE,
+    TRIALS_RANGE,
+    add_option,
+    add_subcommand,
+    from_args,
+)
 from hvroc_ros.commands._run import command, output_root
 from hvroc_ros.graph import DISPLAY_MODES
 from hvroc_ros.study.procedure import Study, StudySpec
@@ -24,10 +31,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--sim-human', action='store_true',
                         help='simulated participant: lockstep blocks, seeded questionnaires')
     add_option(parser, 'trials', dest='human_trials',
-               help='reaches of the human-only block (default: config/session.yaml)')
+               help=f'reaches of the human-only block, {TRIALS_RANGE}, enough for the '
+               'identification\'s analysed reaches (default: config/session.yaml)')
     add_option(parser, 'trials', '--assisted-trials',
-               help='reaches of each assisted block (default: config/session.yaml)')
-    add_option(parser, 'seed')
+               help=f'reaches of each assisted block, {TRIALS_RANGE} '
+               '(default: config/session.yaml)')
+    add_option(parser, 'seed', help=f'seed, {SEED_RANGE} minus the last session number '
+               '(each block adds its session number; default 0)')
     add_option(parser, 'subject',
                help='the simulated participant\'s parameters (default: the paper\'s)')
     parser.add_argument('--display', choices=DISPLAY_MODES, default=None,

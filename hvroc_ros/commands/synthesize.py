@@ -6,7 +6,13 @@ K_A) with the metadata needed to check them later.
 
 import argparse
 
-from hvroc_ros.commands._args import add_option, add_subcommand, existing_file
+from hvroc_ros.commands._args import (
+    SEED_RANGE,
+    add_option,
+    add_subcommand,
+    existing_file,
+    finite_float,
+)
 from hvroc_ros.commands._run import command
 from hvroc_ros.io.hvroc_config import VARIANTS
 from hvroc_ros.workflow import synthesize_to_file
@@ -18,8 +24,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     add_option(parser, 'subject', required=True, help='subject YAML')
     parser.add_argument('--variability', choices=VARIANTS, required=True)
     add_option(parser, 'out_file', metavar='GAINS', help='gains file to write (.npz)')
-    add_option(parser, 'seed', default=None, help='optimiser seed (default: config)')
-    parser.add_argument('--rho-end', type=float, default=None,
+    add_option(parser, 'seed', default=None,
+               help=f'optimiser seed, {SEED_RANGE} (default: config)')
+    parser.add_argument('--rho-end', type=finite_float, default=None,
                         help='target endpoint-variance ratio: 1 keeps it human-like, 0 is the '
                         'literal reading of Proposition 1 (default: config)')
     parser.add_argument('--config', type=existing_file, default=None, metavar='FILE',

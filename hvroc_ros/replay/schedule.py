@@ -29,6 +29,13 @@ MIN_RATE_SPAN_NS = 1_000_000  # the achieved rate is reported over at least 1 ms
 IDLE_PASS_NS = NS_PER_S  # loop period [ns] when a whole pass is due at once (no bag time spanned)
 CLOCK_TOPIC = '/clock'
 DEFAULT_CLOCK_HZ = 40.0  # as ros2 bag play --clock without a value
+# Documented ranges of the options: beyond them a deadline overflows (a rate of 1e-300 puts the
+# next message 1e300 s away), /clock ticks come faster than a timer can keep, or the wait is a
+# typo. Offsets must also lie within the bag.
+RATE_RANGE = (1e-3, 1e3)
+MAX_CLOCK_HZ = 10_000.0
+MAX_OFFSET_S = 1e6  # s, 11.6 days of bag time
+MAX_DELAY_S = 3600.0  # s
 
 T = TypeVar('T')  # a message payload (CDR bytes in the player)
 
@@ -43,35 +50,44 @@ def check_rate(rate: float) -> float:
     Raises
     ------
     ReplayError
-        If the rate is not a finite number > 0.
+        If the rate is not a number in :data:`RATE_RANGE`.
     """
     try:
         value = float(rate)
     except (TypeError, ValueError):
         raise ReplayError(f'rate must be a number > 0, got {rate!r}') from None
-    if not (math.isfinite(value) and value > 0):
-        raise ReplayError(f'rate must be finite and > 0 (2 plays twice as fast), got {rate!r}')
+    low, high = RATE_RANGE
+    if not low <= value <= high:  # also refuses NaN
+        raise ReplayError(
+            f'rate must be finite and > 0 (2 plays twice as fast), got {rate!r}; '
+            f'the range is {low:g} .. {high:g}'
+        )
     return value
 
 
 def check_clock_rate(clock_hz: float) -> float:
-    """Return the /clock rate [Hz] as a float if it is finite and >= 0 (0: no clock).
+    """Return the /clock rate [Hz] as a float if it is 0 (no clock) or in (0, MAX_CLOCK_HZ].
 
     Raises
     ------
     ReplayError
         Otherwise.
     """
-    return _check_non_negative(clock_hz, 'clock rate', 'Hz', ' (0: no clock)')
+    return _check_non_negative(clock_hz, 'clock rate', 'Hz', MAX_CLOCK_HZ, ' (0: no clock)')
 
 
-def _check_non_negative(value: float, name: str, unit: str, note: str = '') -> float:
+def _check_non_negative(
+    value: float, name: str, unit: str, maximum: float, note: str = ''
+) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
         raise ReplayError(f'{name} must be a number >= 0 {unit}, got {value!r}') from None
-    if not (math.isfinite(number) and number >= 0):
-        raise ReplayError(f'{name} must be finite and >= 0 {unit}{note}, got {value!r}')
+    if not 0 <= number <= maximum:  # also refuses NaN
+        raise ReplayError(
+            f'{name} must be finite and >= 0 {unit}{note}, got {value!r}; '
+            f'the range is 0 .. {maximum:g} {unit}'
+        )
     return number
 
 
@@ -90,7 +106,7 @@ def check_start_offset(offset_s: float, duration_ns: int | None = None) -> float
     ReplayError
         If the offset is negative, not finite, or past the end of the bag.
     """
-    seconds = _check_non_negative(offset_s, 'start offset', 's')
+    seconds = _check_non_negative(offset_s, 'start offset', 's', MAX_OFFSET_S)
     if duration_ns is not None and seconds * NS_PER_S > duration_ns:
         raise ReplayError(
             f'start offset {seconds:g} s is past the end of the bag '
@@ -100,14 +116,14 @@ def check_start_offset(offset_s: float, duration_ns: int | None = None) -> float
 
 
 def check_delay(delay_s: float) -> float:
-    """Return the delay [s] if it is finite and >= 0.
+    """Return the delay [s] if it is in 0 .. MAX_DELAY_S.
 
     Raises
     ------
     ReplayError
-        If the delay is negative or not finite.
+        If the delay is negative, not finite or longer than an hour.
     """
-    return _check_non_negative(delay_s, 'delay', 's')
+    return _check_non_negative(delay_s, 'delay', 's', MAX_DELAY_S)
 
 
 def select_topics(available: Iterable[str], requested: Iterable[str] | None) -> tuple[str, ...]:

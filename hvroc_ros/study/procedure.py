@@ -32,8 +32,11 @@ import hvroc_ros
 from hvroc_ros.analysis.segment import segment
 from hvroc_ros.analysis.summary import write_session_analysis
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.core.isoc import MIN_TRIALS
 from hvroc_ros.io.bag_repair import free_name
 from hvroc_ros.io.files import private_dir, write_json
+from hvroc_ros.io.hvroc_config import MAX_SEED
+from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.session_layout import (
     STUDY_STATE,
@@ -44,6 +47,7 @@ from hvroc_ros.io.session_layout import (
     sha256_file,
     validate_pseudonym,
 )
+from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionSpec
 from hvroc_ros.study.answers import answers_filename, read_answers, write_answers
@@ -112,6 +116,41 @@ def condition_order(participant: str) -> tuple[str, str]:
     return ASSISTED if index % 2 else ASSISTED[::-1]
 
 
+def check_study_spec(spec: StudySpec) -> None:
+    """Refuse settings that cannot work before anything is written or the first trial starts.
+
+    A malformed subject file, a seed whose per-block seeds (seed + session) leave the nodes'
+    range, or a human-only block with fewer analysed reaches of the identified transition than
+    the identification needs would otherwise stop the study after a whole recorded block.
+
+    Raises
+    ------
+    SubjectFileError, StudyError
+    """
+    from hvroc_ros.nodes.task_scheduler import build_schedule  # the node's own sequence rule
+
+    subject = load_subject(spec.subject or config_file('subject_paper.yaml')).subject
+    last_session = HUMAN_SESSION + len(ASSISTED)
+    if spec.seed + last_session > MAX_SEED:
+        raise StudyError(f'--seed {spec.seed}: block seeds are seed + session (up to '
+                         f'{spec.seed + last_session}), which must stay <= {MAX_SEED}')
+    params = {**node_defaults('task_scheduler'), 'dt': subject.dt, 'condition': 'human',
+              'trial_samples': subject.horizon}
+    if spec.human_trials is not None:
+        params['trials'] = spec.human_trials
+    reaches = sum(
+        bool(np.isclose(trial.start, PAPER_TRANSITION[0])
+             and np.isclose(trial.target, PAPER_TRANSITION[1]))
+        for trial in build_schedule(params).trials()
+    )
+    if reaches < MIN_TRIALS:
+        start, target = PAPER_TRANSITION
+        raise StudyError(
+            f'--trials {params["trials"]}: the human-only block would have {reaches} reaches '
+            f'{start:+.2f} -> {target:+.2f} m; the identification needs at least {MIN_TRIALS}'
+        )
+
+
 def _with_defaults(settings: dict[str, Any]) -> dict[str, Any]:
     """Return recorded settings with the default of any setting added since they were written."""
     defaults = {
@@ -153,6 +192,7 @@ class Study:
         report: Callable[[str], None] = print,
         repair_checkpoint: bool = False,
     ) -> None:
+        check_study_spec(spec)
         self.spec = spec
         self.stdin, self.stdout, self.say = stdin, stdout, report
         self.paths = StudyPaths(Path(spec.out), spec.participant)
