@@ -1,4 +1,4 @@
-"""Opening a study's checkpoint file: resume with the same settings, refuse others."""
+"""Opening a study's checkpoint file: resume with the settings its done steps used."""
 
 import json
 
@@ -13,6 +13,12 @@ def _open(tmp_path, **settings):
     return study, said
 
 
+def _mark_done(path, step):
+    state = json.loads(path.read_text())
+    state['steps'][step] = {**state['steps'].get(step, {}), 'done': True}
+    path.write_text(json.dumps(state))
+
+
 def test_a_checkpoint_from_before_a_setting_existed_resumes_with_its_default(tmp_path):
     study, _ = _open(tmp_path)
     path = study.root / STATE_FILE
@@ -21,12 +27,14 @@ def test_a_checkpoint_from_before_a_setting_existed_resumes_with_its_default(tmp
     path.write_text(json.dumps(state))
     _, said = _open(tmp_path)
     assert said == ['resuming the study of P07: nothing done']
+    _mark_done(path, 'human_block')  # the block ran without a display
     with pytest.raises(StudyError, match='was started with other settings'):
         _open(tmp_path, display='headless')
 
 
 def test_other_settings_are_refused_and_the_checkpoint_kept(tmp_path):
     study, _ = _open(tmp_path, seed=3)
+    _mark_done(study.root / STATE_FILE, 'human_block')  # a step that used the seed
     before = (study.root / STATE_FILE).read_bytes()
     with pytest.raises(StudyError, match='was started with other settings'):
         _open(tmp_path, seed=4)
