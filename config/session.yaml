@@ -8,6 +8,7 @@
     seed: 0                       # -, seed of the simulated participant's and the sim's noise
     condition: human              # human | high | low
     initial_position: -0.12       # m, where the mass and the first trial start
+    graph_nodes: []               # the session's nodes (run file); an endpoint beyond them stops a node at start
 
 /**/mass_damper_sim:
   ros__parameters:
@@ -27,7 +28,6 @@
     startup_timeout: 60.0         # s
     min_subscribers: 4            # subscribers of /hvroc/state; a session's run file counts them from the node table
     report_file: ''               # JSON run report; empty: none
-    graph_nodes: []               # the session's nodes (run file); an endpoint beyond them refuses the start
 
 /**/sim_human:
   ros__parameters:

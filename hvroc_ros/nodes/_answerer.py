@@ -89,6 +89,8 @@ class StateAnswerer(Node):
             self._subscribe_state,
             lambda problem: self._error(f'{problem}; answering anyway'),
             inputs=[(self.events_sub, EVENTS_TOPIC)],
+            graph_nodes=self.params['graph_nodes'],
+            node=self,
         )
 
     def _subscribe_state(self) -> None:

@@ -117,3 +117,12 @@ def log_parameters(node: Node, specs: Sequence[Param], values: Mapping[str, Any]
     """Log every parameter once at startup: ``name = value  (description)``."""
     lines = [f'{spec.name} = {values[spec.name]!r}  ({spec.description})' for spec in specs]
     node.get_logger().info('parameters:\n  ' + '\n  '.join(lines))
+
+
+# Every node of a session declares it; the run file sets it for all (``/**``).
+GRAPH_NODES = Param(
+    'graph_nodes',
+    "The session graph's node names (the run file's, from the node table); at start-up an "
+    'endpoint on a contract topic beyond them stops the node; empty: no check',
+    item_type=str,
+)

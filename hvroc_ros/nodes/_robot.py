@@ -16,7 +16,7 @@ from rclpy.subscription import Subscription
 
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import STREAM_QOS, connect_when_matched
 from hvroc_ros.robot.model import ROBOT_CHOICES, load_robot
 
@@ -52,6 +52,7 @@ ROBOT_PARAMETERS = (
     Param(
         'log_throttle', 'A repeated error is logged at most once per this period [s]', 0.0, 3600.0
     ),
+    GRAPH_NODES,
 )
 # The session dt, from config/session.yaml like every node's; both robot nodes declare it.
 DT_PARAMETER = Param(
@@ -135,6 +136,8 @@ class RobotNode(Node):
             self.params['startup_timeout'],
             self._subscribe_inputs,
             lambda problem: self._error(f'{problem}; {self.GOING_ON} anyway'),
+            graph_nodes=self.params['graph_nodes'],
+            node=self,
         )
 
     def _stream_publisher(self, msg_type: type, topic_parameter: str) -> Publisher:

@@ -9,7 +9,7 @@ while ``spin_once`` works.
 import os
 import struct
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -25,7 +25,8 @@ from rclpy.qos import (
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from hvroc_ros import contract
+from hvroc_ros import contract, graph
+from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.session.events import InvalidTrials
 
 STATE_TOPIC = contract.STATE.name
@@ -157,6 +158,48 @@ def wait_for_subscribers(
     return f'{", ".join(counts)} after {timeout_s} s'
 
 
+class ForeignGraphError(HvrocError, RuntimeError):
+    """Another graph's endpoints are on the session's contract topics; the node must not join."""
+
+
+# The session's own nodes were matched a moment ago; their names follow within about a second.
+NAME_DISCOVERY_TIMEOUT_S = 5.0
+
+
+def foreign_endpoints_seen(
+    node: Node, executor: Executor, graph_nodes: Sequence[str]
+) -> list[str]:
+    """Return the live graph's endpoints on contract topics that the node table does not allow.
+
+    ``graph_nodes`` names the session's nodes (the run file's ``graph_nodes``); empty means no
+    check (a node started on its own with ``ros2 run``).
+    """
+    if not graph_nodes:
+        return []
+    observed, unnamed = observe_named_endpoints(
+        node, executor, contract.TOPICS, NAME_DISCOVERY_TIMEOUT_S
+    )
+    if unnamed:
+        node.get_logger().warning(
+            f'{unnamed} endpoints on contract topics still have no node name after '
+            f'{NAME_DISCOVERY_TIMEOUT_S} s; checking the others'
+        )
+    return graph.foreign_endpoints(graph.mode_from_nodes(graph_nodes), observed)
+
+
+def refuse_foreign(node: Node, executor: Executor, graph_nodes: Sequence[str]) -> None:
+    """Raise ForeignGraphError if another graph shares the domain, before the node subscribes.
+
+    A second session's nodes would otherwise answer the first session's states and announce
+    trials into its bag; each node checks for itself, so none of them joins.
+    """
+    foreign = foreign_endpoints_seen(node, executor, graph_nodes)
+    if foreign:
+        raise ForeignGraphError(
+            f'another graph on this DDS domain: {graph.foreign_summary(foreign)}'
+        )
+
+
 def connect_when_matched(
     executor: Executor,
     outputs: Iterable[tuple[object, int, str]],
@@ -165,16 +208,21 @@ def connect_when_matched(
     complain: Callable[[str], None],
     *,
     inputs: Iterable[tuple[object, str]] = (),
+    graph_nodes: Sequence[str] = (),
+    node: Node | None = None,
 ) -> bool:
     """Call ``subscribe`` once the outputs (and inputs) have matched, or after the timeout.
 
     A node's inputs wait for its outputs so that nothing it answers is lost (docs/session.md,
     "Lockstep protocol", start-up order); on timeout ``complain`` gets what is missing and the
-    node goes on. Returns whether everything matched.
+    node goes on. Before it subscribes, ``node`` checks the live graph against ``graph_nodes``
+    (:func:`refuse_foreign`). Returns whether everything matched.
     """
     problem = wait_for_subscribers(executor, outputs, timeout_s, inputs)
     if problem:
         complain(problem)
+    if node is not None:
+        refuse_foreign(node, executor, graph_nodes)
     subscribe()
     return problem is None
 
@@ -292,6 +340,9 @@ def run_node(
         result = drive(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ForeignGraphError as error:
+        if node is not None:
+            node.get_logger().error(f'{error}; not joining')
     finally:
         if node is not None:
             node.destroy_node()

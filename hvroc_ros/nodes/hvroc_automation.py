@@ -20,7 +20,7 @@ from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.core.plant import build_plant
 from hvroc_ros.io.gains_file import GainsFileError, load_gains
 from hvroc_ros.nodes._answerer import StateAnswerer
-from hvroc_ros.nodes._params import Param
+from hvroc_ros.nodes._params import GRAPH_NODES, Param
 from hvroc_ros.nodes._ros import (
     AUTOMATION_WRENCH_TOPIC,
     run_node,
@@ -38,6 +38,7 @@ PARAMETERS = (
         'min_subscribers', 'Subscribers of the output topic needed before answering [-]', 0, 100
     ),
     Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
+    GRAPH_NODES,
 )
 
 

@@ -36,11 +36,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from hvroc_ros import contract, graph
+from hvroc_ros import graph
 from hvroc_ros.contract import EventError, decode_event, dt_to_ns
 from hvroc_ros.core.plant import PlantParameters, build_plant
 from hvroc_ros.io.files import write_json
-from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     AUTOMATION_WRENCH_TOPIC,
     EVENTS_QOS,
@@ -49,9 +49,9 @@ from hvroc_ros.nodes._ros import (
     STATE_TOPIC,
     STREAM_QOS,
     InvalidTrialReporter,
+    foreign_endpoints_seen,
     matched,
     observe_endpoints,
-    observe_named_endpoints,
     read_wrench,
     run_node,
     spin_until,
@@ -117,16 +117,8 @@ PARAMETERS = (
         'min_subscribers', 'Subscribers of /hvroc/state needed before the first step [-]', 0, 100
     ),
     Param('report_file', 'Write a JSON run report (steps, rates, timing) here; empty: none'),
-    Param(
-        'graph_nodes',
-        "The session graph's nodes (the node table's names); before the first step, an endpoint "
-        'on a contract topic beyond theirs refuses the session; empty: no check',
-        item_type=str,
-    ),
+    GRAPH_NODES,
 )
-
-# The session's own nodes were matched a moment ago; their names follow within about a second.
-NAME_DISCOVERY_TIMEOUT_S = 5.0
 
 
 class MassDamperSim(Node):
@@ -256,20 +248,6 @@ class MassDamperSim(Node):
 
         return spin_until(executor, ready, timeout_s=self.params['startup_timeout'])
 
-    def _foreign_endpoints(self, executor: Executor) -> list[str]:
-        names = self.params['graph_nodes']
-        if not names:
-            return []
-        observed, unnamed = observe_named_endpoints(
-            self, executor, contract.TOPICS, NAME_DISCOVERY_TIMEOUT_S
-        )
-        if unnamed:
-            self.get_logger().warning(
-                f'{unnamed} endpoints on contract topics still have no node name after '
-                f'{NAME_DISCOVERY_TIMEOUT_S} s; checking the others'
-            )
-        return graph.foreign_endpoints(graph.mode_from_nodes(names), observed)
-
     def run(self, executor: Executor) -> bool:
         """Wait for the graph, then step until the session is finished; True if it finished."""
         if not self._wait_for_graph(executor):
@@ -281,7 +259,7 @@ class MassDamperSim(Node):
                 f'{self.events_sub.get_publisher_count()} of {EVENTS_TOPIC}'
             )
             return False
-        foreign = self._foreign_endpoints(executor)
+        foreign = foreign_endpoints_seen(self, executor, self.params['graph_nodes'])
         if foreign:
             refusal = (
                 'another graph on this DDS domain, refusing to step: '

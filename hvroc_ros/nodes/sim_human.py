@@ -14,7 +14,7 @@ import numpy as np
 
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.nodes._answerer import StateAnswerer
-from hvroc_ros.nodes._params import Param
+from hvroc_ros.nodes._params import GRAPH_NODES, Param
 from hvroc_ros.nodes._ros import (
     run_node,
 )
@@ -34,6 +34,7 @@ PARAMETERS = (
     ),
     Param('min_subscribers', 'Subscribers of the force topic needed before answering [-]', 0, 100),
     Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
+    GRAPH_NODES,
 )
 
 

@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros.contract import CONDITIONS, encode_event
-from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     EVENTS_QOS,
     EVENTS_TOPIC,
@@ -33,6 +33,7 @@ from hvroc_ros.nodes._ros import (
     event_message,
     progress_message,
     read_state,
+    refuse_foreign,
     run_node,
     target_message,
     wait_for_subscribers,
@@ -75,6 +76,7 @@ PARAMETERS = (
         100,
     ),
     Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
+    GRAPH_NODES,
 )
 
 
@@ -134,6 +136,7 @@ class TaskScheduler(Node):
         )
         if problem:
             self.get_logger().error(f'{problem}; starting anyway')
+        refuse_foreign(self, executor, self.params['graph_nodes'])
         self.state_sub = self.create_subscription(
             JointState, STATE_TOPIC, self._on_state, STREAM_QOS
         )

@@ -17,13 +17,15 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.graph import Mode, foreign_endpoints, foreign_summary
+from hvroc_ros.graph import NODE_NAMES, Mode, foreign_endpoints, foreign_summary
 from hvroc_ros.io.files import open_private
 
 DOMAIN_ENV = 'ROS_DOMAIN_ID'
 # 0 is every lab's default; above 101 Fast DDS's ports reach Linux's ephemeral range.
 FREE_DOMAINS = range(1, 102)
-PROBE_WAIT_S = 1.0
+# Over the loopback profile a participant learns of the others from their periodic announcements
+# (every 3 s in Fast DDS): a 1 s probe saw a random subset of a running session's nodes.
+PROBE_WAIT_S = 3.5
 PROBE_TIMEOUT_S = 30.0
 
 
@@ -50,6 +52,10 @@ def check_domain_free(mode: Mode, seen: dict, domain: str) -> None:
     """Raise DomainError naming each foreign endpoint (topic and node) seen on the domain."""
     topics = {topic: tuple(ends) for topic, ends in seen['topics'].items()}
     problems = foreign_endpoints(mode, topics, ours=())
+    # A session's node is named before its endpoints are all known: a name alone suffices.
+    problems += [
+        f'node {name!r} of another session' for name in seen['nodes'] if name in NODE_NAMES
+    ]
     if problems:
         raise DomainError(
             f'ROS_DOMAIN_ID={domain} is in use by another graph, refusing to start: '

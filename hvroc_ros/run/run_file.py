@@ -35,7 +35,9 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     extra = [t for t in recorded if t not in {s.name for s in contract.SESSION_TOPICS}]
     sigma = subject.sigma if spec.sim_human else (0.0, 0.0)
     params: dict[str, dict[str, Any]] = {
-        '/**': {'dt': plant.dt, 'seed': spec.seed, 'condition': spec.condition},
+        '/**': {
+            'dt': plant.dt, 'seed': spec.seed, 'condition': spec.condition, 'graph_nodes': names,
+        },
         '/**/mass_damper_sim': {
             'mass': plant.mass,
             'damping': plant.damping,
@@ -45,7 +47,6 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'noise_p': float(sigma[0]),
             'noise_v': float(sigma[1]),
             'min_subscribers': waits(graph.SIM, contract.STATE),
-            'graph_nodes': names,
             'report_file': str(report),
         },
         '/**/hvroc_automation': {

@@ -28,8 +28,7 @@ def test_launch_plan_starts_the_runners_nodes(tmp_path, values):
     assert [node.name for node in plan] == [node.name for node in graph.nodes(spec.mode)]
     params = yaml.safe_load(Path(f'{bag}_params.yaml').read_text())
     assert all(node.params_file == Path(f'{bag}_params.yaml') for node in plan)
-    sim = params['/**/mass_damper_sim']['ros__parameters']
-    assert sim['graph_nodes'] == [node.name for node in plan]
+    assert params['/**']['ros__parameters']['graph_nodes'] == [node.name for node in plan]
     for node in plan:  # every node's own block exists, except the recorder-less defaults
         assert f'/**/{node.name}' in params or node.name == 'display'
 

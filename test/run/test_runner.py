@@ -114,7 +114,11 @@ def test_run_parameters_take_the_model_from_the_subject(tmp_path):
     shared = params['/**']['ros__parameters']
     sim = params['/**/mass_damper_sim']['ros__parameters']
     scheduler = params['/**/task_scheduler']['ros__parameters']
-    assert shared == {'dt': subject.dt, 'seed': 7, 'condition': 'human'}
+    assert shared == {
+        'dt': subject.dt, 'seed': 7, 'condition': 'human',
+        'graph_nodes': ['recorder', 'task_scheduler', 'hvroc_automation', 'sim_human', 'iiwa_sim',
+                        'iiwa_admittance_bridge', 'mass_damper_sim'],
+    }
     assert (sim['noise_p'], sim['noise_v']) == (subject.sigma[0], subject.sigma[1])
     # The recorder, the scheduler, the participant, the automation and, with the robot in the
     # loop (the default), the admittance bridge follow the state.
