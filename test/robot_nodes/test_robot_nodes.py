@@ -247,7 +247,8 @@ def test_the_robot_defaults_are_written_once():
         session_yaml = yaml.safe_load(stream)
     session_keys = {key for block in session_yaml.values() for key in block['ros__parameters']}
     assert not shared & session_keys, shared & session_keys  # harmless if loaded for all nodes
-    assert shared == {spec.name for spec in iiwa_sim.ROBOT_PARAMETERS}
+    # graph_nodes is every session node's, in session.yaml's /** block.
+    assert shared == {spec.name for spec in iiwa_sim.ROBOT_PARAMETERS} - session_shared
     bridge_defaults = robot_defaults(iiwa_admittance_bridge.NODE_NAME)
     assert bridge_defaults['sigma_min_threshold'] == DEFAULT_SIGMA_MIN
     assert load_robot(bridge_defaults['robot']).name == 'iiwa14'
