@@ -37,7 +37,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros import graph
-from hvroc_ros.contract import EventError, decode_event, dt_to_ns
+from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.core.plant import PlantParameters, build_plant
 from hvroc_ros.io.files import write_json
 from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
@@ -58,7 +58,7 @@ from hvroc_ros.nodes._ros import (
     stamp_to_ns,
     state_message,
 )
-from hvroc_ros.session.events import TrialClock
+from hvroc_ros.session.events import TrialClock, take_event
 from hvroc_ros.session.guards import FollowerWindow, InputGuard, Reading
 from hvroc_ros.session.plant_side import SplitForcePlant
 from hvroc_ros.session.timing import LoopTimer
@@ -190,10 +190,7 @@ class MassDamperSim(Node):
         self.inputs[name].receive(force, stamp_ns, time.monotonic_ns())
 
     def _on_event(self, msg: String) -> None:
-        try:
-            problem = self.trial_clock.add(decode_event(msg.data))
-        except EventError as error:
-            problem = f'task event ignored: {error}'
+        problem = take_event(self.trial_clock, msg.data)
         if problem:
             self._error(problem)
 

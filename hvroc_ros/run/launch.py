@@ -87,10 +87,10 @@ def launch_plan(values: Mapping[str, str]) -> list[LaunchNode]:
     order, the sim last.
     """
     spec = spec_from_arguments(values)
-    check_spec(spec)
+    subject_path = check_spec(spec)
     bag = Path(values['bag']).resolve()
     private_dir(bag.parent)
     params = write_run_parameters(
-        spec, Path(f'{bag}_params.yaml'), bag, Path(f'{bag}_report.json')
+        spec, subject_path, Path(f'{bag}_params.yaml'), bag, Path(f'{bag}_report.json')
     )
     return [LaunchNode(node.name, node.executable, params) for node in graph.nodes(spec.mode)]

@@ -13,7 +13,7 @@ from hvroc_ros import contract, graph
 from hvroc_ros.io.files import write_text
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.subject_file import load_subject
-from hvroc_ros.run.spec import SessionSpec, check_spec, model_path
+from hvroc_ros.run.spec import SessionSpec, model_path
 
 
 def bridge_report_path(report: Path) -> Path:
@@ -95,7 +95,9 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     return {key: {'ros__parameters': values} for key, values in params.items()}
 
 
-def write_run_parameters(spec: SessionSpec, path: Path, bag: Path, report: Path) -> Path:
-    """Check ``spec`` and write its run file to ``path``."""
-    text = yaml.safe_dump(run_parameters(spec, check_spec(spec), bag, report), sort_keys=False)
+def write_run_parameters(
+    spec: SessionSpec, subject_path: Path, path: Path, bag: Path, report: Path
+) -> Path:
+    """Write the run file of ``spec`` to ``path``; ``subject_path`` is :func:`check_spec`'s."""
+    text = yaml.safe_dump(run_parameters(spec, subject_path, bag, report), sort_keys=False)
     return write_text(path, text)

@@ -142,13 +142,15 @@ def run_session(spec: SessionSpec) -> SessionResult:
     SessionError, HvrocError
         Invalid spec or layout, or a domain holding another graph (before anything is started).
     """
-    check_spec(spec)
+    subject_path = check_spec(spec)
     env = node_environment(spec)
     with session_domain(spec.mode, env, choose=spec.sim_human) as domain:
-        return _run(spec, env, domain)
+        return _run(spec, subject_path, env, domain)
 
 
-def _run(spec: SessionSpec, env: dict[str, str], domain: str) -> SessionResult:
+def _run(
+    spec: SessionSpec, subject_path: Path, env: dict[str, str], domain: str
+) -> SessionResult:
     mode = spec.mode
     session_dir = open_session(
         spec.out,
@@ -162,7 +164,7 @@ def _run(spec: SessionSpec, env: dict[str, str], domain: str) -> SessionResult:
     run, bag = allocate_run(session_dir)
     paths = run_paths(session_dir, run)
     report_file = paths.report
-    write_run_parameters(spec, paths.params, bag, report_file)
+    write_run_parameters(spec, subject_path, paths.params, bag, report_file)
     processes = NodeProcesses(paths.params, private_dir(paths.logs), env)
     update_run(session_dir, run, status='recording', ros_domain_id=domain)
     failure = _supervise(spec, processes, mode)
