@@ -281,8 +281,39 @@ def foreign_endpoints(
     return problems
 
 
-def foreign_summary(problems: list[str], most: int = 3) -> str:
-    """Return the first ``most`` foreign endpoints, and how many more there are, as one line."""
+def missing_subscriptions(
+    mode: Mode, observed: Mapping[str, tuple[Iterable[str], Iterable[str]]]
+) -> list[str]:
+    """Return one line per subscription of a waited-for node that the live graph lacks yet.
+
+    A node of the chain creates its subscriptions only once its own outputs have matched, so
+    the sim seeing its direct neighbours is not yet the whole chain: the first state would be
+    answered only once the last link is discovered, later than a lockstep step waits. The
+    publishers need no check: a node creates them first (the ``invalid`` events publisher
+    even only when it has something to say).
+
+    Parameters
+    ----------
+    mode : Mode
+    observed : mapping of topic name to (publisher node names, subscriber node names)
+
+    Returns
+    -------
+    list of str
+        Empty when every subscription of the mode's waited-for nodes is in the graph.
+    """
+    waited = {spec.name for spec in nodes(mode) if spec.waited_for}
+    problems = []
+    for topic, (_, expected) in sorted(endpoints(mode).items()):
+        seen = Counter(observed.get(topic, ((), ()))[1])
+        for name, count in sorted(expected.items()):
+            if name in waited and seen[name] < count:
+                problems.append(f'{topic}: {name} has not subscribed yet')
+    return problems
+
+
+def problem_summary(problems: list[str], most: int = 3) -> str:
+    """Return the first ``most`` problems (endpoints), and how many more there are, as one line."""
     shown = '; '.join(problems[:most])
     rest = len(problems) - most
     return f'{shown}; and {rest} more' if rest > 0 else shown

@@ -128,6 +128,36 @@ def test_the_own_graph_is_not_foreign_and_a_second_session_is(mode):
     assert len(graph.foreign_endpoints(mode, observed, ours=())) == expected
 
 
+@pytest.mark.parametrize('mode', MODES)
+def test_the_sim_waits_for_every_subscription_of_the_chain_but_not_the_display(mode):
+    observed = own_graph(mode)
+    assert graph.missing_subscriptions(mode, observed) == []
+    nothing_yet = graph.missing_subscriptions(mode, {})
+    waited = {spec.name for spec in graph.nodes(mode) if spec.waited_for}
+    assert len(nothing_yet) == sum(
+        1 for _, subs in observed.values() for name in subs if name in waited
+    )
+    no_publishers = {t: ([], s) for t, (_, s) in observed.items()}
+    assert graph.missing_subscriptions(mode, no_publishers) == []
+    if mode.display:
+        without_display = {
+            t: ([n for n in p if n != 'display'], [n for n in s if n != 'display'])
+            for t, (p, s) in observed.items()
+        }
+        assert graph.missing_subscriptions(mode, without_display) == []
+
+
+def test_the_last_link_of_the_robot_chain_is_missing_until_it_subscribes():
+    mode = graph.Mode(sim_human=True, robot='sim')
+    observed = own_graph(mode)
+    publishers, subscribers = observed['/iiwa/ee_wrench_applied']
+    assert subscribers == ['recorder', 'iiwa_sim']
+    observed['/iiwa/ee_wrench_applied'] = (publishers, ['recorder', '_NODE_NAME_UNKNOWN_'])
+    assert graph.missing_subscriptions(mode, observed) == [
+        '/iiwa/ee_wrench_applied: iiwa_sim has not subscribed yet'
+    ]
+
+
 def test_external_endpoints_observers_and_other_topics_are_not_foreign():
     person = graph.Mode(sim_human=False, robot='none')
     observed = {

@@ -196,7 +196,7 @@ def refuse_foreign(node: Node, executor: Executor, graph_nodes: Sequence[str]) -
     foreign = foreign_endpoints_seen(node, executor, graph_nodes)
     if foreign:
         raise ForeignGraphError(
-            f'another graph on this DDS domain: {graph.foreign_summary(foreign)}'
+            f'another graph on this DDS domain: {graph.problem_summary(foreign)}'
         )
 
 

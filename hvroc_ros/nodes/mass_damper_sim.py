@@ -36,7 +36,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from hvroc_ros import graph
+from hvroc_ros import contract, graph
 from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.core.plant import PlantParameters, build_plant
 from hvroc_ros.io.files import write_json
@@ -236,14 +236,22 @@ class MassDamperSim(Node):
         publishers = [(self.state_pub, self.params['min_subscribers'])]
         subscriptions = [self.events_sub, *self.input_subs]
         followers = len(self.followers.progress) if self.params['lockstep'] else 0
-
         def ready() -> bool:
             return (
                 matched(publishers, subscriptions)
                 and self.progress_sub.get_publisher_count() >= followers
+                and not self._missing_subscriptions()
             )
 
         return spin_until(executor, ready, timeout_s=self.params['startup_timeout'])
+
+    def _missing_subscriptions(self) -> list[str]:
+        """Return the subscriptions of the session not in the graph yet (none without a table)."""
+        names = self.params['graph_nodes']
+        if not names:
+            return []
+        observed = observe_endpoints(self, contract.TOPICS)
+        return graph.missing_subscriptions(graph.mode_from_nodes(names), observed)
 
     def run(self, executor: Executor) -> bool:
         """Wait for the graph, then step until the session is finished; True if it finished."""
@@ -253,14 +261,15 @@ class MassDamperSim(Node):
                 f'{self.state_pub.get_subscription_count()} subscribers of {STATE_TOPIC} '
                 f'(need {self.params["min_subscribers"]}), publishers '
                 f'{[s.get_publisher_count() for s in self.input_subs]} of the inputs, '
-                f'{self.events_sub.get_publisher_count()} of {EVENTS_TOPIC}'
+                f'{self.events_sub.get_publisher_count()} of {EVENTS_TOPIC}; '
+                f'{graph.problem_summary(self._missing_subscriptions()) or "all subscribed"}'
             )
             return False
         foreign = foreign_endpoints_seen(self, executor, self.params['graph_nodes'])
         if foreign:
             refusal = (
                 'another graph on this DDS domain, refusing to step: '
-                f'{graph.foreign_summary(foreign)}'
+                f'{graph.problem_summary(foreign)}'
             )
             self._error(refusal)
             self._write_report({'refused': refusal, 'finished': False, 'steps': 0})
@@ -280,9 +289,13 @@ class MassDamperSim(Node):
     def _run_lockstep(self, executor: Executor) -> bool:
         waited = [self.inputs[name] for name in self.params['lockstep_inputs']]
         timeout_ns = round(self.params['lockstep_timeout'] * 1e9)
+        # The first answers cross every link of the chain for the first time (transient-local
+        # history, a late match), so they get the start-up timeout.
+        first_timeout_ns = round(self.params['startup_timeout'] * 1e9)
         while rclpy.ok():
             stamp = self.stamp_ns
-            deadline = time.monotonic_ns() + timeout_ns
+            wait_ns = first_timeout_ns if self.step_index == 0 else timeout_ns
+            deadline = time.monotonic_ns() + wait_ns
             while rclpy.ok() and not all(g.has_answer(stamp) for g in waited):
                 remaining = deadline - time.monotonic_ns()
                 if remaining <= 0:

@@ -17,7 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.graph import NODE_NAMES, Mode, foreign_endpoints, foreign_summary
+from hvroc_ros.graph import NODE_NAMES, Mode, foreign_endpoints, problem_summary
 from hvroc_ros.io.files import open_private
 
 DOMAIN_ENV = 'ROS_DOMAIN_ID'
@@ -59,7 +59,7 @@ def check_domain_free(mode: Mode, seen: dict, domain: str) -> None:
     if problems:
         raise DomainError(
             f'ROS_DOMAIN_ID={domain} is in use by another graph, refusing to start: '
-            f'{foreign_summary(problems)}'
+            f'{problem_summary(problems)}'
         )
 
 
