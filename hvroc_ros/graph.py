@@ -84,6 +84,8 @@ class NodeSpec:
         Whether the node runs in a mode.
     publishes, subscribes : callable
         The contract topics it publishes / subscribes in a mode.
+    node_class : str
+        The node's class in ``module`` (the in-process transport builds it directly).
     waited_for : bool
         Whether other nodes wait for its subscriptions before they start (the display is not
         waited for: a late display only misses frames, never data).
@@ -97,6 +99,7 @@ class NodeSpec:
     runs_in: Callable[[Mode], bool]
     publishes: Callable[[Mode], tuple[contract.Topic, ...]]
     subscribes: Callable[[Mode], tuple[contract.Topic, ...]]
+    node_class: str
     waited_for: bool = True
     stop_rank: int = 0
 
@@ -126,38 +129,45 @@ RECORDER = 'recorder'
 NODES = (
     NodeSpec(
         RECORDER, 'recorder', 'hvroc_ros.nodes.recorder', _always,
-        publishes=lambda m: (contract.PROGRESS,), subscribes=_recorded, stop_rank=9,
+        publishes=lambda m: (contract.PROGRESS,), subscribes=_recorded,
+        node_class='Recorder', stop_rank=9,
     ),
     NodeSpec(
         'task_scheduler', 'task_scheduler', 'hvroc_ros.nodes.task_scheduler', _always,
         publishes=lambda m: (contract.TARGET, contract.EVENTS, contract.PROGRESS),
-        subscribes=lambda m: (contract.STATE,), stop_rank=3,
+        subscribes=lambda m: (contract.STATE,),
+        node_class='TaskScheduler', stop_rank=3,
     ),
     NodeSpec(
         'hvroc_automation', 'hvroc_automation', 'hvroc_ros.nodes.hvroc_automation', _always,
         publishes=lambda m: (contract.AUTOMATION_WRENCH, contract.EVENTS),
-        subscribes=lambda m: (contract.STATE, contract.EVENTS), stop_rank=2,
+        subscribes=lambda m: (contract.STATE, contract.EVENTS),
+        node_class='HvrocAutomation', stop_rank=2,
     ),
     NodeSpec(
         'sim_human', 'sim_human', 'hvroc_ros.nodes.sim_human', lambda m: m.sim_human,
         publishes=lambda m: (_human_force(m), contract.EVENTS),
-        subscribes=lambda m: (contract.STATE, contract.EVENTS), stop_rank=1,
+        subscribes=lambda m: (contract.STATE, contract.EVENTS),
+        node_class='SimHuman', stop_rank=1,
     ),
     NodeSpec(
         'iiwa_sim', 'iiwa_sim', 'hvroc_ros.nodes.iiwa_sim', lambda m: m.robot == 'sim',
         publishes=lambda m: (contract.JOINT_STATES,),
-        subscribes=lambda m: (contract.JOINT_COMMANDS, contract.APPLIED_WRENCH), stop_rank=5,
+        subscribes=lambda m: (contract.JOINT_COMMANDS, contract.APPLIED_WRENCH),
+        node_class='IiwaSim', stop_rank=5,
     ),
     NodeSpec(
         'iiwa_admittance_bridge', 'iiwa_admittance_bridge',
         'hvroc_ros.nodes.iiwa_admittance_bridge', lambda m: m.robot != 'none',
         publishes=lambda m: (contract.HUMAN_WRENCH, contract.JOINT_COMMANDS),
-        subscribes=lambda m: (contract.STATE, contract.JOINT_STATES), stop_rank=4,
+        subscribes=lambda m: (contract.STATE, contract.JOINT_STATES),
+        node_class='IiwaAdmittanceBridge', stop_rank=4,
     ),
     NodeSpec(
         'display', 'hvroc_display', 'hvroc_ros.display.node', lambda m: m.display is not None,
         publishes=lambda m: (contract.DISPLAY_FLIP,),
-        subscribes=lambda m: (contract.STATE, contract.EVENTS), waited_for=False, stop_rank=0,
+        subscribes=lambda m: (contract.STATE, contract.EVENTS),
+        node_class='DisplayNode', waited_for=False, stop_rank=0,
     ),
     NodeSpec(
         SIM, 'mass_damper_sim', 'hvroc_ros.nodes.mass_damper_sim', _always,
@@ -165,7 +175,7 @@ NODES = (
         subscribes=lambda m: (
             contract.HUMAN_WRENCH, contract.AUTOMATION_WRENCH, contract.EVENTS, contract.PROGRESS
         ),
-        stop_rank=-1,
+        node_class='MassDamperSim', stop_rank=-1,
     ),
 )
 

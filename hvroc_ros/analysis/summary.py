@@ -20,8 +20,8 @@ def transition_label(trial_set: TrialSet) -> str:
 
 def set_metrics(trial_set: TrialSet) -> dict[str, Any]:
     """Metrics of one trial set (see :func:`hvroc_ros.core.metrics.reach_metrics`), plus t."""
-    p, v = trial_set.data[:, :, 0], trial_set.data[:, :, 1]
-    metrics = reach_metrics(p, v, trial_set.reach, trial_set.dt)
+    p, v, f = (trial_set.data[:, :, channel] for channel in range(3))
+    metrics = reach_metrics(p, v, trial_set.reach, trial_set.dt, f=f)
     N = trial_set.data.shape[1]
     return {
         'transition': transition_label(trial_set),

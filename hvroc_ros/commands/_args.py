@@ -18,6 +18,7 @@ from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.hvroc_config import MAX_SEED
 from hvroc_ros.io.session_layout import LayoutError, validate_pseudonym
 from hvroc_ros.io.subject_file import MAX_HORIZON, check_horizon
+from hvroc_ros.run.spec import TRANSPORTS
 
 T = TypeVar('T')
 
@@ -224,6 +225,11 @@ COMMON: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
     }),
     'seed': (('--seed',), {
         'type': seed, 'default': 0, 'metavar': 'S', 'help': f'seed, {SEED_RANGE} (default 0)',
+    }),
+    'transport': (('--transport',), {
+        'choices': TRANSPORTS, 'default': 'dds',
+        'help': 'dds: one process per node over DDS (default); inprocess: the same nodes in one '
+        'process without DDS, same bag (lockstep only, no display)',
     }),
     'subject': (('--subject',), {
         'type': existing_file, 'default': None, 'metavar': 'FILE',

@@ -1,8 +1,8 @@
-"""``hvroc session``: run and record a live session (node graph over DDS).
+"""``hvroc session``: run and record a live session (node graph over DDS, or in one process).
 
 Start the session node graph (sim, task scheduler, automation, recorder and optionally the
-simulated participant), one process per node, record it as a rosbag2 bag and print a one-line
-summary.
+simulated participant), one process per node (``--transport inprocess``: all in one process,
+lockstep only), record it as a rosbag2 bag and print a one-line summary.
 """
 
 import argparse
@@ -116,6 +116,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
         choices=DISPLAY_MODES,
         help='also start the falling-block display (headless renders off-screen)',
     )
+    add_option(parser, 'transport')
     parser.add_argument(
         '--timeout',
         dest='timeout_s',

@@ -42,6 +42,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                help='the simulated participant\'s parameters (default: the paper\'s)')
     parser.add_argument('--display', choices=DISPLAY_MODES, default=None,
                         help='start the falling-block display in every block')
+    add_option(parser, 'transport')
     parser.add_argument('--repair-checkpoint', action='store_true',
                         help='rebuild study.json from the files on disk (the sessions\' '
                         'sidecars and bags, model/, the answers, report/), keeping the old one '

@@ -222,6 +222,17 @@ def evaluate(
     return HvrocResult(gains, weights, objective.value(ratios), ratios, moments, 1)
 
 
+def ratios_with_gains(
+    model: HumanModel, settings: HvrocSettings, gains: AutomationGains
+) -> Ratios:
+    """Return the ratios of fixed gains acting with ``model``'s human (exact coupled moments).
+
+    E.g. gains synthesised for an identified model, evaluated with the true one.
+    """
+    objective = _Objective(model, settings)
+    return objective.ratios(gains, objective.moments(gains))
+
+
 def synthesize(model: HumanModel, settings: HvrocSettings) -> HvrocResult:
     """Minimise J_HVROC over log10 weights: differential evolution, then a bounded local polish.
 

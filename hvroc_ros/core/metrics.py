@@ -64,6 +64,7 @@ def reach_metrics(
     tolerance: float = 0.05,
     dwell: float = 0.2,
     onset_fraction: float = 0.05,
+    f: np.ndarray | None = None,
 ) -> dict:
     """Objective metrics of repeated reaches on a common time base aligned to the target switch.
 
@@ -81,6 +82,8 @@ def reach_metrics(
         Time [s] inside the band that counts as settled.
     onset_fraction : float
         Movement onset: speed above this fraction of the trial's peak speed.
+    f : (M, N) ndarray, optional
+        Force on the mass [N]; with it the result has ``effort``.
 
     Returns
     -------
@@ -89,7 +92,8 @@ def reach_metrics(
         [s]; ``end_var_p`` [m^2] (at the last sample); ``time_to_target`` [s] (first entry of the
         mean into the band, the model's definition); ``movement_time`` [s] (mean over trials of
         settling minus onset, settled trials only) with ``movement_time_trials`` and ``timeouts``;
-        ``end_error`` [m] (|mean p at the last sample - reach|).
+        ``end_error`` [m] (|mean p at the last sample - reach|); with ``f``, ``effort`` [N^2 s]
+        (mean over trials of sum_t f_t^2 dt).
     """
     p, v = np.asarray(p, dtype=float), np.asarray(v, dtype=float)
     mean, var = p.mean(axis=0), p.var(axis=0, ddof=1) if p.shape[0] > 1 else np.zeros(p.shape[1])
@@ -100,6 +104,8 @@ def reach_metrics(
         for trial_p, trial_v in zip(p, v, strict=True)
     ])
     settled = movement[np.isfinite(movement)]
+    extra = {} if f is None else {'effort': float((np.asarray(f, dtype=float) ** 2).sum(axis=1)
+                                                 .mean() * dt)}
     return {
         'n_trials': int(p.shape[0]),
         'mean_p': mean.tolist(),
@@ -112,4 +118,5 @@ def reach_metrics(
         'movement_time_trials': int(settled.size),
         'timeouts': int(p.shape[0] - settled.size),
         'end_error': float(abs(mean[-1] - reach)),
+        **extra,
     }

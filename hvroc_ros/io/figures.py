@@ -103,3 +103,39 @@ def plot_trials(
         axis.grid(alpha=0.3)
     figure.tight_layout()
     _save(figure, path)
+
+
+def plot_paired(
+    path: str | Path, values: dict[str, np.ndarray], *, title: str, ylabel: str,
+    log: bool = False,
+) -> None:
+    """Write a PNG of one metric per participant across conditions.
+
+    A gray line per participant, the group mean in black.
+
+    Parameters
+    ----------
+    path : str or Path
+    values : dict condition -> (P,) ndarray
+        The same participants in the same order under every condition (NaN: not drawn).
+    title, ylabel : str
+    log : bool
+        Logarithmic y axis (variances).
+    """
+    plt = _pyplot()
+    names = list(values)
+    table = np.column_stack([np.asarray(values[name], dtype=float) for name in names])
+    figure, axis = plt.subplots(figsize=(4.8, 3.8))
+    x = np.arange(len(names))
+    for row in table:
+        axis.plot(x, row, color='0.6', marker='o', markersize=3, linewidth=1)
+    axis.plot(x, np.nanmean(table, axis=0), color='black', marker='s', linewidth=2.5,
+              label=f'mean of {table.shape[0]} participants')
+    axis.set_xticks(x, names)
+    axis.set_title(title, fontsize=10)
+    axis.set_ylabel(ylabel)
+    if log:
+        axis.set_yscale('log')
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    _save(figure, path)

@@ -3,6 +3,7 @@
 ::
 
     ROOT/                           # 0o700 (every folder; every file 0o600: hvroc_ros.io.files)
+      dataset_description.json, participants.tsv, participants.json, README  # DATASET_FILES
       sub-P07/                      # participant; the label is a pseudonym (study code)
         study.json                  # the study procedure's state and checkpoints
         model/                      # subject_identified.yaml (+ .png), gains_<high|low>.npz
@@ -45,6 +46,9 @@ from hvroc_ros.io.files import open_private, private_dir, write_json
 SIDECAR = 'session.json'
 SIDECAR_FORMAT = 1
 STUDY_STATE = 'study.json'
+# Dataset-level files at the study root (BIDS-like; hvroc_ros.io.dataset_files writes them).
+DATASET_FILES = ('dataset_description.json', 'participants.tsv', 'participants.json', 'README')
+COHORT_STATE = 'cohort.json'  # a virtual cohort's settings (hvroc cohort), at the root
 MAX_INDEX = 99  # ses-NN, run-NN
 _LABEL_RE = re.compile(r'[A-Za-z0-9]{1,16}')  # fullmatch: '$' would let a trailing newline in
 _RUN_RE = re.compile(r'^run-(\d+)')
@@ -206,6 +210,11 @@ class StudyPaths:
     def metrics(self) -> Path:
         """The objective metrics of every block, ``report/metrics.json``."""
         return self.report_dir / 'metrics.json'
+
+    @property
+    def virtual_participant(self) -> Path:
+        """A virtual participant's true and identified model, effects and gains (hvroc cohort)."""
+        return self.model_dir / 'virtual_participant.json'
 
     def session(self, session: int) -> Path:
         """Return ``sub-<ID>/ses-<NN>``."""

@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -49,10 +50,14 @@ class NodeProcesses:
 
     def start(self, node: NodeSpec) -> None:
         """Start one node of the table with the run file."""
-        log = open_private(self.log_dir / f'{node.name}.log', 'w')  # closed in close()
+        self.start_module(node.name, node.module)
+
+    def start_module(self, name: str, module: str, args: Sequence[str] = ()) -> None:
+        """Start ``python -m module ARGS --ros-args --params-file RUN_FILE`` as ``name``."""
+        log = open_private(self.log_dir / f'{name}.log', 'w')  # closed in close()
         self._logs.append(log)
-        self.procs[node.name] = subprocess.Popen(
-            [sys.executable, '-m', node.module, '--ros-args', '--params-file',
+        self.procs[name] = subprocess.Popen(
+            [sys.executable, '-m', module, *args, '--ros-args', '--params-file',
              str(self.params_file)],
             stdout=log,
             stderr=subprocess.STDOUT,

@@ -93,6 +93,20 @@ def node_environment(spec: SessionSpec) -> dict[str, str]:
     return env
 
 
+INPROCESS = 'inprocess'  # the one process of the in-process transport (and its log's name)
+INPROCESS_MODULE = 'hvroc_ros.nodes.inprocess'
+
+
+def _start(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> tuple[str, str]:
+    """Start the graph; return the names of the processes holding the sim and the recorder."""
+    if spec.transport == 'inprocess':
+        processes.start_module(INPROCESS, INPROCESS_MODULE, [n.name for n in graph.nodes(mode)])
+        return INPROCESS, INPROCESS
+    for node in graph.nodes(mode):
+        processes.start(node)
+    return graph.SIM, graph.RECORDER
+
+
 def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> str:
     """Start the graph, wait for the sim to end, stop everything; return why it failed, or ''."""
     interrupted: list[int] = []
@@ -101,11 +115,11 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
         for sig in (signal.SIGINT, signal.SIGTERM)
     }
     failure = ''
+    recorder = graph.RECORDER
     try:
-        for node in graph.nodes(mode):
-            processes.start(node)
+        sim, recorder = _start(spec, processes, mode)
         started = time.monotonic()
-        while graph.SIM not in processes.exited():
+        while sim not in processes.exited():
             early = processes.exited()
             if early:
                 failure = f'{", ".join(early)} exited early ({early})'
@@ -117,10 +131,10 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
                 failure = f'timeout after {spec.timeout_s} s'
                 break
             time.sleep(POLL_S)
-        if not failure and processes.procs[graph.SIM].returncode != 0:
+        if not failure and processes.procs[sim].returncode != 0:
             failure = 'the sim did not finish (see its log)'
-        processes.stop([graph.SIM])
-        time.sleep(0 if failure else DRAIN_S)
+        processes.stop([sim])
+        time.sleep(0 if failure or sim == recorder else DRAIN_S)
         for name in graph.stop_order(mode):
             processes.stop([name])
     finally:
@@ -128,7 +142,7 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
         processes.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    code = processes.procs[graph.RECORDER].returncode
+    code = processes.procs[recorder].returncode if recorder in processes.procs else None
     if not failure and code != 0:
         failure = f'the recorder exited with {code} (see its log)'
     return failure
@@ -144,6 +158,11 @@ def run_session(spec: SessionSpec) -> SessionResult:
     """
     subject_path = check_spec(spec)
     env = node_environment(spec)
+    if spec.transport == 'inprocess':
+        # No message crosses DDS; without discovery the process neither hears nor disturbs
+        # another graph, so no domain of its own is needed.
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+        return _run(spec, subject_path, env, env.get('ROS_DOMAIN_ID', '0'))
     with session_domain(spec.mode, env, choose=spec.sim_human) as domain:
         return _run(spec, subject_path, env, domain)
 
@@ -166,15 +185,23 @@ def _run(
     report_file = paths.report
     write_run_parameters(spec, subject_path, paths.params, bag, report_file)
     processes = NodeProcesses(paths.params, private_dir(paths.logs), env)
-    update_run(session_dir, run, status='recording', ros_domain_id=domain)
+    update_run(
+        session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport
+    )
     failure = _supervise(spec, processes, mode)
     report = json.loads(report_file.read_text()) if report_file.exists() else {}
     failure = report.get('refused', failure)
     label = f'{session_dir.parent.name}/{session_dir.name}/run-{run:02d}'
-    head = f'hvroc session: {label} {spec.condition} {"lockstep" if spec.lockstep else "realtime"}'
+    pace = 'lockstep' if spec.lockstep else 'realtime'
+    transport = ' in-process' if spec.transport == 'inprocess' else ''
+    head = f'hvroc session: {label} {spec.condition} {pace}{transport}'
     # A killed recorder leaves an unclosed bag: repair it here, so the summary and the next
     # reader see what it holds.
-    killed = processes.procs[graph.RECORDER].returncode != 0
+    killed = any(
+        processes.procs[name].returncode != 0
+        for name in (graph.RECORDER, INPROCESS)
+        if name in processes.procs
+    )
     summary = summarise(head, bag, report, failure, repair_if_needed(bag) if killed else None)
     update_run(
         session_dir,

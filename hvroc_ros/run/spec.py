@@ -19,6 +19,7 @@ DISCOVERY_RANGES = {
     'off': 'OFF',
 }
 DISCOVERY_ENV = 'HVROC_DISCOVERY_RANGE'
+TRANSPORTS = ('dds', 'inprocess')
 
 
 class SessionError(HvrocError, RuntimeError):
@@ -70,6 +71,9 @@ class SessionSpec:
     display : str, optional
         Also start the falling-block display in this mode (``headless``, ``windowed``,
         ``fullscreen``).
+    transport : str
+        ``dds``: one process per node over DDS; ``inprocess``: the same nodes in one process,
+        messages handed over in memory (lockstep only; :mod:`hvroc_ros.nodes.inprocess`).
     """
 
     participant: str
@@ -90,6 +94,7 @@ class SessionSpec:
     robot: bool = True
     robot_driver: bool = False
     display: str | None = None
+    transport: str = 'dds'
 
     @property
     def mode(self) -> Mode:
@@ -119,7 +124,8 @@ def check_spec(spec: SessionSpec) -> Path:
     ------
     SessionError
         Unknown condition, missing or superfluous gains, a gains file made for another subject,
-        lockstep without the simulated participant, contradictory graph options.
+        lockstep without the simulated participant, contradictory graph options, the
+        in-process transport with realtime, a display or a robot driver.
     """
     if spec.condition not in contract.CONDITIONS:
         raise SessionError(
@@ -135,6 +141,16 @@ def check_spec(spec: SessionSpec) -> Path:
         spec.mode  # noqa: B018 (validates the options)
     except GraphError as error:
         raise SessionError(str(error)) from None
+    if spec.transport not in TRANSPORTS:
+        raise SessionError(
+            f'transport: expected one of {list(TRANSPORTS)}, got {spec.transport!r}'
+        )
+    if spec.transport == 'inprocess' and not spec.lockstep:
+        raise SessionError('--transport inprocess runs lockstep only: drop --realtime')
+    if spec.transport == 'inprocess' and (spec.display or spec.robot_driver):
+        raise SessionError(
+            '--transport inprocess runs no display and no robot driver (they need DDS)'
+        )
     if spec.discovery not in (None, 'inherit', *DISCOVERY_RANGES):
         raise SessionError(f'discovery: expected one of {sorted(DISCOVERY_RANGES)} or inherit')
     path = subject_path(spec)

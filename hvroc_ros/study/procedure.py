@@ -70,6 +70,7 @@ SETTING_USERS: dict[str, tuple[str, ...]] = {
     'seed': (*_BLOCKS, 'synthesis_high', 'synthesis_low', *_QUESTIONNAIRES, 'report'),
     'subject': _BLOCKS,
     'display': _BLOCKS,
+    'transport': _BLOCKS,
 }
 
 
@@ -97,6 +98,9 @@ class StudySpec:
     display : str, optional
         Start the falling-block display in every block (``windowed`` or ``fullscreen`` with a
         person, ``headless`` to record its frame flips without a screen).
+    transport : str
+        ``dds`` or ``inprocess`` (simulated participant only, no display), see
+        :class:`hvroc_ros.run.spec.SessionSpec`.
     """
 
     participant: str
@@ -107,6 +111,7 @@ class StudySpec:
     seed: int = 0
     subject: Path | None = None
     display: str | None = None
+    transport: str = 'dds'
 
 
 def condition_order(participant: str) -> tuple[str, str]:
@@ -129,6 +134,11 @@ def check_study_spec(spec: StudySpec) -> None:
     """
     from hvroc_ros.nodes.task_scheduler import build_schedule  # the node's own sequence rule
 
+    if spec.transport == 'inprocess' and (not spec.sim_human or spec.display):
+        raise StudyError(
+            '--transport inprocess needs --sim-human and runs no display (a person and a '
+            'screen need the DDS graph)'
+        )
     subject = load_subject(spec.subject or config_file('subject_paper.yaml')).subject
     last_session = HUMAN_SESSION + len(ASSISTED)
     if spec.seed + last_session > MAX_SEED:
@@ -381,6 +391,7 @@ class Study:
             seed=self.spec.seed + session,
             lockstep=self.spec.sim_human,
             display=self.spec.display,
+            transport=self.spec.transport,
         ))
         self.say(result.summary)
         if not result.ok:

@@ -49,6 +49,7 @@ METRIC_SPECS: dict[str, tuple[str, str, float]] = {
     'movement_time_trials': ('Trials with a movement time', '', 1.0),
     'timeouts': ('Timeouts', '', 1.0),
     'end_error': ('End error', 'mm', 1e3),
+    'effort': ('Force effort, mean of Σ f² Δt', 'N² s', 1.0),
 }
 _SUFFIX_UNITS = (('_m2', 'm²'), ('_hz', 'Hz'), ('_ms', 'ms'), ('_s', 's'), ('_m', 'm'))
 
