@@ -19,6 +19,9 @@ SUBCOMMANDS = (
     'questionnaire',
     'graph',
     'bag',
+    'group',
+    'cohort',
+    'power',
 )
 
 
