@@ -303,6 +303,16 @@ def cases() -> list[Case]:
     add('graph --sim-human --robot-driver', '--robot-driver', 'graph', '--sim-human',
         '--robot-driver')
     add('graph --display bogus', '--display', 'graph', '--display', 'bogus')
+    add('session --transport bogus', '--transport', *SESSION, '--condition', 'human',
+        '--transport', 'bogus')
+    add('session --transport inprocess --realtime', '--transport inprocess', *SESSION,
+        '--condition', 'human', '--transport', 'inprocess', '--realtime')
+    add('session --transport inprocess --display', '--transport inprocess', *SESSION,
+        '--condition', 'human', '--transport', 'inprocess', '--display', 'headless')
+    add('study --transport inprocess --display', '--transport inprocess', *STUDY,
+        '--transport', 'inprocess', '--display', 'headless')
+    add('study --transport inprocess without --sim-human', '--transport inprocess', 'study',
+        '--participant', 'P07', '--out', '{d}/data', '--transport', 'inprocess')
     return table
 
 

@@ -139,3 +139,36 @@ def plot_paired(
     axis.legend(fontsize=8)
     figure.tight_layout()
     _save(figure, path)
+
+
+def plot_power(path: str | Path, rows: Sequence[dict[str, Any]]) -> None:
+    """Write a PNG of power against participants, one panel per finding, a line per reach count.
+
+    Parameters
+    ----------
+    path : str or Path
+    rows : sequence of dict
+        ``participants, reaches, finding, test, power, ci`` (the Wilcoxon rows are drawn).
+    """
+    plt = _pyplot()
+    findings = sorted({row['finding'] for row in rows})
+    figure, axes = plt.subplots(1, len(findings), figsize=(3.2 * len(findings), 3.2),
+                                sharey=True, squeeze=False)
+    for axis, finding in zip(axes[0], findings, strict=True):
+        for reaches in sorted({row['reaches'] for row in rows}):
+            chosen = sorted((r for r in rows if r['finding'] == finding and r['reaches'] == reaches
+                             and r['test'] == 'wilcoxon'), key=lambda r: r['participants'])
+            x = [r['participants'] for r in chosen]
+            y = np.array([r['power'] for r in chosen])
+            low = np.array([r['ci'][0] for r in chosen])
+            high = np.array([r['ci'][1] for r in chosen])
+            axis.errorbar(x, y, yerr=[y - low, high - y], marker='o', capsize=3,
+                          label=f'{reaches} reaches')
+        axis.axhline(0.8, color='0.7', linestyle='--', linewidth=1)
+        axis.set_title(finding)
+        axis.set_xlabel('participants')
+        axis.set_ylim(-0.02, 1.02)
+    axes[0][0].set_ylabel('power (Wilcoxon, Holm, alpha 0.05)')
+    axes[0][-1].legend(fontsize=8)
+    figure.tight_layout()
+    _save(figure, path)

@@ -1,0 +1,113 @@
+"""``--transport inprocess`` records what the DDS graph records (issue 17).
+
+The same seed through the DDS lockstep graph and through the in-process bus: every recorded
+topic holds the same decoded messages in the same order (read back by mcap_ros2, not our
+reader), with the same types, bag metadata and sidecars. ``/rosout`` differs by nature (wall
+clock stamps, one process's log) and is compared by its error count only.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from mcap_ros2.reader import read_ros2_messages
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+ROSOUT = '/rosout'
+
+
+def run_session(out: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P05',
+         '--condition', 'human', '--sim-human', '--trials', '6', '--seed', '11',
+         '--out', str(out), *extra],
+        capture_output=True, text=True, timeout=300,
+    )
+
+
+def fields(value):
+    """A decoded message as plain data (mcap_ros2 gives objects with __slots__)."""
+    if hasattr(value, '__slots__'):
+        return {name: fields(getattr(value, name)) for name in value.__slots__}
+    if isinstance(value, (list, tuple)):
+        return [fields(item) for item in value]
+    return value
+
+
+def recorded(run_dir: Path) -> dict[str, list]:
+    (mcap,) = run_dir.glob('*.mcap')
+    topics: dict[str, list] = {}
+    for message in read_ros2_messages(str(mcap)):
+        topics.setdefault(message.channel.topic, []).append(fields(message.ros_msg))
+    return topics
+
+
+def metadata(run_dir: Path) -> dict:
+    info = yaml.safe_load((run_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    return {
+        'topics': sorted(
+            (t['topic_metadata']['name'], t['topic_metadata']['type'], t['message_count'])
+            for t in info['topics_with_message_count']
+            if t['topic_metadata']['name'] != ROSOUT
+        ),
+        'custom_data': {
+            k: v for k, v in (info.get('custom_data') or {}).items() if 'path' not in k
+        },
+    }
+
+
+@pytest.fixture(scope='module', params=['robot', 'no-robot'])
+def both_transports(request, tmp_path_factory):
+    extra = ('--no-robot',) if request.param == 'no-robot' else ()
+    runs = {}
+    for transport in ('dds', 'inprocess'):
+        out = tmp_path_factory.mktemp(f'{request.param}-{transport}')
+        result = run_session(out, '--transport', transport, *extra)
+        assert result.returncode == 0, result.stdout + result.stderr
+        runs[transport] = (out / 'sub-P05' / 'ses-01', result.stdout)
+    return request.param, runs
+
+
+def test_the_bag_holds_the_same_messages(both_transports):
+    chain, runs = both_transports
+    dds, inprocess = (recorded(runs[t][0] / 'run-01') for t in ('dds', 'inprocess'))
+    assert sorted(dds) == sorted(inprocess)
+    expected = {'/hvroc/state', '/hvroc/human/wrench', '/hvroc/automation/wrench',
+                '/hvroc/task/events', '/hvroc/task/target'}
+    if chain == 'robot':
+        expected |= {'/iiwa/joint_states', '/iiwa/ee_wrench_applied',
+                     '/iiwa/forward_position_controller/commands'}
+    assert expected <= set(dds)
+    for topic in sorted(set(dds) - {ROSOUT}):
+        assert dds[topic] == inprocess[topic], topic
+    states = dds['/hvroc/state']
+    assert len(states) > 900  # 6 trials of 1 s at 100 Hz and the holds in between
+    # Errors are what /rosout must carry on both paths: none here.
+    for logs in (dds[ROSOUT], inprocess[ROSOUT]):
+        assert [log['msg'] for log in logs if log['level'] >= 40] == []
+    assert {log['name'] for log in inprocess[ROSOUT]} >= {'mass_damper_sim', 'recorder'}
+
+
+def test_metadata_sidecars_and_session_file_match(both_transports):
+    chain, runs = both_transports
+    (dds_dir, dds_line), (in_dir, in_line) = runs['dds'], runs['inprocess']
+    assert metadata(dds_dir / 'run-01') == metadata(in_dir / 'run-01')
+    for name in ('run-01_params.yaml', 'run-01_report.json'):
+        assert (in_dir / name).stat().st_mode & 0o777 == 0o600
+    dds_report, in_report = (
+        json.loads((d / 'run-01_report.json').read_text()) for d in (dds_dir, in_dir)
+    )
+    assert in_report['steps'] == dds_report['steps'] and in_report['finished']
+    if chain == 'robot':
+        bridge = [json.loads((d / 'run-01_bridge.json').read_text()) for d in (dds_dir, in_dir)]
+        assert bridge[0]['forces'] == bridge[1]['forces'] == dds_report['steps'] + 1
+        assert bridge[0]['tracking'] == bridge[1]['tracking']
+    runs_of = [json.loads((d / 'session.json').read_text())['runs'][0] for d in (dds_dir, in_dir)]
+    assert [r['transport'] for r in runs_of] == ['dds', 'inprocess']
+    assert [r['status'] for r in runs_of] == ['complete', 'complete']
+    assert 'lockstep in-process: ok' in in_line and 'lockstep: ok' in dds_line
+    assert (in_dir / 'run-01_logs' / 'inprocess.log').exists()
