@@ -30,6 +30,8 @@
   <!-- mcap, mcap-ros2-support, rosbags and pygame-ce (Debian's python3-pygame is the other
        pygame) have no rosdep keys: pip install them (README, "Building in a real Jazzy install"). -->
   <exec_depend>python3-pil</exec_depend>
+  <!-- hvroc cohort / hvroc power: pip install "dask[distributed]==2026.8.0" (requirements.txt;
+       Debian's python3-dask-distributed is older than the pinned version). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -298,9 +298,10 @@ def missing_subscriptions(
 
     A node of the chain creates its subscriptions only once its own outputs have matched, so
     the sim seeing its direct neighbours is not yet the whole chain: the first state would be
-    answered only once the last link is discovered, later than a lockstep step waits. The
-    publishers need no check: a node creates them first (the ``invalid`` events publisher
-    even only when it has something to say).
+    answered only once the last link is discovered, later than a lockstep step waits. Only
+    nodes the graph shows at all are checked (that every node is there is what the sim's own
+    subscriber counts ask). The publishers need no check: a node creates them first (the
+    ``invalid`` events publisher even only when it has something to say).
 
     Parameters
     ----------
@@ -310,9 +311,10 @@ def missing_subscriptions(
     Returns
     -------
     list of str
-        Empty when every subscription of the mode's waited-for nodes is in the graph.
+        Empty when every waited-for node in the graph has all its subscriptions there.
     """
-    waited = {spec.name for spec in nodes(mode) if spec.waited_for}
+    present = {name for pair in observed.values() for names in pair for name in names}
+    waited = {spec.name for spec in nodes(mode) if spec.waited_for and spec.name in present}
     problems = []
     for topic, (_, expected) in sorted(endpoints(mode).items()):
         seen = Counter(observed.get(topic, ((), ()))[1])

@@ -132,10 +132,13 @@ def test_the_own_graph_is_not_foreign_and_a_second_session_is(mode):
 def test_the_sim_waits_for_every_subscription_of_the_chain_but_not_the_display(mode):
     observed = own_graph(mode)
     assert graph.missing_subscriptions(mode, observed) == []
-    nothing_yet = graph.missing_subscriptions(mode, {})
+    assert graph.missing_subscriptions(mode, {}) == []  # nodes not there yet are not checked
+    publishers_only = {t: (p, []) for t, (p, _) in observed.items()}
     waited = {spec.name for spec in graph.nodes(mode) if spec.waited_for}
-    assert len(nothing_yet) == sum(
-        1 for _, subs in observed.values() for name in subs if name in waited
+    publishing = {name for p, _ in observed.values() for name in p}
+    assert len(graph.missing_subscriptions(mode, publishers_only)) == sum(
+        1 for _, subs in observed.values() for name in subs
+        if name in waited and name in publishing
     )
     no_publishers = {t: ([], s) for t, (_, s) in observed.items()}
     assert graph.missing_subscriptions(mode, no_publishers) == []

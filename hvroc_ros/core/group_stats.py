@@ -204,10 +204,12 @@ def paired_test(
         ``wilcoxon_p``, ``t``, ``df``, ``t_p``, ``cohen_dz`` with ``cohen_dz_ci``,
         ``rank_biserial`` with ``rank_biserial_ci`` (95 % percentile bootstrap).
 
+    With fewer than MIN_PARTICIPANTS pairs with values every statistic is NaN (not significant).
+
     Raises
     ------
     ParameterError
-        Fewer than MIN_PARTICIPANTS pairs, or lengths that differ.
+        Lengths that differ.
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.shape != b.shape or a.ndim != 1:
@@ -216,11 +218,9 @@ def paired_test(
     if comparison.log:
         keep &= (a > 0) & (b > 0)
     a, b = a[keep], b[keep]
-    if a.size < MIN_PARTICIPANTS:
-        raise ParameterError(
-            f'{comparison.key}: paired statistics need at least {MIN_PARTICIPANTS} participants '
-            f'with values, got {a.size}')
     d = np.log(a) - np.log(b) if comparison.log else a - b
+    if d.size < MIN_PARTICIPANTS:  # e.g. a time to target that no participant's mean reached
+        return _untestable(comparison, d)
     if comparison.alternative == 'equivalent':
         (w_low, p_low), (t_low, tp_low) = _wilcoxon(d + margin, 'greater'), _ttest(d + margin,
                                                                                   'greater')
@@ -250,6 +250,19 @@ def paired_test(
         'cohen_dz_ci': bootstrap_ci(d, cohen_dz, rng, resamples=resamples),
         'rank_biserial': rank_biserial(d),
         'rank_biserial_ci': bootstrap_ci(d, rank_biserial, rng, resamples=resamples),
+    }
+
+
+def _untestable(comparison: Comparison, d: np.ndarray) -> dict:
+    nan = float('nan')
+    return {
+        'key': comparison.key, 'finding': comparison.finding, 'metric': comparison.metric,
+        'condition': comparison.condition, 'reference': comparison.reference,
+        'alternative': comparison.alternative, 'log': comparison.log, 'n': int(d.size),
+        'mean_difference': float(d.mean()) if d.size else nan, 'ratio': None,
+        'wilcoxon_W': nan, 'wilcoxon_p': nan, 't': nan, 'df': max(int(d.size) - 1, 0),
+        't_p': nan, 'cohen_dz': nan, 'cohen_dz_ci': (nan, nan), 'rank_biserial': nan,
+        'rank_biserial_ci': (nan, nan),
     }
 
 
