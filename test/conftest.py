@@ -9,3 +9,5 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 # rclpy otherwise serialises an int assigned to a float64 field as garbage, without an error.
 os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
+
+from test.shared_study import finished_study  # noqa: F401 (a fixture for every module)

@@ -1,7 +1,8 @@
 """Recorded sessions through analysis, identification and synthesis, end to end.
 
-Sessions run as real processes (`hvroc session`, one process per node over DDS, lockstep and
-seeded); bags are read back independently with mcap_ros2 for the reference values.
+Sessions run as real `hvroc session` processes, lockstep and seeded, on the in-process
+transport (its bags equal the DDS graph's, test/run/test_inprocess.py); bags are read back
+independently with mcap_ros2 for the reference values.
 """
 
 import json
@@ -36,7 +37,8 @@ def hvroc(*args, check=True):
 def session(out, condition, trials, seed, *extra):
     # The direct force path: these tests are about the bags, not the robot chain.
     hvroc('session', '--participant', 'P01', '--condition', condition, '--sim-human',
-          '--no-robot', '--trials', trials, '--seed', seed, '--out', out, *extra)
+          '--no-robot', '--trials', trials, '--seed', seed, '--out', out,
+          '--transport', 'inprocess', *extra)
     return sorted(Path(out).glob('sub-P01/ses-*/run-*[0-9]'))[-1]
 
 

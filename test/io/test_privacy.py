@@ -48,10 +48,8 @@ def test_a_session_is_private(tmp_path, permissive_umask):
     assert offenders(out) == []
 
 
-def test_a_study_is_private(tmp_path, permissive_umask):
-    out = tmp_path / 'data'
-    hvroc('study', '--participant', 'P06', '--out', out, '--sim-human', '--trials', '12',
-          '--assisted-trials', '6', '--seed', '3', timeout=900)
-    root = out / 'sub-P06'
-    assert (root / 'report' / 'sub-P06_report.html').is_file()
+def test_a_study_is_private(finished_study):
+    out, _ = finished_study  # run under a permissive umask
+    root = out / 'sub-P03'
+    assert (root / 'report' / 'sub-P03_report.html').is_file()
     assert offenders(out) == []

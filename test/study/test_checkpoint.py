@@ -1,41 +1,32 @@
 """The study's checkpoint: a corrupt ``study.json`` is refused and rebuilt, settings on resume.
 
-One tiny study is run once (real processes); every test works on a copy of its folder, through
+The shared tiny study (test/shared_study.py) is run once; every test works on a copy of it, through
 the command line where the exit code matters and through :class:`Study` (no graph started)
 where only the resume check does.
 """
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from hvroc_ros.study.procedure import Study, StudyError, StudySpec
+from test.shared_study import PARTICIPANT, study
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-PARTICIPANT = 'P03'
-OPTIONS = ['--sim-human', '--trials', '12', '--assisted-trials', '6', '--seed', '2']
 STEPS = ['human_block', 'identification', 'synthesis_high', 'synthesis_low', 'block_1',
          'questionnaire_1', 'block_2', 'questionnaire_2', 'report']
 
 
-def study(out: Path, *extra: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', PARTICIPANT,
-         '--out', str(out), *OPTIONS, *extra],
-        capture_output=True, text=True, timeout=900,
-    )
+def spec(**settings) -> StudySpec:
+    """The shared study's settings (test/shared_study.py) with some changed."""
+    return StudySpec(PARTICIPANT, settings.pop('out'), transport='inprocess', **settings)
 
 
-@pytest.fixture(scope='module')
-def finished(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp('study')
-    result = study(out)
-    assert result.returncode == 0, result.stdout + result.stderr
-    return out
+@pytest.fixture
+def finished(finished_study) -> Path:
+    return finished_study[0]
 
 
 def copy_of(finished: Path, tmp_path: Path) -> tuple[Path, Path, dict]:
@@ -82,7 +73,7 @@ def test_repair_counts_a_step_only_with_its_outputs_and_every_earlier_step(finis
     for answers in (root / 'ses-02' / 'beh').iterdir():  # the first questionnaire's answers
         answers.unlink()
     state.unlink()
-    study_ = Study(StudySpec(PARTICIPANT, out, human_trials=12, assisted_trials=6, seed=2),
+    study_ = Study(spec(out=out, human_trials=12, assisted_trials=6, seed=2),
                    report=lambda line: None, repair_checkpoint=True)
     assert list(study_.state['steps']) == STEPS[:5]  # block_2 is on disk, but after a gap
     assert study_.state['steps'] == {name: expected['steps'][name] for name in STEPS[:5]}
@@ -94,7 +85,7 @@ def test_a_setting_no_completed_step_used_may_change_on_resume(finished, tmp_pat
     partial = {**expected, 'steps': {name: expected['steps'][name] for name in STEPS[:4]}}
     state.write_text(json.dumps(partial))
     said = []
-    resumed = Study(StudySpec(PARTICIPANT, out, human_trials=12, assisted_trials=8, seed=2),
+    resumed = Study(spec(out=out, human_trials=12, assisted_trials=8, seed=2),
                     report=said.append)
     assert said[0] == 'changed settings no completed step used: assisted_trials 6 -> 8'
     assert resumed.state['settings']['assisted_trials'] == 8
@@ -103,11 +94,11 @@ def test_a_setting_no_completed_step_used_may_change_on_resume(finished, tmp_pat
 
     before = state.read_bytes()
     with pytest.raises(StudyError, match=r'human_trials 12 -> 13 \(used by human_block\)'):
-        Study(StudySpec(PARTICIPANT, out, human_trials=13, assisted_trials=8, seed=2),
+        Study(spec(out=out, human_trials=13, assisted_trials=8, seed=2),
               report=said.append)
     result = study(out, '--trials', '13')  # the last --trials wins: the human block's count
     assert result.returncode == 2 and 'used by human_block' in result.stderr
     with pytest.raises(StudyError, match=r'seed 2 -> 5 \(used by human_block, synthesis_high'):
-        Study(StudySpec(PARTICIPANT, out, human_trials=12, assisted_trials=8, seed=5),
+        Study(spec(out=out, human_trials=12, assisted_trials=8, seed=5),
               report=said.append)
     assert state.read_bytes() == before  # a refused resume writes nothing

@@ -22,9 +22,11 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ARGS = ['--sim-human', '--trials', '24', '--assisted-trials', '12', '--seed', '3']
 
 
-def study_command(out, participant):
+def study_command(out, participant, transport='inprocess'):
+    # The procedure, not the graph, is under test: the in-process transport records the same
+    # bags (test/run/test_inprocess.py); the kill test keeps the DDS graph's processes.
     return [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', participant,
-            '--out', str(out), *ARGS]
+            '--out', str(out), *ARGS, '--transport', transport]
 
 
 def state(out, participant):
@@ -54,12 +56,10 @@ def check_complete(root, order):
     return steps
 
 
-def test_study_completes_with_every_output(tmp_path):
-    result = subprocess.run(study_command(tmp_path, 'P07'), capture_output=True, text=True,
-                            timeout=900)
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert 'assisted order high then low' in result.stdout
-    root = tmp_path / 'sub-P07'
+def test_study_completes_with_every_output(finished_study):
+    out, printed = finished_study  # test/shared_study.py: P03, in-process
+    assert 'assisted order high then low' in printed
+    root = out / 'sub-P03'
     steps = check_complete(root, ('high', 'low'))
     assert Path(steps['block_1']['bag']).parent.name == 'ses-02'
     for name in ('human_block', 'block_1', 'block_2'):
@@ -79,7 +79,7 @@ def recording(out: Path, participant: str) -> bool:
 
 
 def test_study_killed_mid_way_resumes_without_loss_or_duplication(tmp_path):
-    process = subprocess.Popen(study_command(tmp_path, 'P04'), stdout=subprocess.PIPE,
+    process = subprocess.Popen(study_command(tmp_path, 'P04', 'dds'), stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 600
     killed_in = None
@@ -103,7 +103,7 @@ def test_study_killed_mid_way_resumes_without_loss_or_duplication(tmp_path):
     runs_before = sorted(p.name for p in root.glob('ses-*/run-*') if p.is_dir())
     time.sleep(1.0)  # the orphaned nodes get SIGTERM from the kernel and exit
 
-    resumed = subprocess.run(study_command(tmp_path, 'P04'), capture_output=True, text=True,
+    resumed = subprocess.run(study_command(tmp_path, 'P04', 'dds'), capture_output=True, text=True,
                              timeout=900)
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
     assert 'resuming the study of P04: done human_block, identification' in resumed.stdout
@@ -135,7 +135,8 @@ def test_resume_with_a_setting_a_done_step_used_is_refused(tmp_path):
         time.sleep(0.05)
     first.send_signal(signal.SIGKILL)
     first.wait(timeout=30)
-    other = [*study_command(tmp_path, 'P05')[:-1], '4']  # another seed; the human block used it
+    # another seed; the human block used it
+    other = [*study_command(tmp_path, 'P05')[:-3], '4', '--transport', 'inprocess']
     result = subprocess.run(other, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert 'was started with other settings' in result.stderr

@@ -1,0 +1,61 @@
+"""Benchmark of hvroc cohort and hvroc power (run by hand): time per participant, 1 vs 2 workers,
+the power table of the shipped population, and a plain Python loop as the day's baseline.
+
+    .venv/bin/python bench/bench_cohort.py [--participants 4] [--reaches 75] [--repeats 20]
+"""
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from hvroc_ros.cohort.cluster import dask_client
+from hvroc_ros.cohort.cohort import CohortSpec, run_cohort
+from hvroc_ros.cohort.power import PowerSpec, format_power_table, run_power
+from hvroc_ros.io.paths import config_file
+
+
+def baseline() -> float:
+    """Seconds for 10 million additions in a plain Python loop (the README's baseline)."""
+    started, total = time.perf_counter(), 0
+    for value in range(10_000_000):
+        total += value
+    return time.perf_counter() - started
+
+
+def main() -> None:
+    """Run the benchmark and print the figures for the README."""
+    parser = argparse.ArgumentParser()
+    parser.add_argument('--participants', type=int, default=4)
+    parser.add_argument('--reaches', type=int, default=75)
+    parser.add_argument('--repeats', type=int, default=20)
+    parser.add_argument('--grid-participants', default='8,12,16,24')
+    parser.add_argument('--grid-reaches', default='50,150')
+    args = parser.parse_args()
+    population = config_file('population.yaml')
+    print(f'baseline: 10 million additions {baseline():.2f} s')
+    with tempfile.TemporaryDirectory() as folder:
+        for workers in (1, 2):
+            spec = CohortSpec(args.participants, population, Path(folder) / f'w{workers}',
+                              args.reaches, None, 0)
+            with dask_client(workers=workers) as client:
+                started = time.perf_counter()
+                run_cohort(spec, client, lambda line: None)
+                elapsed = time.perf_counter() - started
+            print(f'cohort {args.participants} x {args.reaches} reaches, {workers} worker(s): '
+                  f'{elapsed:.1f} s, {elapsed / args.participants:.1f} s per participant')
+        spec = PowerSpec(population, tuple(map(int, args.grid_participants.split(','))),
+                         tuple(map(int, args.grid_reaches.split(','))), Path(folder) / 'power',
+                         args.repeats, 0)
+        with dask_client(workers=2) as client:
+            started = time.perf_counter()
+            rows = run_power(spec, client, lambda line: None)
+            print(f'power grid, {args.repeats} repeats, 2 workers: '
+                  f'{time.perf_counter() - started:.0f} s')
+        print(format_power_table(rows))
+        print(format_power_table(rows, 't'))
+    print(f'baseline again: {baseline():.2f} s')
+
+
+if __name__ == '__main__':
+    main()
