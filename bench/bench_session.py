@@ -1,5 +1,8 @@
 """Benchmark of the live session graph over DDS (one process per node, this machine).
 
+0. The machine's baseline (a plain Python loop of 10 million additions), then lockstep steps
+   per second over DDS against the same nodes on the in-process transport, with the robot
+   chain and on the direct path: the ratio DDS / in-process is what the graph costs.
 1. Lockstep: steps per second of a simulated session, with rclpy's EventsExecutor (default)
    and with the SingleThreadedExecutor (``HVROC_EXECUTOR=single``), human-only and with gains.
 2. Realtime at 100 Hz and at 1 kHz: the sim loop's period median / p99 / max, start lateness
@@ -59,6 +62,8 @@ def session(
     trials: int,
     lockstep: bool,
     executor: str = 'events',
+    transport: str = 'dds',
+    robot: bool = True,
 ) -> dict:
     os.environ['HVROC_EXECUTOR'] = executor
     spec = SessionSpec(
@@ -70,6 +75,8 @@ def session(
         trials=trials,
         seed=1,
         lockstep=lockstep,
+        transport=transport,
+        robot=robot,
         timeout_s=600,
         overrides={'task_scheduler': {'hold_time': HOLD}},
     )
@@ -144,6 +151,34 @@ def print_realtime(title: str, report: dict, bare: dict, alone: dict) -> None:
         print(f'  {name:24s} {sim[key]:10.3f} {bare[key]:10.3f} {ratio:7.2f} {alone[key]:11.3f}')
 
 
+def python_loop_s(n: int = 10_000_000) -> float:
+    """Seconds a plain Python loop of ``n`` additions takes here (the machine's baseline)."""
+    started = time.perf_counter()
+    total = 0
+    for i in range(n):
+        total += i
+    return time.perf_counter() - started
+
+
+def transport_ratios(root: Path, trials: int) -> None:
+    """Print lockstep rates over DDS and in-process, with and without the robot chain."""
+    print(f'\nlockstep, {trials} trials, condition human: DDS against in-process')
+    for robot in (True, False):
+        rates = {}
+        for transport in ('inprocess', 'dds'):
+            report = session(
+                root, f'T{len(rates) + 1:02d}{int(robot)}', condition='human', gains=None,
+                subject=None, trials=trials, lockstep=True, transport=transport, robot=robot,
+            )
+            rates[transport] = report['steps_per_s']
+        chain = 'robot chain' if robot else 'direct path'
+        ratio = rates['dds'] / rates['inprocess']
+        print(
+            f'  {chain}: in-process {rates["inprocess"]:7.0f} steps/s, DDS '
+            f'{rates["dds"]:7.0f} steps/s, DDS / in-process {ratio:.1%}'
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='fewer trials')
@@ -158,6 +193,8 @@ def main() -> None:
     fast_gains = make_gains(fast, root / 'low_1khz.npz')
     n_lock = 20 if args.quick else 60
     print(f'hvroc_ros session benchmark, {os.cpu_count()} CPUs, bags in {root}')
+    print(f'baseline: a plain Python loop of 10M additions takes {python_loop_s():.2f} s')
+    transport_ratios(root, n_lock)
 
     print(f'\nlockstep, {n_lock} trials of N = {paper.horizon} (+ {HOLD} s hold), over DDS:')
     rates = {}
