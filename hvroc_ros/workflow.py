@@ -15,13 +15,13 @@ import numpy as np
 from hvroc_ros.analysis.segment import segment
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.human import solve_human
-from hvroc_ros.core.hvroc import HvrocResult, synthesize
+from hvroc_ros.core.hvroc import HvrocResult, ratios_with_gains, synthesize
 from hvroc_ros.core.isoc import IdentificationResult, identify, trial_moments
 from hvroc_ros.core.metrics import time_to_target
 from hvroc_ros.core.plant import P_REF, P
 from hvroc_ros.io.bag import require_closed
 from hvroc_ros.io.figures import plot_trials
-from hvroc_ros.io.gains_file import save_gains
+from hvroc_ros.io.gains_file import load_gains, save_gains
 from hvroc_ros.io.hvroc_config import load_hvroc_settings
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.session_layout import sha256_file
@@ -171,3 +171,29 @@ def synthesize_to_file(
     }
     save_gains(out, result.gains, subject, metadata)
     return result, metadata
+
+
+def predicted_peak_ratios(
+    gains_file: Path,
+    variability: str,
+    model_subject: Path,
+    true_subject: Path,
+    *,
+    config: Path | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> dict[str, float]:
+    """Return the peak-variance ratio a gains file predicts with its model and with the truth.
+
+    ``identified``: with the subject the gains were synthesised for (``model_subject``);
+    ``true``: the same gains acting with another human (``true_subject``, e.g. the simulated
+    participant's parameters); both from the exact coupled moments, with the synthesis settings
+    of :func:`synthesize_to_file` (``config``, ``variability``, ``overrides``).
+    """
+    settings = load_hvroc_settings(config or config_file('hvroc.yaml'), variability, overrides)
+    model = solve_human(load_subject(model_subject).subject)
+    gains = load_gains(gains_file, model).gains
+    truth = solve_human(load_subject(true_subject).subject)
+    return {
+        'identified': ratios_with_gains(model, settings, gains).peak_var,
+        'true': ratios_with_gains(truth, settings, gains).peak_var,
+    }

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from hvroc_ros.core.automation import AutomationGains
-from hvroc_ros.core.group_stats import ratio_ci
+from hvroc_ros.core.group_stats import effect_gap
 from hvroc_ros.core.human import HumanModel, SubjectParameters, solve_human
 from hvroc_ros.core.hvroc import HvrocSettings, ratios_with_gains, synthesize
 from hvroc_ros.core.isoc import IdentificationSettings, identify, trial_moments
@@ -190,16 +190,14 @@ def run_participant(task: ParticipantTask) -> dict[str, Any]:
         }
     trials, metrics, scores, answers = run_blocks(
         task.participant, true_model, gains, human, task.assisted_reaches, rngs)
-    effects = {}
-    for variability in ASSISTED:
-        ratio, low, high = ratio_ci(trials[variability][:, :, 0], trials['human'][:, :, 0],
-                                    rngs['bootstrap'], resamples=BOOTSTRAP_RESAMPLES)
-        guess, truth = predicted[variability]['identified'], predicted[variability]['true']
-        effects[variability] = {
-            'predicted_identified': guess, 'predicted_true': truth,
-            'recorded': ratio, 'recorded_ci': [low, high],
-            'identification_error': truth - guess, 'sampling_error': ratio - truth,
-        }
+    effects = {
+        variability: effect_gap(
+            predicted[variability]['identified'], predicted[variability]['true'],
+            trials[variability][:, :, 0], trials['human'][:, :, 0], rngs['bootstrap'],
+            resamples=BOOTSTRAP_RESAMPLES,
+        )
+        for variability in ASSISTED
+    }
     return {
         'participant': task.participant,
         'index': task.index,

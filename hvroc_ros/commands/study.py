@@ -19,6 +19,7 @@ from hvroc_ros.commands._args import (
 )
 from hvroc_ros.commands._run import command, output_root
 from hvroc_ros.graph import DISPLAY_MODES
+from hvroc_ros.study.group import refresh_dataset_files
 from hvroc_ros.study.procedure import Study, StudySpec
 
 
@@ -61,5 +62,6 @@ def run(args: argparse.Namespace) -> int:
             repair_checkpoint=args.repair_checkpoint,
         )
         report = study.run()
-    print(f'study of {args.participant} complete: report {report}')
+        refresh_dataset_files(args.out)
+    print(f'study of {args.participant} complete: report {report}; dataset files in {args.out}')
     return 0

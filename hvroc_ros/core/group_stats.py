@@ -22,6 +22,7 @@ A finding is detected when every one of its comparisons is significant after Hol
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.stats
@@ -350,3 +351,35 @@ def ratio_ci(
     tail = 100 * (1 - level) / 2
     low, high = np.percentile(values, [tail, 100 - tail])
     return float(ratio), float(low), float(high)
+
+
+def effect_gap(
+    predicted_identified: float, predicted_true: float, trials: np.ndarray,
+    reference: np.ndarray, rng: np.random.Generator, *, resamples: int = BOOTSTRAP_RESAMPLES,
+) -> dict[str, Any]:
+    """Return a block's recorded peak-variance ratio beside its two predictions, gap split.
+
+    Parameters
+    ----------
+    predicted_identified, predicted_true : float
+        The ratio the gains give with the identified model (what the synthesis optimised) and
+        with the true (simulated) model, from the exact coupled moments.
+    trials, reference : (M, N) and (M', N) ndarray
+        Positions of the block's trials and of the human-only block's.
+    rng : numpy.random.Generator
+        Drives the bootstrap of :func:`ratio_ci`.
+
+    Returns
+    -------
+    dict
+        ``predicted_identified``, ``predicted_true``, ``recorded``, ``recorded_ci`` (95 %),
+        ``identification_error`` = predicted_true - predicted_identified and
+        ``sampling_error`` = recorded - predicted_true (their sum is the whole gap).
+    """
+    ratio, low, high = ratio_ci(trials, reference, rng, resamples=resamples)
+    return {
+        'predicted_identified': predicted_identified, 'predicted_true': predicted_true,
+        'recorded': ratio, 'recorded_ci': [low, high],
+        'identification_error': predicted_true - predicted_identified,
+        'sampling_error': ratio - predicted_true,
+    }

@@ -119,6 +119,24 @@ def participant_row(root: Path, participant: str, completed: bool) -> dict[str, 
     return row
 
 
+def _participants(root: Path) -> tuple[dict[str, dict[str, Any]], list[dict[str, Any]]]:
+    data, rows = {}, []
+    for participant in participant_labels(root):
+        loaded = load_participant(root, participant)
+        if loaded is not None:
+            data[participant] = loaded
+        rows.append(participant_row(root, participant, loaded is not None))
+    return data, rows
+
+
+def refresh_dataset_files(root: Path) -> list[Path]:
+    """Rewrite the study root's dataset-level files for every participant there (``hvroc study``).
+
+    Unlike :func:`load_group` it needs no minimum of completed participants.
+    """
+    return write_dataset_files(Path(root), _participants(Path(root))[1])
+
+
 def load_group(root: Path) -> tuple[dict[str, dict[str, Any]], list[dict[str, Any]]]:
     """Return the completed participants' data and every participant's dataset row.
 
@@ -130,12 +148,7 @@ def load_group(root: Path) -> tuple[dict[str, dict[str, Any]], list[dict[str, An
     root = Path(root)
     if not root.is_dir():
         raise GroupError(f'{root}: no such study root (a folder)')
-    data, rows = {}, []
-    for participant in participant_labels(root):
-        loaded = load_participant(root, participant)
-        if loaded is not None:
-            data[participant] = loaded
-        rows.append(participant_row(root, participant, loaded is not None))
+    data, rows = _participants(root)
     if len(data) < MIN_PARTICIPANTS:
         raise GroupError(
             f'{root}: {len(data)} completed participant(s) (all three blocks and both '

@@ -31,7 +31,9 @@ import numpy as np
 import hvroc_ros
 from hvroc_ros.analysis.segment import segment
 from hvroc_ros.analysis.summary import write_session_analysis
+from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.core.group_stats import effect_gap
 from hvroc_ros.core.isoc import MIN_TRIALS
 from hvroc_ros.io.bag_repair import free_name
 from hvroc_ros.io.files import private_dir, write_json
@@ -54,11 +56,17 @@ from hvroc_ros.study.answers import answers_filename, read_answers, write_answer
 from hvroc_ros.study.forms import administer
 from hvroc_ros.study.report import write_report
 from hvroc_ros.study.simulated_answers import simulate_condition
-from hvroc_ros.workflow import PAPER_TRANSITION, identify_from_bags, synthesize_to_file
+from hvroc_ros.workflow import (
+    PAPER_TRANSITION,
+    identify_from_bags,
+    predicted_peak_ratios,
+    synthesize_to_file,
+)
 
 STATE_FILE = STUDY_STATE
 ASSISTED = ('high', 'low')
 HUMAN_SESSION = 1
+EFFECTS_STREAM = 100  # np.random.default_rng([seed, EFFECTS_STREAM]): the effects' bootstrap
 _BLOCKS = ('human_block', 'block_1', 'block_2')
 _QUESTIONNAIRES = ('questionnaire_1', 'questionnaire_2')
 # The steps each setting goes into; on resume a setting may change while none of them is done.
@@ -438,6 +446,9 @@ class Study:
         sets = segment(bags, transition=PAPER_TRANSITION)
         report_dir = private_dir(self.paths.report_dir)
         analysis = write_session_analysis(sets, report_dir)
+        effects = self._effects(sets) if self.spec.sim_human else {}
+        if effects:
+            analysis['effects'] = effects
         write_json(self.paths.metrics, analysis, indent=2, ensure_ascii=False)
         metrics = {name: next(iter(by.values())) for name, by in analysis['conditions'].items()}
         comparison = next(name for name in analysis['figures'] if name.startswith('fig2b'))
@@ -469,8 +480,33 @@ class Study:
                      for name, m in metrics.items()},
             questionnaires=questionnaires,
             reproducibility=reproducibility,
+            effects=effects,
         )
         return {'report': str(path), 'metrics': str(self.paths.metrics)}
+
+    def _effects(self, sets: list) -> dict[str, dict[str, Any]]:
+        """Predicted (identified and true model) against recorded peak-variance ratios.
+
+        A simulated participant's true model is its subject file, so the gap between what the
+        synthesis predicted and what the blocks recorded splits into identification and
+        sampling error (:func:`hvroc_ros.core.group_stats.effect_gap`).
+        """
+        steps = self.state['steps']
+        positions = {s.condition: s.data[:, :, 0] for s in sets}
+        true_subject = self.spec.subject or config_file(DEFAULT_SUBJECT_FILE)
+        rng = np.random.default_rng([self.spec.seed, EFFECTS_STREAM])
+        effects = {}
+        for variability in ASSISTED:
+            predicted = predicted_peak_ratios(
+                Path(steps[f'synthesis_{variability}']['gains']), variability,
+                Path(steps['identification']['subject']), Path(true_subject),
+                overrides={'seed': self.spec.seed + 1},
+            )
+            effects[variability] = effect_gap(
+                predicted['identified'], predicted['true'], positions[variability],
+                positions['human'], rng,
+            )
+        return effects
 
     def run(self) -> Path:
         """Do every step not done yet; return the report's path."""

@@ -226,6 +226,28 @@ def _reproducibility_html(reproducibility: Mapping[str, Any]) -> str:
     return f'<table id="reproducibility">{rows}</table>'
 
 
+def _effects_html(effects: Mapping[str, Mapping[str, Any]]) -> str:
+    if not effects:
+        return ''
+    head = ('<tr><th>condition</th><th>predicted, identified model</th>'
+            '<th>predicted, true model</th><th>recorded [95 % CI]</th>'
+            '<th>identification error</th><th>sampling error</th></tr>')
+    rows = ''.join(
+        f'<tr><th>{_e(condition)}</th><td>{e["predicted_identified"]:.3f}</td>'
+        f'<td>{e["predicted_true"]:.3f}</td><td>{e["recorded"]:.3f} '
+        f'[{e["recorded_ci"][0]:.3f}, {e["recorded_ci"][1]:.3f}]</td>'
+        f'<td>{e["identification_error"]:+.3f}</td><td>{e["sampling_error"]:+.3f}</td></tr>'
+        for condition, e in effects.items()
+    )
+    return (
+        '<h2>Peak-variance ratio to human-only: predicted and recorded</h2>'
+        '<p class="note">Simulated participant: the gains were synthesised for the identified '
+        'model; the true model is the simulated one. The gap recorded - predicted (identified) '
+        'splits into identification error (true - identified) and sampling error (recorded - '
+        f'true).</p><table id="effects">{head}{rows}</table>'
+    )
+
+
 def render_report(
     *,
     participant: str,
@@ -234,6 +256,7 @@ def render_report(
     questionnaires: Mapping[str, Any],
     reproducibility: Mapping[str, Any],
     generated: str | None = None,
+    effects: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """Return the report as an HTML string (see :func:`write_report` for the arguments)."""
     ordered = [k for k in FIGURE_CAPTIONS if k in figures] + [
@@ -250,6 +273,7 @@ def render_report(
         f'<h1>{_e(title)}</h1><p class="note">Generated {_e(when)}.</p>'
         f'<h2>Figures</h2>{figure_html}'
         f'<h2>Objective metrics per condition</h2>{_metrics_html(metrics)}'
+        f'{_effects_html(effects or {})}'
         f'<h2>Questionnaires per condition</h2>{_questionnaires_html(questionnaires)}'
         f'<h2>Reproducibility</h2>{_reproducibility_html(reproducibility)}'
         '</body></html>\n'
@@ -264,6 +288,7 @@ def write_report(
     metrics: Mapping[str, Mapping[str, Any]],
     questionnaires: Mapping[str, Any],
     reproducibility: Mapping[str, Any],
+    effects: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> Path:
     """Write one self-contained HTML report for a participant and return its path.
 
@@ -287,6 +312,9 @@ def write_report(
     reproducibility : mapping
         Hashes (config, gains, subject, bags), software version, seed, condition order, ...;
         nested mappings are flattened to dotted keys.
+    effects : mapping of condition to mapping, optional
+        Per assisted condition :func:`hvroc_ros.core.group_stats.effect_gap`'s predicted and
+        recorded peak-variance ratios (simulated participants, whose true model is known).
 
     Returns
     -------
@@ -305,6 +333,7 @@ def write_report(
         metrics=metrics,
         questionnaires=questionnaires,
         reproducibility=reproducibility,
+        effects=effects,
     )
     folder = Path(out_dir)
     try:

@@ -9,6 +9,7 @@ from hvroc_ros.core.group_stats import (
     Comparison,
     bootstrap_ci,
     cohen_dz,
+    effect_gap,
     group_statistics,
     holm,
     paired_test,
@@ -88,3 +89,16 @@ def test_group_statistics_correct_the_family_and_decide_the_findings():
     assert first['wilcoxon_p_holm'] == pytest.approx(2 / 256)
     assert first['significant_wilcoxon'] and not second['significant_wilcoxon']
     assert stats['findings']['F1']['detected_wilcoxon'] is False  # needs both comparisons
+
+
+def test_the_effect_gap_adds_up_to_recorded_minus_predicted():
+    rng = np.random.default_rng(4)
+    reference = rng.normal(0.0, [0.0, 2.0, 1.0], size=(60, 3))  # peak variance about 4
+    trials = rng.normal(0.0, [0.0, 1.0, 0.5], size=(60, 3))  # about 1
+    recorded = trials[:, 1].var(ddof=1) / reference[:, 1].var(ddof=1)
+    gap = effect_gap(0.6, 0.4, trials, reference, np.random.default_rng(0), resamples=200)
+    assert gap['recorded'] == pytest.approx(recorded)
+    assert gap['recorded_ci'][0] < recorded < gap['recorded_ci'][1]
+    assert gap['identification_error'] == pytest.approx(-0.2)
+    assert gap['sampling_error'] == pytest.approx(recorded - 0.4)
+    assert gap['identification_error'] + gap['sampling_error'] == pytest.approx(recorded - 0.6)

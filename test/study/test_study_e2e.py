@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hvroc_ros.io.bag import bag_info
@@ -66,6 +67,33 @@ def test_study_completes_with_every_output(finished_study):
         info = bag_info(steps[name]['bag'])
         assert not info.needs_repair and info.message_count > 1000
     assert os.stat(root).st_mode & 0o777 == 0o700
+    # The study refreshed the dataset-level files at the root.
+    table = (out / 'participants.tsv').read_text().splitlines()
+    assert table[0].split('\t')[0] == 'participant_id'
+    assert [line.split('\t')[0] for line in table[1:]] == ['sub-P03']
+    assert json.loads((out / 'dataset_description.json').read_text())['BIDSVersion']
+
+
+def test_the_report_splits_the_gap_between_predicted_and_recorded_effects(finished_study):
+    out, _ = finished_study
+    root = out / 'sub-P03'
+    metrics = json.loads((root / 'report' / 'metrics.json').read_text())
+    peak = {c: next(iter(by.values()))['peak_var_p'] for c, by in metrics['conditions'].items()}
+    for condition in ('high', 'low'):
+        effect = metrics['effects'][condition]
+        # Recorded: the analysis's own peak variances of the two blocks (another code path).
+        assert effect['recorded'] == pytest.approx(peak[condition] / peak['human'], rel=1e-12)
+        low, high = effect['recorded_ci']
+        assert low < effect['recorded'] < high
+        # Predicted for the identified model: what the synthesis optimised and wrote.
+        with np.load(root / 'model' / f'gains_{condition}.npz') as archive:
+            written = json.loads(str(archive['metadata']))['ratios']['peak_var']
+        assert effect['predicted_identified'] == pytest.approx(written, rel=1e-9)
+        assert 0 < effect['predicted_true'] < 2
+        gap = effect['recorded'] - effect['predicted_identified']
+        assert effect['identification_error'] + effect['sampling_error'] == pytest.approx(gap)
+    html = (root / 'report' / 'sub-P03_report.html').read_text()
+    assert 'id="effects"' in html and 'identification error' in html
 
 
 def recording(out: Path, participant: str) -> bool:
