@@ -32,7 +32,7 @@ from hvroc_ros.io.files import private_dir, write_json, write_text
 from hvroc_ros.io.session_layout import LayoutError, StudyPaths, validate_pseudonym
 from hvroc_ros.study.answers import AnswersFileError, answers_filename, read_answers
 from hvroc_ros.study.procedure import ASSISTED, HUMAN_SESSION
-from hvroc_ros.study.report import _figure_html, format_number, metric_spec
+from hvroc_ros.study.report import figure_html, format_number, metric_spec
 
 CONDITIONS = ('human', *ASSISTED)
 TABLE_METRICS = ('peak_var_p', 'peak_var_time', 'end_var_p', 'time_to_target', 'movement_time',
@@ -236,7 +236,7 @@ def _table_html(columns: list[str], rows: list[dict]) -> str:
 def render_group_report(stats: Mapping[str, Any], columns: list[str], rows: list[dict],
                         figures: Mapping[str, Path], extra_html: str = '') -> str:
     """Return the self-contained HTML group report."""
-    figure_html = ''.join(_figure_html(key, path) for key, path in figures.items())
+    figure_html = ''.join(figure_html(key, path) for key, path in figures.items())
     n = len(stats['participants'])
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>HVROC group '

@@ -114,7 +114,8 @@ def metric_spec(key: str) -> tuple[str, str, float]:
     return key, '', 1.0
 
 
-def _figure_html(key: str, path: Path) -> str:
+def figure_html(key: str, path: Path) -> str:
+    """Return a figure (PNG file) as an embedded <figure> with its caption for ``key``."""
     try:
         data = Path(path).read_bytes()
     except OSError as exc:
@@ -262,7 +263,7 @@ def render_report(
     ordered = [k for k in FIGURE_CAPTIONS if k in figures] + [
         k for k in figures if k not in FIGURE_CAPTIONS
     ]
-    figure_html = ''.join(_figure_html(k, Path(figures[k])) for k in ordered) or (
+    figures_html = ''.join(figure_html(k, Path(figures[k])) for k in ordered) or (
         '<p class="note">No figures given.</p>'
     )
     when = generated or dt.datetime.now(dt.UTC).isoformat(timespec='seconds')
@@ -271,7 +272,7 @@ def render_report(
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f'<title>{_e(title)}</title><style>{_CSS}</style></head><body>'
         f'<h1>{_e(title)}</h1><p class="note">Generated {_e(when)}.</p>'
-        f'<h2>Figures</h2>{figure_html}'
+        f'<h2>Figures</h2>{figures_html}'
         f'<h2>Objective metrics per condition</h2>{_metrics_html(metrics)}'
         f'{_effects_html(effects or {})}'
         f'<h2>Questionnaires per condition</h2>{_questionnaires_html(questionnaires)}'
