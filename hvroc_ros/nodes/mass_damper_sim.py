@@ -61,11 +61,12 @@ from hvroc_ros.nodes._ros import (
 from hvroc_ros.session.events import TrialClock, take_event
 from hvroc_ros.session.guards import FollowerWindow, InputGuard, Reading
 from hvroc_ros.session.plant_side import SplitForcePlant
-from hvroc_ros.session.timing import LoopTimer
+from hvroc_ros.session.timing import DelayRecorder, LoopTimer, bare_loop, timing_warning
 
 NODE_NAME = 'mass_damper_sim'
 RNG_STREAM = 1  # np.random.default_rng([seed, RNG_STREAM]); the simulated participant uses 2
 INPUTS = ('human', 'automation')
+CALIBRATION_STEPS = 100  # periods of the bare timing loop before a realtime run
 PARAMETERS = (
     Param('dt', 'Sample time of the plant [s]', 1e-4, 0.1),
     Param('mass', 'Simulated mass m [kg]', 1e-3, 1e4),
@@ -156,6 +157,11 @@ class MassDamperSim(Node):
         self.step_index = 0
         self.epoch_ns = 0
         self.loop_timer = LoopTimer(self.dt_ns)
+        # Per input: lockstep, the round trip from a state's publication to its answer;
+        # realtime, the age of the value each step holds.
+        self.delays = {name: DelayRecorder() for name in INPUTS}
+        self.published_ns = 0
+        self.baseline: dict | None = None
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_QOS)
         self.input_subs = [
             self.create_subscription(
@@ -209,6 +215,7 @@ class MassDamperSim(Node):
         self.trial_clock.observe(self.stamp_ns)
         plant = self.plant
         self.state_pub.publish(state_message(self.stamp_ns, plant.p, plant.v, plant.effort))
+        self.published_ns = time.monotonic_ns()
 
     def _advance(self, readings: dict[str, Reading]) -> None:
         for name, reading in readings.items():
@@ -275,6 +282,8 @@ class MassDamperSim(Node):
             self._write_report({'refused': refusal, 'finished': False, 'steps': 0})
             return False
         lockstep = self.params['lockstep']
+        if not lockstep:  # this interpreter's bare loop, the baseline of the realtime figures
+            self.baseline = bare_loop(self.params['dt'], CALIBRATION_STEPS).as_dict()
         self.epoch_ns = 0 if lockstep else self.get_clock().now().nanoseconds
         self.get_logger().info(
             f'starting ({"lockstep" if lockstep else "realtime"}), epoch {self.epoch_ns} ns'
@@ -301,6 +310,10 @@ class MassDamperSim(Node):
                 if remaining <= 0:
                     break
                 executor.spin_once(timeout_sec=remaining / 1e9)
+            for name in self.params['lockstep_inputs']:
+                guard = self.inputs[name]
+                if guard.stamp_ns == stamp:
+                    self.delays[name].record(guard.received_ns - self.published_ns)
             if self.trial_clock.is_finished(stamp):
                 return True
             self._wait_for_followers(
@@ -360,6 +373,8 @@ class MassDamperSim(Node):
             self.loop_timer.record(now, deadline)
             for name, guard in self.inputs.items():  # not the answer to the newest state
                 self.late_inputs[name] += guard.stamp_ns != self.stamp_ns
+                if guard.received_ns is not None:
+                    self.delays[name].record(now - guard.received_ns)
             self._advance({name: guard.hold(now) for name, guard in self.inputs.items()})
             deadline += self.dt_ns
         return False
@@ -376,9 +391,18 @@ class MassDamperSim(Node):
             'follower_stalls': self.stalls,
             'dt': self.params['dt'],
         }
+        kind = 'round_trip' if self.params['lockstep'] else 'age'
+        report['inputs'] = {
+            name: {'kind': kind, **recorder.stats()} for name, recorder in self.delays.items()
+        }
         if not self.params['lockstep']:
-            report['timing'] = self.loop_timer.stats().as_dict()
+            timing = self.loop_timer.stats().as_dict()
+            report['timing'] = timing
+            report['baseline'] = self.baseline
             report['late_inputs'] = self.late_inputs
+            report['timing_warning'] = timing_warning(timing, self.params['dt'])
+            if report['timing_warning']:
+                self.get_logger().warning(f'timing: {report["timing_warning"]}')
         self.get_logger().info(
             f'{"finished" if finished else "stopped"}: {steps} steps in {wall_s:.2f} s '
             f'({report["steps_per_s"]:.0f} steps/s), {self.errors} errors'

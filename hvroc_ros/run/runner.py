@@ -39,7 +39,7 @@ from hvroc_ros.run.spec import (
     SessionSpec,
     check_spec,
 )
-from hvroc_ros.run.summary import summarise
+from hvroc_ros.run.summary import summarise, telemetry
 
 DRAIN_S = 0.5  # after the sim's last step, before the recorder is stopped
 
@@ -210,6 +210,7 @@ def _run(
         message_count=summary.message_count,
         errors=summary.errors,
         summary=summary.line,
+        telemetry=telemetry(report),
     )
     codes = {name: proc.returncode for name, proc in processes.procs.items()}
     return SessionResult(

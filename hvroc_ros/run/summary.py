@@ -78,12 +78,29 @@ def summarise(
     else:
         status = 'finished with errors'
     logged = ', '.join(f'{node} {n}' for node, n in sorted(errors.items()))
+    warning = report.get('timing_warning')
     line = (
         f'{head}: {status}, {len(complete)}/{len(recording.trials)} trials recorded '
         f'({analysed} analysed{f", {invalid} marked invalid" if invalid else ""}), '
         f'{steps:,} steps recorded{pace}{f", {lost:,} states lost" if lost else ""}, '
         f'{count:,} messages in {bag}, {sum(errors.values())} errors logged'
         + (f' ({logged})' if logged else '')
+        + (f', timing warning: {warning}' if warning else '')
         + tail
     )
     return RunSummary(line, ok, count, errors, steps, len(recording.trials), len(complete))
+
+
+TELEMETRY_KEYS = ('steps_per_s', 'timing', 'baseline', 'inputs', 'timing_warning')
+
+
+def telemetry(report: dict) -> dict:
+    """Return the timing part of the sim's report, for ``session.json`` and the study report.
+
+    Realtime: the loop's period and lateness (p50, p99, max [ms]) and deadline misses, the bare
+    timing loop measured in the same process before the first step (``baseline``), the age of
+    each input at each step and a warning when the loop missed more than 1 % of its deadlines
+    or its p99 period exceeded 1.5 dt. Lockstep: each input's round trip from the state's
+    publication to its answer.
+    """
+    return {key: report[key] for key in TELEMETRY_KEYS if report.get(key) is not None}

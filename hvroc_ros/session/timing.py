@@ -72,6 +72,44 @@ class LoopTimer:
         return loop_stats(self._starts[:n], self._deadlines[:n], self.period_ns)
 
 
+class DelayRecorder:
+    """Collects delays [ns] (an input's age or its round trip per step), preallocated."""
+
+    def __init__(self, capacity: int = 1_000_000) -> None:
+        self._delays = np.zeros(capacity, dtype=np.int64)
+        self.count = 0
+
+    def record(self, delay_ns: int) -> None:
+        """Note one delay."""
+        if self.count < self._delays.shape[0]:
+            self._delays[self.count] = delay_ns
+        self.count += 1
+
+    def stats(self) -> dict[str, float]:
+        """Return ``count`` and the median, p99 and max [ms] of the delays recorded so far."""
+        delays = self._delays[: min(self.count, self._delays.shape[0])] / 1e6
+        if delays.size == 0:
+            return {'count': 0, 'median_ms': 0.0, 'p99_ms': 0.0, 'max_ms': 0.0}
+        return {
+            'count': int(delays.size),
+            'median_ms': float(np.median(delays)),
+            'p99_ms': float(np.percentile(delays, 99)),
+            'max_ms': float(delays.max()),
+        }
+
+
+def timing_warning(stats: dict, dt_s: float) -> str:
+    """Return why a realtime loop's timing needs a look, or '' (misses > 1 %, p99 > 1.5 dt)."""
+    problems = []
+    steps = max(int(stats['steps']), 1)
+    if stats['misses'] > 0.01 * steps:
+        problems.append(f'{stats["misses"]} of {steps} deadlines missed '
+                        f'({stats["misses"] / steps:.1%})')
+    if stats['period_p99_ms'] > 1.5 * dt_s * 1e3:
+        problems.append(f'p99 period {stats["period_p99_ms"]:.2f} ms > 1.5 dt')
+    return '; '.join(problems)
+
+
 def loop_stats(starts_ns: np.ndarray, deadlines_ns: np.ndarray, period_ns: int) -> LoopStats:
     """Return :class:`LoopStats` from step start times and deadlines [ns] (equal sizes)."""
     starts = np.asarray(starts_ns, dtype=np.int64)

@@ -481,8 +481,16 @@ class Study:
             questionnaires=questionnaires,
             reproducibility=reproducibility,
             effects=effects,
+            timing={name: self._telemetry(name) for name in _BLOCKS},
         )
         return {'report': str(path), 'metrics': str(self.paths.metrics)}
+
+    def _telemetry(self, block: str) -> dict[str, Any]:
+        """Return the timing telemetry ``session.json`` holds for a block's run."""
+        step = self.state['steps'][block]
+        runs = read_session(Path(step['bag']).parent)['runs']
+        entry = next((r for r in runs if r['run'] == step['run']), {})
+        return entry.get('telemetry', {})
 
     def _effects(self, sets: list) -> dict[str, dict[str, Any]]:
         """Predicted (identified and true model) against recorded peak-variance ratios.

@@ -249,6 +249,33 @@ def _effects_html(effects: Mapping[str, Mapping[str, Any]]) -> str:
     )
 
 
+def _timing_html(timing: Mapping[str, Mapping[str, Any]]) -> str:
+    if not timing:
+        return ''
+    rows = []
+    for block, t in timing.items():
+        loop, baseline = t.get('timing'), t.get('baseline')
+        period = (f'{loop["period_median_ms"]:.3f} / {loop["period_p99_ms"]:.3f} / '
+                  f'{loop["period_max_ms"]:.3f} ms, {loop["misses"]} misses' if loop else
+                  'lockstep')
+        bare = (f'{baseline["period_p99_ms"]:.3f} ms p99, {baseline["misses"]} misses'
+                if baseline else '')
+        inputs = '; '.join(
+            f'{name} {d["kind"].replace("_", " ")} {d["median_ms"]:.3f} / {d["p99_ms"]:.3f} ms'
+            for name, d in t.get('inputs', {}).items()
+        )
+        rate = t.get('steps_per_s')
+        rows.append(
+            f'<tr><th>{_e(block)}</th><td>{format_number(rate, digits=4)}</td>'
+            f'<td>{_e(period)}</td><td>{_e(bare)}</td><td>{_e(inputs)}</td>'
+            f'<td>{_e(t.get("timing_warning") or "")}</td></tr>'
+        )
+    head = ('<tr><th>block</th><th>steps/s</th><th>period median / p99 / max</th>'
+            '<th>bare loop (same process)</th><th>inputs: median / p99</th>'
+            '<th>warning</th></tr>')
+    return f'<h2>Timing</h2><table id="timing">{head}{"".join(rows)}</table>'
+
+
 def render_report(
     *,
     participant: str,
@@ -258,6 +285,7 @@ def render_report(
     reproducibility: Mapping[str, Any],
     generated: str | None = None,
     effects: Mapping[str, Mapping[str, Any]] | None = None,
+    timing: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """Return the report as an HTML string (see :func:`write_report` for the arguments)."""
     ordered = [k for k in FIGURE_CAPTIONS if k in figures] + [
@@ -275,6 +303,7 @@ def render_report(
         f'<h2>Figures</h2>{figures_html}'
         f'<h2>Objective metrics per condition</h2>{_metrics_html(metrics)}'
         f'{_effects_html(effects or {})}'
+        f'{_timing_html(timing or {})}'
         f'<h2>Questionnaires per condition</h2>{_questionnaires_html(questionnaires)}'
         f'<h2>Reproducibility</h2>{_reproducibility_html(reproducibility)}'
         '</body></html>\n'
@@ -290,6 +319,7 @@ def write_report(
     questionnaires: Mapping[str, Any],
     reproducibility: Mapping[str, Any],
     effects: Mapping[str, Mapping[str, Any]] | None = None,
+    timing: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> Path:
     """Write one self-contained HTML report for a participant and return its path.
 
@@ -316,6 +346,8 @@ def write_report(
     effects : mapping of condition to mapping, optional
         Per assisted condition :func:`hvroc_ros.core.group_stats.effect_gap`'s predicted and
         recorded peak-variance ratios (simulated participants, whose true model is known).
+    timing : mapping of block to mapping, optional
+        Each block's telemetry (:func:`hvroc_ros.run.summary.telemetry`, from ``session.json``).
 
     Returns
     -------
@@ -335,6 +367,7 @@ def write_report(
         questionnaires=questionnaires,
         reproducibility=reproducibility,
         effects=effects,
+        timing=timing,
     )
     folder = Path(out_dir)
     try:

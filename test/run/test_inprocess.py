@@ -102,12 +102,21 @@ def test_metadata_sidecars_and_session_file_match(both_transports):
         json.loads((d / 'run-01_report.json').read_text()) for d in (dds_dir, in_dir)
     )
     assert in_report['steps'] == dds_report['steps'] and in_report['finished']
+    # Telemetry: each lockstep step's round trip, per input, in the report and session.json.
+    for report in (dds_report, in_report):
+        for name in ('human', 'automation'):
+            trip = report['inputs'][name]
+            assert trip['kind'] == 'round_trip' and trip['count'] == report['steps'] + 1
+    # Handing messages over in memory is faster than a hop through DDS to another process.
+    assert in_report['inputs']['human']['median_ms'] < dds_report['inputs']['human']['median_ms']
     if chain == 'robot':
         bridge = [json.loads((d / 'run-01_bridge.json').read_text()) for d in (dds_dir, in_dir)]
         assert bridge[0]['forces'] == bridge[1]['forces'] == dds_report['steps'] + 1
         assert bridge[0]['tracking'] == bridge[1]['tracking']
     runs_of = [json.loads((d / 'session.json').read_text())['runs'][0] for d in (dds_dir, in_dir)]
     assert [r['transport'] for r in runs_of] == ['dds', 'inprocess']
+    assert [r['telemetry']['inputs'] for r in runs_of] == [
+        dds_report['inputs'], in_report['inputs']]
     assert [r['status'] for r in runs_of] == ['complete', 'complete']
     assert 'lockstep in-process: ok' in in_line and 'lockstep: ok' in dds_line
     assert (in_dir / 'run-01_logs' / 'inprocess.log').exists()

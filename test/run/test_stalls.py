@@ -103,3 +103,26 @@ def test_a_stalled_participant_marks_the_trials_it_could_not_act_on(tmp_path):
         and all(t.due_ns + k * round(t.dt * 1e9) in recording.states for k in range(t.samples))
     ]
     assert sum(said) == len(complete_invalid)
+
+
+def test_a_stalled_sim_in_realtime_ends_with_a_timing_warning_and_its_telemetry(tmp_path):
+    code, output, report, _ = stalled_session(
+        tmp_path, 'hvroc_ros.nodes.mass_damper_sim', '--realtime', trials=6
+    )
+    assert code == 1, output  # the inputs went stale over the stall: errors logged
+    timing, steps = report['timing'], report['steps']
+    period_ms = report['dt'] * 1e3
+    # The stopped loop released the stalled steps back to back: about STALL_S / dt misses.
+    assert timing['misses'] >= 0.5 * STALL_S / report['dt'] > 0.01 * steps
+    assert timing['period_max_ms'] > 0.5 * STALL_S * 1e3
+    assert f'{timing["misses"]} of {steps} deadlines missed' in report['timing_warning']
+    assert 'timing warning: ' in output, output
+    assert report['baseline']['steps'] == 100 and report['baseline']['period_ms'] == period_ms
+    for name in ('human', 'automation'):
+        age = report['inputs'][name]
+        assert age['kind'] == 'age' and age['count'] >= steps - 1
+        assert age['max_ms'] > 0.5 * STALL_S * 1e3  # the values held over the stall aged
+    session = json.loads((tmp_path / 'sub-P01' / 'ses-01' / 'session.json').read_text())
+    telemetry = session['runs'][0]['telemetry']
+    assert telemetry['timing'] == timing and telemetry['inputs'] == report['inputs']
+    assert telemetry['timing_warning'] == report['timing_warning']
