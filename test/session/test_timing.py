@@ -1,8 +1,15 @@
 """Loop timing statistics."""
 
 import numpy as np
+import pytest
 
-from hvroc_ros.session.timing import LoopTimer, bare_loop, loop_stats
+from hvroc_ros.session.timing import (
+    DelayRecorder,
+    LoopTimer,
+    bare_loop,
+    loop_stats,
+    timing_warning,
+)
 
 MS = 1_000_000
 
@@ -25,3 +32,23 @@ def test_timer_and_bare_loop():
     stats = bare_loop(0.002, 50)
     assert stats.steps == 50
     assert 1.0 < stats.period_median_ms < 3.0
+
+
+def test_delay_recorder_quantiles_in_ms():
+    recorder = DelayRecorder(capacity=1000)
+    assert recorder.stats() == {'count': 0, 'median_ms': 0.0, 'p99_ms': 0.0, 'max_ms': 0.0}
+    for delay_us in range(1, 102):  # 1 .. 101 us
+        recorder.record(delay_us * 1000)
+    stats = recorder.stats()
+    assert stats['count'] == 101
+    assert stats['median_ms'] == 0.051 and stats['max_ms'] == 0.101
+    assert stats['p99_ms'] == pytest.approx(0.100)  # numpy's linear rule: 1 + 0.99 * 100 us
+
+
+def test_timing_warning_thresholds():
+    quiet = {'steps': 1000, 'misses': 10, 'period_p99_ms': 15.0}
+    assert timing_warning(quiet, 0.01) == ''  # 1 % and 1.5 dt are still fine
+    missed = {**quiet, 'misses': 11}
+    assert timing_warning(missed, 0.01) == '11 of 1000 deadlines missed (1.1%)'
+    slow = {**quiet, 'period_p99_ms': 15.5}
+    assert timing_warning(slow, 0.01) == 'p99 period 15.50 ms > 1.5 dt'
