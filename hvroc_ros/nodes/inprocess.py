@@ -71,6 +71,11 @@ class BusPublisher:
         """Return the number of subscriptions on the topic."""
         return len(self.bus.subscriptions.get(self.topic_name, ()))
 
+    def wait_for_all_acked(self, timeout: Any = None) -> bool:
+        """Deliver what is queued; on the bus a delivered message is acknowledged."""
+        self.bus.drain()
+        return True
+
 
 class BusSubscription:
     """A subscription on the bus; ``raw`` ones get the message's CDR bytes."""

@@ -31,6 +31,7 @@ import time
 import numpy as np
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -67,6 +68,7 @@ NODE_NAME = 'mass_damper_sim'
 RNG_STREAM = 1  # np.random.default_rng([seed, RNG_STREAM]); the simulated participant uses 2
 INPUTS = ('human', 'automation')
 CALIBRATION_STEPS = 100  # periods of the bare timing loop before a realtime run
+ACK_TIMEOUT_S = 10.0  # wait at most this long at the end for the last states to be received
 PARAMETERS = (
     Param('dt', 'Sample time of the plant [s]', 1e-4, 0.1),
     Param('mass', 'Simulated mass m [kg]', 1e-3, 1e4),
@@ -292,6 +294,13 @@ class MassDamperSim(Node):
         self._publish()
         finished = self._run_lockstep(executor) if lockstep else self._run_realtime(executor)
         wall = time.monotonic() - started
+        # The last states may still be in flight (the recorder follows up to follower_window
+        # steps behind); once this process exits, what no subscriber has acknowledged is lost.
+        if not self.state_pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+            self._error(
+                f'the last states were not acknowledged by every subscriber of {STATE_TOPIC} '
+                f'within {ACK_TIMEOUT_S} s; the bag may miss them'
+            )
         self._report(finished, wall)
         return finished
 
