@@ -190,8 +190,9 @@ def predicted_peak_ratios(
     of :func:`synthesize_to_file` (``config``, ``variability``, ``overrides``).
     """
     settings = load_hvroc_settings(config or config_file('hvroc.yaml'), variability, overrides)
-    model = solve_human(load_subject(model_subject).subject)
-    gains = load_gains(gains_file, model).gains
+    subject = load_subject(model_subject).subject
+    model = solve_human(subject)
+    gains = load_gains(gains_file, subject).gains
     truth = solve_human(load_subject(true_subject).subject)
     return {
         'identified': ratios_with_gains(model, settings, gains).peak_var,
