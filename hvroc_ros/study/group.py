@@ -236,7 +236,7 @@ def _table_html(columns: list[str], rows: list[dict]) -> str:
 def render_group_report(stats: Mapping[str, Any], columns: list[str], rows: list[dict],
                         figures: Mapping[str, Path], extra_html: str = '') -> str:
     """Return the self-contained HTML group report."""
-    figure_html = ''.join(figure_html(key, path) for key, path in figures.items())
+    figures_html = ''.join(figure_html(key, path) for key, path in figures.items())
     n = len(stats['participants'])
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>HVROC group '
@@ -250,7 +250,7 @@ def render_group_report(stats: Mapping[str, Any], columns: list[str], rows: list
         'mean log difference); F4 is an equivalence test (TOST, ratio within 1/1.5 .. 1.5); '
         'intervals are 95 % percentile bootstraps over participants.</p>'
         f'<h2>Findings</h2>{_findings_html(stats)}<h2>Tests</h2>{_tests_html(stats)}'
-        f'{extra_html}<h2>Figures</h2>{figure_html}'
+        f'{extra_html}<h2>Figures</h2>{figures_html}'
         f'<h2>Participants</h2>{_table_html(columns, rows)}</body></html>\n'
     )
 
