@@ -78,11 +78,13 @@ from hvroc_ros.io.files import write_json
 from hvroc_ros.nodes._params import Param
 from hvroc_ros.nodes._robot import DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
 from hvroc_ros.nodes._ros import read_state, run_node, stamp_to_ns, wrench_message
-from hvroc_ros.robot.bridge import Bridge, BridgeSettings, Command, CycleTimes, JointOrder
+from hvroc_ros.robot.bridge import Bridge, BridgeSettings, Command, JointOrder
 from hvroc_ros.robot.model import start_configuration
 from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis, unit_direction
+from hvroc_ros.session.timing import DurationRecorder
 
 NODE_NAME = 'iiwa_admittance_bridge'
+CALLBACK_CAPACITY = 200_000  # callback durations kept for the report (later ones counted)
 COMMAND_ON = ('joint_states', 'state')
 PARAMETERS = (
     *ROBOT_PARAMETERS,
@@ -176,7 +178,10 @@ class IiwaAdmittanceBridge(RobotNode):
         self.stale_targets = 0  # joint states stamped after the newest state (lockstep: 0)
         self._refusing = False
         # Callback durations: wall clock, and CPU time of this thread (without preemption).
-        self.times = {name: (CycleTimes(), CycleTimes()) for name in ('state', 'joint_state')}
+        self.times = {
+            name: (DurationRecorder(CALLBACK_CAPACITY), DurationRecorder(CALLBACK_CAPACITY))
+            for name in ('state', 'joint_state')
+        }
         self.get_logger().info(
             f'{robot.name}: flange {robot.ee_frame}, task axis through '
             f'{np.round(axis.origin, 6).tolist()} m along {axis.direction.tolist()}, commands '
@@ -305,7 +310,7 @@ class IiwaAdmittanceBridge(RobotNode):
             'command_on': self.params['command_on'],
             'tracking': bridge.stats.summary(),
             **{
-                f'{name}_callback': {'wall': wall.summary(), 'cpu': cpu.summary()}
+                f'{name}_callback': {'wall': wall.stats('us'), 'cpu': cpu.stats('us')}
                 for name, (wall, cpu) in self.times.items()
             },
         }

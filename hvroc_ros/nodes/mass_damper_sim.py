@@ -62,7 +62,7 @@ from hvroc_ros.nodes._ros import (
 from hvroc_ros.session.events import TrialClock, take_event
 from hvroc_ros.session.guards import FollowerWindow, InputGuard, Reading
 from hvroc_ros.session.plant_side import SplitForcePlant
-from hvroc_ros.session.timing import DelayRecorder, LoopTimer, bare_loop, timing_warning
+from hvroc_ros.session.timing import DurationRecorder, LoopTimer, bare_loop, timing_warning
 
 NODE_NAME = 'mass_damper_sim'
 RNG_STREAM = 1  # np.random.default_rng([seed, RNG_STREAM]); the simulated participant uses 2
@@ -161,7 +161,7 @@ class MassDamperSim(Node):
         self.loop_timer = LoopTimer(self.dt_ns)
         # Per input: lockstep, the round trip from a state's publication to its answer;
         # realtime, the age of the value each step holds.
-        self.delays = {name: DelayRecorder() for name in INPUTS}
+        self.delays = {name: DurationRecorder() for name in INPUTS}
         self.published_ns = 0
         self.baseline: dict | None = None
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_QOS)

@@ -319,32 +319,3 @@ class JointOrder:
         if len(values) != len(names):
             raise ParameterError(f'joint state: {len(values)} {what} for {len(names)} names')
         return np.asarray(values, dtype=float)[self.indices(names)]
-
-
-class CycleTimes:
-    """Durations of a callback [ns], preallocated so that timing a callback costs no allocation.
-
-    After ``capacity`` durations the later ones are counted, not kept.
-    """
-
-    def __init__(self, capacity: int = 200_000) -> None:
-        self._ns = np.zeros(int(capacity), dtype=np.int64)
-        self.count = 0
-
-    def record(self, duration_ns: int) -> None:
-        """Note one duration."""
-        if self.count < self._ns.shape[0]:
-            self._ns[self.count] = duration_ns
-        self.count += 1
-
-    def summary(self) -> dict[str, float]:
-        """Return count and median / p99 / max [us] (zeros if empty)."""
-        kept = self._ns[: min(self.count, self._ns.shape[0])] / 1e3
-        if kept.size == 0:
-            return {'count': 0, 'median_us': 0.0, 'p99_us': 0.0, 'max_us': 0.0}
-        return {
-            'count': self.count,
-            'median_us': float(np.median(kept)),
-            'p99_us': float(np.percentile(kept, 99)),
-            'max_us': float(kept.max()),
-        }

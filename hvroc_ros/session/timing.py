@@ -72,29 +72,36 @@ class LoopTimer:
         return loop_stats(self._starts[:n], self._deadlines[:n], self.period_ns)
 
 
-class DelayRecorder:
-    """Collects delays [ns] (an input's age or its round trip per step), preallocated."""
+NS_PER_UNIT = {'us': 1e3, 'ms': 1e6}
+
+
+class DurationRecorder:
+    """Durations [ns]: a callback's, an input's age or its round trip.
+
+    Preallocated, so that noting one costs no allocation; after ``capacity`` the later ones are
+    counted, not kept.
+    """
 
     def __init__(self, capacity: int = 1_000_000) -> None:
-        self._delays = np.zeros(capacity, dtype=np.int64)
+        self._ns = np.zeros(int(capacity), dtype=np.int64)
         self.count = 0
 
-    def record(self, delay_ns: int) -> None:
-        """Note one delay."""
-        if self.count < self._delays.shape[0]:
-            self._delays[self.count] = delay_ns
+    def record(self, duration_ns: int) -> None:
+        """Note one duration."""
+        if self.count < self._ns.shape[0]:
+            self._ns[self.count] = duration_ns
         self.count += 1
 
-    def stats(self) -> dict[str, float]:
-        """Return ``count`` and the median, p99 and max [ms] of the delays recorded so far."""
-        delays = self._delays[: min(self.count, self._delays.shape[0])] / 1e6
-        if delays.size == 0:
-            return {'count': 0, 'median_ms': 0.0, 'p99_ms': 0.0, 'max_ms': 0.0}
+    def stats(self, unit: str = 'ms') -> dict[str, float]:
+        """Return ``count`` and median, p99 and max in ``unit`` (us or ms), zeros if empty."""
+        kept = self._ns[: min(self.count, self._ns.shape[0])] / NS_PER_UNIT[unit]
+        if kept.size == 0:
+            return {'count': 0, f'median_{unit}': 0.0, f'p99_{unit}': 0.0, f'max_{unit}': 0.0}
         return {
-            'count': int(delays.size),
-            'median_ms': float(np.median(delays)),
-            'p99_ms': float(np.percentile(delays, 99)),
-            'max_ms': float(delays.max()),
+            'count': self.count,
+            f'median_{unit}': float(np.median(kept)),
+            f'p99_{unit}': float(np.percentile(kept, 99)),
+            f'max_{unit}': float(kept.max()),
         }
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.robot.arm_sim import RobotSim
-from hvroc_ros.robot.bridge import Bridge, BridgeSettings, CycleTimes, JointOrder, TrackingStats
+from hvroc_ros.robot.bridge import Bridge, BridgeSettings, JointOrder, TrackingStats
 from hvroc_ros.robot.model import flange_jacobian, flange_placement
 from hvroc_ros.robot.tracking import IKSettings, TrackingError, tracking_error
 from hvroc_ros.robot.wrench import REASON_SINGULAR
@@ -165,12 +165,3 @@ def test_tracking_stats_and_cycle_times():
     assert summary['along_max'] == pytest.approx(4e-3)
     assert summary['along_rms'] == pytest.approx(np.sqrt((9e-6 + 16e-6) / 2))
     assert TrackingStats().summary()['along_rms'] == 0.0
-    times = CycleTimes(capacity=2)
-    for ns in (1000, 3000, 999_000):
-        times.record(ns)
-    assert times.summary() == {
-        'count': 3,
-        'median_us': 2.0,
-        'p99_us': pytest.approx(2.98),
-        'max_us': 3.0,
-    }

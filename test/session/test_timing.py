@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hvroc_ros.session.timing import (
-    DelayRecorder,
+    DurationRecorder,
     LoopTimer,
     bare_loop,
     loop_stats,
@@ -34,8 +34,8 @@ def test_timer_and_bare_loop():
     assert 1.0 < stats.period_median_ms < 3.0
 
 
-def test_delay_recorder_quantiles_in_ms():
-    recorder = DelayRecorder(capacity=1000)
+def test_duration_recorder_quantiles_in_ms_and_us():
+    recorder = DurationRecorder(capacity=1000)
     assert recorder.stats() == {'count': 0, 'median_ms': 0.0, 'p99_ms': 0.0, 'max_ms': 0.0}
     for delay_us in range(1, 102):  # 1 .. 101 us
         recorder.record(delay_us * 1000)
@@ -43,6 +43,12 @@ def test_delay_recorder_quantiles_in_ms():
     assert stats['count'] == 101
     assert stats['median_ms'] == 0.051 and stats['max_ms'] == 0.101
     assert stats['p99_ms'] == pytest.approx(0.100)  # numpy's linear rule: 1 + 0.99 * 100 us
+    kept_two = DurationRecorder(capacity=2)
+    for ns in (1000, 3000, 999_000):  # the third is counted, not kept
+        kept_two.record(ns)
+    assert kept_two.stats('us') == {
+        'count': 3, 'median_us': 2.0, 'p99_us': pytest.approx(2.98), 'max_us': 3.0,
+    }
 
 
 def test_timing_warning_thresholds():
