@@ -106,7 +106,6 @@ class Bus:
         self.publishers: dict[str, list[BusPublisher]] = {}
         self.subscriptions: dict[str, list[BusSubscription]] = {}
         self.queue: deque[tuple[BusSubscription, Any]] = deque()
-        self.delivered = 0
 
     def add(self, endpoint: BusPublisher | BusSubscription) -> None:
         """Put an endpoint into the graph."""
@@ -137,7 +136,6 @@ class Bus:
             sub, msg = self.queue.popleft()
             sub.callback(msg)
             count += 1
-        self.delivered += count
         return count
 
     def endpoint_info(self, topic: str, *, publishers: bool) -> list[TopicEndpointInfo]:
@@ -309,8 +307,7 @@ def run_graph(names: Sequence[str]) -> bool:
             connect = getattr(built[spec.name], 'connect', None)
             if spec.name != graph.SIM and connect is not None:
                 connect(executor)
-        finished = built[graph.SIM].run(executor)
-        bus.drain()
+        finished = built[graph.SIM].run(executor)  # it drains the bus before it returns
     finally:
         for name in [graph.SIM, *graph.stop_order(mode)]:
             if name in built:

@@ -245,6 +245,7 @@ class MassDamperSim(Node):
         publishers = [(self.state_pub, self.params['min_subscribers'])]
         subscriptions = [self.events_sub, *self.input_subs]
         followers = len(self.followers.progress) if self.params['lockstep'] else 0
+
         def ready() -> bool:
             return (
                 matched(publishers, subscriptions)
@@ -305,7 +306,7 @@ class MassDamperSim(Node):
         return finished
 
     def _run_lockstep(self, executor: Executor) -> bool:
-        waited = [self.inputs[name] for name in self.params['lockstep_inputs']]
+        waited = {name: self.inputs[name] for name in self.params['lockstep_inputs']}
         timeout_ns = round(self.params['lockstep_timeout'] * 1e9)
         # The first answers cross every link of the chain for the first time (transient-local
         # history, a late match), so they get the start-up timeout.
@@ -314,13 +315,12 @@ class MassDamperSim(Node):
             stamp = self.stamp_ns
             wait_ns = first_timeout_ns if self.step_index == 0 else timeout_ns
             deadline = time.monotonic_ns() + wait_ns
-            while rclpy.ok() and not all(g.has_answer(stamp) for g in waited):
+            while rclpy.ok() and not all(g.has_answer(stamp) for g in waited.values()):
                 remaining = deadline - time.monotonic_ns()
                 if remaining <= 0:
                     break
                 executor.spin_once(timeout_sec=remaining / 1e9)
-            for name in self.params['lockstep_inputs']:
-                guard = self.inputs[name]
+            for name, guard in waited.items():
                 if guard.stamp_ns == stamp:
                     self.delays[name].record(guard.received_ns - self.published_ns)
             if self.trial_clock.is_finished(stamp):
@@ -331,7 +331,7 @@ class MassDamperSim(Node):
             now = time.monotonic_ns()
             self._advance(
                 {
-                    name: guard.matching(stamp) if guard in waited else guard.hold(now)
+                    name: guard.matching(stamp) if name in waited else guard.hold(now)
                     for name, guard in self.inputs.items()
                 }
             )

@@ -97,14 +97,20 @@ INPROCESS = 'inprocess'  # the one process of the in-process transport (and its 
 INPROCESS_MODULE = 'hvroc_ros.nodes.inprocess'
 
 
-def _start(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> tuple[str, str]:
-    """Start the graph; return the names of the processes holding the sim and the recorder."""
+def process_names(spec: SessionSpec) -> tuple[str, str]:
+    """Return the names of the processes that hold the sim and the recorder."""
+    if spec.transport == 'inprocess':
+        return INPROCESS, INPROCESS
+    return graph.SIM, graph.RECORDER
+
+
+def _start(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> None:
+    """Start the graph: one process per node, or all of them in one."""
     if spec.transport == 'inprocess':
         processes.start_module(INPROCESS, INPROCESS_MODULE, [n.name for n in graph.nodes(mode)])
-        return INPROCESS, INPROCESS
+        return
     for node in graph.nodes(mode):
         processes.start(node)
-    return graph.SIM, graph.RECORDER
 
 
 def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> str:
@@ -115,9 +121,9 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
         for sig in (signal.SIGINT, signal.SIGTERM)
     }
     failure = ''
-    recorder = graph.RECORDER
+    sim, recorder = process_names(spec)
     try:
-        sim, recorder = _start(spec, processes, mode)
+        _start(spec, processes, mode)
         started = time.monotonic()
         while sim not in processes.exited():
             early = processes.exited()
@@ -142,7 +148,7 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
         processes.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    code = processes.procs[recorder].returncode if recorder in processes.procs else None
+    code = processes.procs[recorder].returncode
     if not failure and code != 0:
         failure = f'the recorder exited with {code} (see its log)'
     return failure
@@ -197,11 +203,7 @@ def _run(
     head = f'hvroc session: {label} {spec.condition} {pace}{transport}'
     # A killed recorder leaves an unclosed bag: repair it here, so the summary and the next
     # reader see what it holds.
-    killed = any(
-        processes.procs[name].returncode != 0
-        for name in (graph.RECORDER, INPROCESS)
-        if name in processes.procs
-    )
+    killed = processes.procs[process_names(spec)[1]].returncode != 0
     summary = summarise(head, bag, report, failure, repair_if_needed(bag) if killed else None)
     update_run(
         session_dir,
