@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from hvroc_ros.analysis.segment import segment
+from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.core.hvroc import HvrocResult, ratios_with_gains, synthesize
@@ -65,7 +66,7 @@ def identify_from_bags(
     """
     for bag in bags:
         require_closed(bag)
-    start = load_subject(start_file or config_file('subject_paper.yaml')).subject
+    start = load_subject(start_file or config_file(DEFAULT_SUBJECT_FILE)).subject
     trials = segment(bags, condition='human', transition=transition)[0]
     if abs(trials.dt - start.dt) > 1e-12:
         raise IdentifyError(

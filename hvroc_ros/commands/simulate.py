@@ -21,6 +21,7 @@ from hvroc_ros.commands._args import (
     output_file_or_stdout,
 )
 from hvroc_ros.commands._run import command
+from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.automation import coupled_loop
 from hvroc_ros.core.human import HumanModel, solve_human
 from hvroc_ros.core.metrics import peak, time_to_target
@@ -97,7 +98,7 @@ def _summary(document: dict[str, Any]) -> str:
 @command
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
-    subject = load_subject(args.subject or config_file('subject_paper.yaml')).subject
+    subject = load_subject(args.subject or config_file(DEFAULT_SUBJECT_FILE)).subject
     if args.horizon is not None:
         subject = replace(subject, horizon=args.horizon)
     model = solve_human(subject)

@@ -122,6 +122,16 @@ class StudySpec:
     transport: str = 'dds'
 
 
+def simulated_subject_file(spec: StudySpec) -> Path:
+    """Return the simulated participant's subject file (``spec.subject``, else the paper's)."""
+    return Path(spec.subject or config_file(DEFAULT_SUBJECT_FILE))
+
+
+def synthesis_overrides(spec: StudySpec) -> dict[str, Any]:
+    """Return the synthesis settings the study changes (the optimiser's seed)."""
+    return {'seed': spec.seed + 1}
+
+
 def condition_order(participant: str) -> tuple[str, str]:
     """AB/BA from the participant's number: odd -> (high, low), even -> (low, high)."""
     digits = re.findall(r'\d+', validate_pseudonym(participant))
@@ -147,7 +157,7 @@ def check_study_spec(spec: StudySpec) -> None:
             '--transport inprocess needs --sim-human and runs no display (a person and a '
             'screen need the DDS graph)'
         )
-    subject = load_subject(spec.subject or config_file('subject_paper.yaml')).subject
+    subject = load_subject(simulated_subject_file(spec)).subject
     last_session = HUMAN_SESSION + len(ASSISTED)
     if spec.seed + last_session > MAX_SEED:
         raise StudyError(f'--seed {spec.seed}: block seeds are seed + session (up to '
@@ -193,7 +203,7 @@ def _hashes(spec: StudySpec) -> dict[str, str]:
     files = {
         'config/session.yaml': config_file('session.yaml'),
         'config/hvroc.yaml': config_file('hvroc.yaml'),
-        'simulated participant': spec.subject or config_file('subject_paper.yaml'),
+        'simulated participant': simulated_subject_file(spec),
     }
     return {name: sha256_file(path) for name, path in files.items()}
 
@@ -417,7 +427,7 @@ class Study:
         out = self.paths.gains(variability)
         subject = Path(self.state['steps']['identification']['subject'])
         result, _ = synthesize_to_file(
-            subject, variability, out, overrides={'seed': self.spec.seed + 1}
+            subject, variability, out, overrides=synthesis_overrides(self.spec)
         )
         ratios = result.ratios
         self.say(f'{variability}: peak-variance ratio {ratios.peak_var:.3f}, end-variance ratio '
@@ -501,14 +511,13 @@ class Study:
         """
         steps = self.state['steps']
         positions = {s.condition: s.data[:, :, 0] for s in sets}
-        true_subject = self.spec.subject or config_file(DEFAULT_SUBJECT_FILE)
         rng = np.random.default_rng([self.spec.seed, EFFECTS_STREAM])
         effects = {}
         for variability in ASSISTED:
             predicted = predicted_peak_ratios(
                 Path(steps[f'synthesis_{variability}']['gains']), variability,
-                Path(steps['identification']['subject']), Path(true_subject),
-                overrides={'seed': self.spec.seed + 1},
+                Path(steps['identification']['subject']), simulated_subject_file(self.spec),
+                overrides=synthesis_overrides(self.spec),
             )
             effects[variability] = effect_gap(
                 predicted['identified'], predicted['true'], positions[variability],
