@@ -167,6 +167,11 @@ def bootstrap_ci(
     values = values[np.isfinite(values)]
     if values.size == 0:
         return float('nan'), float('nan')
+    return percentile_interval(values, level)
+
+
+def percentile_interval(values: np.ndarray, level: float) -> tuple[float, float]:
+    """Return the central ``level`` interval of bootstrap ``values`` (K,) by percentiles."""
     tail = 100 * (1 - level) / 2
     low, high = np.percentile(values, [tail, 100 - tail])
     return float(low), float(high)
@@ -348,9 +353,7 @@ def ratio_ci(
         a = trials[rng.integers(0, trials.shape[0], trials.shape[0])]
         b = reference[rng.integers(0, reference.shape[0], reference.shape[0])]
         values[index] = peak(a) / peak(b)
-    tail = 100 * (1 - level) / 2
-    low, high = np.percentile(values, [tail, 100 - tail])
-    return float(ratio), float(low), float(high)
+    return (float(ratio), *percentile_interval(values, level))
 
 
 def effect_gap(
