@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.stats
 
 from hvroc_ros.cli import main
 from hvroc_ros.cohort.cluster import dask_client
@@ -211,3 +212,26 @@ def test_group_refuses_a_root_without_completed_participants(tmp_path, capsys):
     assert code == 2 and len(err) == 1 and 'at least 2' in err[0], err
     assert not (tmp_path / 'g').exists()
     assert sorted(p.name for p in (tmp_path / 'root').iterdir()) == ['sub-P01']
+
+
+@pytest.mark.slow
+def test_power_over_a_tiny_grid_through_the_command_line(tmp_path):
+    out = tmp_path / 'power'
+    code = main(['power', '--population', str(population_file(tmp_path)), '--participants',
+                 '2,3', '--reaches', '20', '--repeats', '3', '--seed', '1', '--workers', '1',
+                 '--out', str(out)])
+    assert code == 0
+    document = json.loads((out / 'power.json').read_text())
+    assert document['repeats'] == 3 and document['pool_size'] == 3
+    rows = document['rows']
+    cells = {(row['participants'], row['reaches'], row['finding'], row['test']) for row in rows}
+    assert {(p, r, f) for p, r, f, _ in cells} == {
+        (p, 20, f) for p in (2, 3) for f in ('F1', 'F2', 'F3', 'F4')}
+    for row in rows:
+        detected = round(row['power'] * 3)
+        assert row['power'] == pytest.approx(detected / 3)
+        # Clopper-Pearson 95 % from the beta quantiles, computed here.
+        low = 0.0 if detected == 0 else scipy.stats.beta.ppf(0.025, detected, 4 - detected)
+        high = 1.0 if detected == 3 else scipy.stats.beta.ppf(0.975, detected + 1, 3 - detected)
+        assert row['ci'] == pytest.approx([low, high])
+    assert (out / 'power.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
