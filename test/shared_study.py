@@ -14,8 +14,10 @@ from pathlib import Path
 import pytest
 
 PARTICIPANT = 'P03'  # odd: high, then low
-OPTIONS = ('--sim-human', '--trials', '12', '--assisted-trials', '6', '--seed', '2',
-           '--transport', 'inprocess')
+# 40 reaches (20 analysed) identify faster than 12: the fit of a few noisy reaches wanders.
+HUMAN_TRIALS, ASSISTED_TRIALS, SEED = 40, 6, 2
+OPTIONS = ('--sim-human', '--trials', str(HUMAN_TRIALS), '--assisted-trials',
+           str(ASSISTED_TRIALS), '--seed', str(SEED), '--transport', 'inprocess')
 
 
 def study(out: Path, *extra: str) -> subprocess.CompletedProcess:

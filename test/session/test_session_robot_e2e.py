@@ -2,7 +2,9 @@
 
 The simulated participant's force reaches the mass only through ``iiwa_sim`` (τ = Jᵀ F) and the
 bridge's least-squares wrench estimate; the recorded reaches must still have the core's exact
-moments, and the force the sim used must equal the force the participant applied.
+moments, and the force the sim used must equal the force the participant applied. The chain's
+node logic is under test, not DDS: the session runs on the in-process transport, whose bags equal
+the DDS graph's with the robot chain (test/run/test_inprocess.py).
 """
 
 import json
@@ -21,6 +23,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 def test_robot_in_the_loop_keeps_the_human_statistics(tmp_path, model):
     result = run_session(SessionSpec(
         'S02', 'human', tmp_path, trials=TRIALS, seed=1, overrides=HOLD, timeout_s=300,
+        transport='inprocess',
     ))
     assert result.ok, result.summary
     data = read_bag(result.bag)

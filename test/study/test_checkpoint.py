@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from hvroc_ros.study.procedure import Study, StudyError, StudySpec
-from test.shared_study import PARTICIPANT, study
+from test.shared_study import ASSISTED_TRIALS, HUMAN_TRIALS, PARTICIPANT, SEED, study
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 STEPS = ['human_block', 'identification', 'synthesis_high', 'synthesis_low', 'block_1',
@@ -73,8 +73,8 @@ def test_repair_counts_a_step_only_with_its_outputs_and_every_earlier_step(finis
     for answers in (root / 'ses-02' / 'beh').iterdir():  # the first questionnaire's answers
         answers.unlink()
     state.unlink()
-    study_ = Study(spec(out=out, human_trials=12, assisted_trials=6, seed=2),
-                   report=lambda line: None, repair_checkpoint=True)
+    settings = spec(out=out, human_trials=HUMAN_TRIALS, assisted_trials=ASSISTED_TRIALS, seed=SEED)
+    study_ = Study(settings, report=lambda line: None, repair_checkpoint=True)
     assert list(study_.state['steps']) == STEPS[:5]  # block_2 is on disk, but after a gap
     assert study_.state['steps'] == {name: expected['steps'][name] for name in STEPS[:5]}
     assert json.loads(state.read_text()) == study_.state
@@ -85,20 +85,21 @@ def test_a_setting_no_completed_step_used_may_change_on_resume(finished, tmp_pat
     partial = {**expected, 'steps': {name: expected['steps'][name] for name in STEPS[:4]}}
     state.write_text(json.dumps(partial))
     said = []
-    resumed = Study(spec(out=out, human_trials=12, assisted_trials=8, seed=2),
+    resumed = Study(spec(out=out, human_trials=HUMAN_TRIALS, assisted_trials=8, seed=SEED),
                     report=said.append)
-    assert said[0] == 'changed settings no completed step used: assisted_trials 6 -> 8'
+    assert said[0] == (
+        f'changed settings no completed step used: assisted_trials {ASSISTED_TRIALS} -> 8')
     assert resumed.state['settings']['assisted_trials'] == 8
     assert json.loads(state.read_text())['settings']['assisted_trials'] == 8
     assert resumed.state['steps'] == partial['steps']
 
     before = state.read_bytes()
-    with pytest.raises(StudyError, match=r'human_trials 12 -> 13 \(used by human_block\)'):
-        Study(spec(out=out, human_trials=13, assisted_trials=8, seed=2),
+    with pytest.raises(StudyError, match=rf'human_trials {HUMAN_TRIALS} -> 13 \(used by human_b'):
+        Study(spec(out=out, human_trials=13, assisted_trials=8, seed=SEED),
               report=said.append)
     result = study(out, '--trials', '13')  # the last --trials wins: the human block's count
     assert result.returncode == 2 and 'used by human_block' in result.stderr
-    with pytest.raises(StudyError, match=r'seed 2 -> 5 \(used by human_block, synthesis_high'):
-        Study(spec(out=out, human_trials=12, assisted_trials=8, seed=5),
+    with pytest.raises(StudyError, match=rf'seed {SEED} -> 5 \(used by human_block, synthesis_h'):
+        Study(spec(out=out, human_trials=HUMAN_TRIALS, assisted_trials=8, seed=5),
               report=said.append)
     assert state.read_bytes() == before  # a refused resume writes nothing
