@@ -1,5 +1,6 @@
-"""Benchmark of hvroc cohort and hvroc power (run by hand): time per participant, 1 vs 2 workers,
-the power table of the shipped population, and a plain Python loop as the day's baseline.
+"""Benchmark of hvroc cohort and hvroc power (run by hand): time per participant with recorded
+and with sampled blocks, 1 vs 2 workers, the power table of the shipped population, and a plain
+Python loop as the day's baseline.
 
     .venv/bin/python bench/bench_cohort.py [--participants 4] [--reaches 75] [--repeats 20]
 """
@@ -35,15 +36,17 @@ def main() -> None:
     population = config_file('population.yaml')
     print(f'baseline: 10 million additions {baseline():.2f} s')
     with tempfile.TemporaryDirectory() as folder:
-        for workers in (1, 2):
-            spec = CohortSpec(args.participants, population, Path(folder) / f'w{workers}',
-                              args.reaches, None, 0)
+        for blocks, workers in (('sampled', 1), ('sampled', 2), ('recorded', 2)):
+            spec = CohortSpec(args.participants, population,
+                              Path(folder) / f'{blocks}_w{workers}', args.reaches, None, 0,
+                              blocks)
             with dask_client(workers=workers) as client:
                 started = time.perf_counter()
                 run_cohort(spec, client, lambda line: None)
                 elapsed = time.perf_counter() - started
-            print(f'cohort {args.participants} x {args.reaches} reaches, {workers} worker(s): '
-                  f'{elapsed:.1f} s, {elapsed / args.participants:.1f} s per participant')
+            print(f'cohort {args.participants} x {args.reaches} reaches, {blocks} blocks, '
+                  f'{workers} worker(s): {elapsed:.1f} s, '
+                  f'{elapsed / args.participants:.1f} s per participant')
         spec = PowerSpec(population, tuple(map(int, args.grid_participants.split(','))),
                          tuple(map(int, args.grid_reaches.split(','))), Path(folder) / 'power',
                          args.repeats, 0)

@@ -17,7 +17,12 @@ from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.core.hvroc import HvrocResult, ratios_with_gains, synthesize
-from hvroc_ros.core.isoc import IdentificationResult, identify, trial_moments
+from hvroc_ros.core.isoc import (
+    IdentificationResult,
+    IdentificationSettings,
+    identify,
+    trial_moments,
+)
 from hvroc_ros.core.metrics import time_to_target
 from hvroc_ros.core.plant import P_REF, P
 from hvroc_ros.io.bag import require_closed
@@ -50,12 +55,14 @@ def identify_from_bags(
     horizon: int | None = None,
     plot: Path | None = None,
     report: Callable[[str], None] = print,
+    settings: IdentificationSettings | None = None,
 ) -> IdentificationResult:
     """Identify the LQS model from the human-only trials of ``bags`` and write it to ``out``.
 
     Writes the subject file (with an ``identification`` block: fit quality, poorly identifiable
     parameters, flat directions, bag hashes, trial count) and a data-vs-model figure (``plot``,
     default ``out`` with ``.png``). Nothing is written if any check or the fit fails.
+    ``settings`` are the fit's upper level (default: :class:`IdentificationSettings`).
 
     Raises
     ------
@@ -91,7 +98,7 @@ def identify_from_bags(
         )
 
     started = time.perf_counter()
-    result = identify(data, start, progress=progress)
+    result = identify(data, start, settings, progress=progress)
     elapsed = time.perf_counter() - started
     metadata = {
         'identification': {

@@ -1,6 +1,9 @@
 """``hvroc cohort``: N virtual participants on Dask, written as a study root, then the group.
 
-Each finished participant is written at once (on the client): ``report/metrics.json`` in the
+With recorded blocks (the default) each participant's task runs the study procedure itself and
+writes its participant folder (:func:`hvroc_ros.cohort.participant.run_recorded_participant`); the
+client then writes ``model/virtual_participant.json``, which marks it done. With sampled blocks
+each finished participant is written at once (on the client): ``report/metrics.json`` in the
 study's format, the answers after each assisted block in ``ses-NN/beh``, a participant report
 (:func:`hvroc_ros.study.report.write_report`: metrics per condition with the effect predicted for
 the identified model, predicted for the true model and recorded with its interval side by side),
@@ -16,7 +19,12 @@ from pathlib import Path
 from typing import Any
 
 from hvroc_ros.cohort.cluster import run_tasks
-from hvroc_ros.cohort.participant import ParticipantTask, pseudonym, run_participant
+from hvroc_ros.cohort.participant import (
+    ParticipantTask,
+    pseudonym,
+    run_participant,
+    run_recorded_participant,
+)
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.group_stats import MIN_PARTICIPANTS
 from hvroc_ros.io.files import private_dir, write_json
@@ -47,6 +55,7 @@ class CohortSpec:
     reaches: int = 75
     assisted_reaches: int | None = None
     seed: int = 0
+    blocks: str = 'recorded'
 
 
 def check_participants(count: int) -> int:
@@ -65,7 +74,8 @@ def cohort_tasks(spec: CohortSpec) -> list[ParticipantTask]:
                 for v in ASSISTED}
     return [
         ParticipantTask(index, spec.seed, loaded.population, spec.reaches,
-                        spec.assisted_reaches or spec.reaches, settings, loaded.identification)
+                        spec.assisted_reaches or spec.reaches, settings, loaded.identification,
+                        loaded.synthesis, str(Path(spec.out).resolve()))
         for index in range(1, spec.participants + 1)
     ]
 
@@ -78,6 +88,7 @@ def settings_record(spec: CohortSpec) -> dict[str, Any]:
         'reaches': spec.reaches,
         'assisted_reaches': spec.assisted_reaches or spec.reaches,
         'seed': spec.seed,
+        'blocks': spec.blocks,
     }
 
 
@@ -134,8 +145,14 @@ def write_participant(root: Path, result: dict[str, Any], key: str) -> Path:
                  reproducibility={'virtual participant': 'hvroc cohort (core-level blocks)',
                                   'order': ' then '.join(result['order']),
                                   'settings key': key})
-    return write_json(paths.virtual_participant, {**result, 'settings_key': key,
-                                                  'settings': {'sim_human': True}}, indent=2)
+    return mark_done(root, result, key)
+
+
+def mark_done(root: Path, result: dict[str, Any], key: str) -> Path:
+    """Write a finished participant's ``model/virtual_participant.json`` (the done mark)."""
+    path = StudyPaths(root, result['participant']).virtual_participant
+    return write_json(path, {**result, 'settings_key': key, 'settings': {'sim_human': True}},
+                      indent=2)
 
 
 def run_cohort(spec: CohortSpec, client: Any, say: Callable[[str], None] = print,
@@ -163,8 +180,9 @@ def run_cohort(spec: CohortSpec, client: Any, say: Callable[[str], None] = print
     if done:
         say(f'resuming the cohort: {len(done)} of {len(tasks)} participants done')
     pending = [task for task in tasks if task.index not in done]
-    run_tasks(client, run_participant, pending,
-              lambda _, result: write_participant(root, result, key), say,
+    run, write = ((run_recorded_participant, mark_done) if spec.blocks == 'recorded'
+                  else (run_participant, write_participant))
+    run_tasks(client, run, pending, lambda _, result: write(root, result, key), say,
               label=lambda task: task.participant)
     return write_group(root, root / 'group', extra_html=lambda names: effects_html(root, names),
                        report=say)

@@ -1,19 +1,30 @@
-"""One virtual participant through the study procedure, at the core level (a Dask task).
+"""One virtual participant through the study procedure (a Dask task), recorded or sampled.
 
-The procedure of :mod:`hvroc_ros.study.procedure` with each block simulated by the batched Monte
-Carlo of :mod:`hvroc_ros.core.montecarlo` instead of a DDS session: the same LQS human (the
-simulated participant's model and sampling equations, which the node-side logic of
-:mod:`hvroc_ros.session` runs step by step and the tests show equal to the recorded sessions) and
-the same automation agent, but no nodes, no bag, no robot chain, no saturation of u_A and no
-trial-start reset (every reach starts exactly at rest). Steps: the participant's true parameters
-drawn from the population; a human-only block; identification from it
-(:func:`hvroc_ros.core.isoc.identify`, started at the population median); synthesis of "high" and
-"low" for the identified model; the two assisted blocks in the order counterbalanced from the
-pseudonym; the questionnaire stand-in after each. Everything random comes from one
-``SeedSequence([seed, index])``, so the result does not depend on where or when the task runs.
+Recorded blocks (:func:`run_recorded_participant`, ``hvroc cohort``'s default): the participant
+runs :class:`hvroc_ros.study.procedure.Study` itself, its true parameters as the simulated
+participant, every block a lockstep session of the node graph on the in-process transport (the
+DDS graph's bags, test/run/test_inprocess.py), so the cohort is a study root of real bags, models,
+answers and reports.
+
+Sampled blocks (:func:`run_participant`, ``hvroc power``'s, many times faster): the procedure of
+:mod:`hvroc_ros.study.procedure` with each block simulated by the batched Monte Carlo of
+:mod:`hvroc_ros.core.montecarlo` instead of a session: the same LQS human (the simulated
+participant's model and sampling equations, which the node-side logic of :mod:`hvroc_ros.session`
+runs step by step and the tests show equal to the recorded sessions) and the same automation
+agent, but no nodes, no bag, no robot chain, no saturation of u_A and no trial-start reset (every
+reach starts exactly at rest).
+
+Steps: the participant's true parameters drawn from the population; a human-only block;
+identification from it (:func:`hvroc_ros.core.isoc.identify`, started at the population median);
+synthesis of "high" and "low" for the identified model; the two assisted blocks in the order
+counterbalanced from the pseudonym; the questionnaire stand-in after each. Everything random comes
+from one ``SeedSequence([seed, index])``, so the result does not depend on where or when the task
+runs.
 """
 
+import json
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,9 +38,11 @@ from hvroc_ros.core.metrics import reach_metrics
 from hvroc_ros.core.montecarlo import Trajectories, sample_coupled_trials, sample_human_trials
 from hvroc_ros.core.plant import F, P, V
 from hvroc_ros.core.population import Population, draw_subject
-from hvroc_ros.io.subject_file import subject_to_dict
-from hvroc_ros.study.answers import answers_to_dict
-from hvroc_ros.study.procedure import ASSISTED, HUMAN_SESSION, condition_order
+from hvroc_ros.io.files import private_dir
+from hvroc_ros.io.session_layout import StudyPaths
+from hvroc_ros.io.subject_file import load_subject, save_subject, subject_to_dict
+from hvroc_ros.study.answers import answers_to_dict, read_answers
+from hvroc_ros.study.procedure import ASSISTED, HUMAN_SESSION, Study, StudySpec, condition_order
 from hvroc_ros.study.simulated_answers import simulate_condition
 
 # Independent random streams of one participant, in SeedSequence.spawn order.
@@ -53,6 +66,11 @@ class ParticipantTask:
     settings : dict of str to HvrocSettings
         ``high`` and ``low``.
     identification : IdentificationSettings
+    synthesis : dict
+        The overrides of config/hvroc.yaml behind ``settings`` (recorded blocks pass them on).
+    out : str
+        Study data root (recorded blocks write the participant there; sampled blocks write
+        nothing, the client does).
     """
 
     index: int
@@ -62,6 +80,8 @@ class ParticipantTask:
     assisted_reaches: int
     settings: dict[str, HvrocSettings]
     identification: IdentificationSettings = field(default_factory=IdentificationSettings)
+    synthesis: dict[str, Any] = field(default_factory=dict)
+    out: str = ''
 
     @property
     def participant(self) -> str:
@@ -212,5 +232,63 @@ def run_participant(task: ParticipantTask) -> dict[str, Any]:
         'answers': answers,
         'effects': effects,
         'gains': {name: gains_to_dict(value) for name, value in gains.items()},
+        'seconds': time.perf_counter() - started,
+    }
+
+
+def study_seed(seed: int, index: int) -> int:
+    """Return the seed of the ``index``-th participant's study (its blocks add their session)."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0] % 2**30)
+
+
+def run_recorded_participant(task: ParticipantTask) -> dict[str, Any]:
+    """Run one virtual participant through :class:`Study` with recorded blocks.
+
+    The true parameters are drawn as in :func:`run_participant` (the same participant for the
+    same seed) and written to the participant's ``model/subject_true.yaml``; the study then
+    records the blocks (2 trials per analysed reach, the sequence alternates), identifies with
+    ``task.identification``, synthesises with ``task.synthesis`` and reports the effects.
+
+    Returns
+    -------
+    dict
+        As :func:`run_participant` without ``answers`` and ``gains`` (they are files of the
+        study), with ``bags`` (the three blocks' bag directories).
+    """
+    import time
+
+    started = time.perf_counter()
+    true_subject = draw_subject(task.population, streams(task.seed, task.index)['population'])
+    paths = StudyPaths(Path(task.out), task.participant)
+    private_dir(paths.model_dir)
+    save_subject(paths.true_subject, true_subject,
+                 {'virtual participant': f'hvroc cohort, seed {task.seed}, index {task.index}'})
+    study = Study(StudySpec(
+        task.participant, Path(task.out), human_trials=2 * task.reaches,
+        assisted_trials=2 * task.assisted_reaches, seed=study_seed(task.seed, task.index),
+        subject=paths.true_subject, transport='inprocess', identification=task.identification,
+        synthesis=task.synthesis,
+    ), report=lambda line: None)
+    study.run()
+    steps = study.state['steps']
+    analysis = json.loads(paths.metrics.read_text(encoding='utf-8'))
+    identified = load_subject(steps['identification']['subject'])
+    fit = identified.metadata.get('identification', {})
+    order = list(condition_order(task.participant))
+    return {
+        'participant': task.participant,
+        'index': task.index,
+        'order': order,
+        'true_subject': subject_to_dict(true_subject),
+        'identified_subject': subject_to_dict(identified.subject),
+        'identification': {key: fit.get(key) for key in
+                           ('mean_rmse', 'var_relative_rmse', 'poorly_identifiable')},
+        'metrics': {name: {key: value for key, value in next(iter(by.values())).items()
+                           if not isinstance(value, list)}
+                    for name, by in analysis['conditions'].items()},
+        'scores': {condition: read_answers(steps[f'questionnaire_{i}']['answers']).scores
+                   for i, condition in enumerate(order, start=1)},
+        'effects': analysis['effects'],
+        'bags': [steps[name]['bag'] for name in ('human_block', 'block_1', 'block_2')],
         'seconds': time.perf_counter() - started,
     }

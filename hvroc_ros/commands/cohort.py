@@ -2,14 +2,18 @@
 
 Each participant (one Dask task) is drawn from the population file's log-normal spreads, goes
 through a human-only block, identification, synthesis, the two assisted blocks in the
-counterbalanced order and the questionnaire stand-in, all at the core level (no DDS session, no
-bags); then ``hvroc group`` runs on the result. A killed cohort run again resumes.
+counterbalanced order and the questionnaire stand-in; then ``hvroc group`` runs on the result. A
+killed cohort run again resumes. ``--blocks recorded`` (default) runs the study procedure with
+each block a recorded lockstep session of the node graph (in-process transport: bags, models,
+answers and a report per participant); ``--blocks sampled`` samples the blocks from the same
+model at the core level (no nodes, no bags; many times faster, what ``hvroc power`` repeats).
 """
 
 import argparse
 from functools import partial
 from pathlib import Path
 
+from hvroc_ros.cohort import BLOCKS
 from hvroc_ros.commands._args import (
     NEW_FOLDERS,
     add_option,
@@ -35,6 +39,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                help='analysed reaches of each assisted block (default: --reaches)')
     add_option(parser, 'seed')
     add_option(parser, 'out_dir', help=f'study data root of the cohort, {NEW_FOLDERS}')
+    parser.add_argument('--blocks', choices=BLOCKS, default='recorded',
+                        help='recorded: each block a recorded session of the node graph '
+                        '(in-process transport); sampled: the core\'s Monte Carlo of the same '
+                        'model, no bags (default recorded)')
     add_dask_options(parser)
 
 
@@ -55,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from hvroc_ros.cohort.cohort import CohortSpec, cohort_tasks, run_cohort
 
     spec = CohortSpec(args.participants, Path(args.population or config_file('population.yaml')),
-                      args.out, args.reaches, args.assisted_reaches, args.seed)
+                      args.out, args.reaches, args.assisted_reaches, args.seed, args.blocks)
     tasks = cohort_tasks(spec)  # population file and participant count checked first
     with dask_client(args.scheduler, args.workers, args.connect_timeout) as client:
         with output_root(args.out):

@@ -212,6 +212,11 @@ class StudyPaths:
         return self.report_dir / 'metrics.json'
 
     @property
+    def true_subject(self) -> Path:
+        """A virtual participant's true parameters (the simulated participant's subject file)."""
+        return self.model_dir / 'subject_true.yaml'
+
+    @property
     def virtual_participant(self) -> Path:
         """A virtual participant's true and identified model, effects and gains (hvroc cohort)."""
         return self.model_dir / 'virtual_participant.json'

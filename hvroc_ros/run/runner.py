@@ -20,6 +20,7 @@ otherwise (``discovery``, or ``$HVROC_DISCOVERY_RANGE``), on a DDS domain of the
 import json
 import os
 import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -116,10 +117,12 @@ def _start(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> Non
 def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> str:
     """Start the graph, wait for the sim to end, stop everything; return why it failed, or ''."""
     interrupted: list[int] = []
+    # Only the main thread may take signals; a session run from a worker thread (a Dask task of
+    # hvroc cohort) is stopped with its worker process, whose exit stops the node processes.
     previous = {
         sig: signal.signal(sig, lambda s, _: interrupted.append(s))
         for sig in (signal.SIGINT, signal.SIGTERM)
-    }
+    } if threading.current_thread() is threading.main_thread() else {}
     failure = ''
     sim, recorder = process_names(spec)
     try:

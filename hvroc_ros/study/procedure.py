@@ -34,7 +34,7 @@ from hvroc_ros.analysis.summary import write_session_analysis
 from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.group_stats import effect_gap
-from hvroc_ros.core.isoc import MIN_TRIALS
+from hvroc_ros.core.isoc import MIN_TRIALS, IdentificationSettings
 from hvroc_ros.io.bag_repair import free_name
 from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.io.hvroc_config import MAX_SEED
@@ -79,6 +79,8 @@ SETTING_USERS: dict[str, tuple[str, ...]] = {
     'subject': _BLOCKS,
     'display': _BLOCKS,
     'transport': _BLOCKS,
+    'identification': ('identification',),
+    'synthesis': ('synthesis_high', 'synthesis_low'),
 }
 
 
@@ -109,6 +111,10 @@ class StudySpec:
     transport : str
         ``dds`` or ``inprocess`` (simulated participant only, no display), see
         :class:`hvroc_ros.run.spec.SessionSpec`.
+    identification : IdentificationSettings, optional
+        The fit's upper level (default: ``hvroc identify``'s; a virtual cohort's are cheaper).
+    synthesis : dict, optional
+        Overrides of config/hvroc.yaml for both variants (a virtual cohort's smaller search).
     """
 
     participant: str
@@ -120,6 +126,8 @@ class StudySpec:
     subject: Path | None = None
     display: str | None = None
     transport: str = 'dds'
+    identification: IdentificationSettings | None = None
+    synthesis: dict[str, Any] | None = None
 
 
 def simulated_subject_file(spec: StudySpec) -> Path:
@@ -128,8 +136,8 @@ def simulated_subject_file(spec: StudySpec) -> Path:
 
 
 def synthesis_overrides(spec: StudySpec) -> dict[str, Any]:
-    """Return the synthesis settings the study changes (the optimiser's seed)."""
-    return {'seed': spec.seed + 1}
+    """Return the synthesis settings the study changes (the spec's, and the optimiser's seed)."""
+    return {**(spec.synthesis or {}), 'seed': spec.seed + 1}
 
 
 def condition_order(participant: str) -> tuple[str, str]:
@@ -420,7 +428,7 @@ class Study:
         out, figure = self.paths.identified_subject, self.paths.identified_figure
         private_dir(self.paths.model_dir)
         identify_from_bags([Path(self.state['steps']['human_block']['bag'])], out,
-                           plot=figure, report=self.say)
+                           plot=figure, report=self.say, settings=self.spec.identification)
         return {'subject': str(out), 'figure': str(figure)}
 
     def _synthesize(self, variability: str) -> dict[str, Any]:

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.stats
+import yaml
+from mcap_ros2.reader import read_ros2_messages
 
 from hvroc_ros.cli import main
 from hvroc_ros.cohort.cluster import dask_client
@@ -54,7 +56,8 @@ def numbers(root: Path) -> dict:
 @pytest.fixture(scope='module')
 def local_cohort(tmp_path_factory):
     folder = tmp_path_factory.mktemp('cohort')
-    spec = CohortSpec(4, population_file(folder), folder / 'local', reaches=40, seed=5)
+    spec = CohortSpec(4, population_file(folder), folder / 'local', reaches=40, seed=5,
+                      blocks='sampled')
     lines = []
     with dask_client(workers=2) as client:
         stats = run_cohort(spec, client, lines.append)
@@ -125,7 +128,8 @@ def test_the_same_cohort_through_a_dask_scheduler_and_worker_is_identical(local_
     try:
         out = tmp_path / 'remote'
         code = main(['cohort', '--participants', '4', '--population', str(spec.population),
-                     '--reaches', '40', '--seed', '5', '--out', str(out), '--scheduler',
+                     '--reaches', '40', '--seed', '5', '--out', str(out), '--blocks', 'sampled',
+                     '--scheduler',
                      f'tcp://127.0.0.1:{port}', '--connect-timeout', '30'])
         assert code == 0
         assert numbers(out) == numbers(spec.out)
@@ -133,6 +137,54 @@ def test_the_same_cohort_through_a_dask_scheduler_and_worker_is_identical(local_
         for process in (worker, scheduler):
             process.terminate()
             process.wait(timeout=30)
+
+
+@pytest.mark.slow
+def test_recorded_blocks_make_a_study_root_of_real_sessions(local_cohort, tmp_path):
+    """Each virtual participant runs the study itself: bags of the node graph, its true model."""
+    sampled = local_cohort[0]
+    spec = CohortSpec(2, sampled.population, tmp_path / 'recorded', reaches=10,
+                      assisted_reaches=5, seed=sampled.seed)
+    lines = []
+    with dask_client(workers=2) as client:
+        stats = run_cohort(spec, client, lines.append)
+    assert stats['participants'] == ['P01', 'P02']
+    tiny = yaml.safe_load(TINY)['procedure']
+    for participant in ('P01', 'P02'):
+        root = spec.out / f'sub-{participant}'
+        done = json.loads((root / 'model' / 'virtual_participant.json').read_text())
+        # The same participant as the sampled cohort of the same seed draws.
+        expected = json.loads((sampled.out / f'sub-{participant}' / 'model'
+                               / 'virtual_participant.json').read_text())['true_subject']
+        assert done['true_subject'] == expected
+        study = json.loads((root / 'study.json').read_text())
+        assert all(step['done'] for step in study['steps'].values())
+        settings = study['settings']
+        assert settings['subject'] == str(root / 'model' / 'subject_true.yaml')
+        assert settings['transport'] == 'inprocess'
+        assert {k: settings['identification'][k] for k in tiny['identification']} == \
+            tiny['identification']
+        assert settings['synthesis'] == tiny['synthesis']
+        # Every block is a bag of the graph, read here by mcap_ros2: the human-only block has
+        # the 10 analysed reaches (the sequence alternates, so 20 trials), each assisted one 5.
+        for name, reaches in (('human_block', 10), ('block_1', 5), ('block_2', 5)):
+            bag = Path(study['steps'][name]['bag'])
+            (mcap,) = bag.glob('*.mcap')
+            starts, states = 0, 0
+            for message in read_ros2_messages(str(mcap)):
+                if message.channel.topic == '/hvroc/task/events':
+                    event = json.loads(message.ros_msg.data)
+                    starts += event['phase'] == 'announce' and event['start'] < 0 < event['target']
+                states += message.channel.topic == '/hvroc/state'
+            assert starts == reaches and states > 2 * reaches * 100, (name, starts, states)
+        # The recorded effect is the analysis's own peak-variance ratio of the blocks.
+        analysis = json.loads((root / 'report' / 'metrics.json').read_text())['conditions']
+        peak = {c: next(iter(by.values()))['peak_var_p'] for c, by in analysis.items()}
+        for condition, effect in done['effects'].items():
+            assert effect['recorded'] == pytest.approx(peak[condition] / peak['human'])
+    table = (spec.out / 'participants.tsv').read_text().splitlines()
+    assert [line.split('\t')[0] for line in table[1:]] == ['sub-P01', 'sub-P02']
+    assert (spec.out / 'group' / 'group_report.html').is_file()
 
 
 def test_group_finds_a_known_effect_and_no_more_than_alpha_without_one():
@@ -178,6 +230,7 @@ def test_group_finds_a_known_effect_and_no_more_than_alpha_without_one():
     (['--participants', '0'], 'at least 2'),
     (['--population', '{negative}'], 'spread.sigma_1'),
     (['--population', '{missing}'], 'missing R'),
+    (['--blocks', 'bogus'], 'argument --blocks: invalid choice'),
     (['--scheduler', 'tcp://127.0.0.1:{port}', '--connect-timeout', '2'],
      'tcp://127.0.0.1:{port}'),
 ])
@@ -198,7 +251,10 @@ def test_bad_cohort_input_is_one_line_and_writes_nothing(tmp_path, capsys, words
     if '--scheduler' in words:
         base = ['cohort', '--participants', '2', '--population', str(population_file(tmp_path)),
                 '--out', str(tmp_path / 'out')]
-    code = main(base + words)
+    try:
+        code = main(base + words)
+    except SystemExit as exit_:  # argparse's own refusals (an unknown choice)
+        code = exit_.code
     err = capsys.readouterr().err.splitlines()
     assert code == 2 and len(err) == 1, err
     assert err[0].startswith('hvroc cohort: error: ') and named.format(port=port) in err[0]
