@@ -1,13 +1,51 @@
-"""Test-session isolation: every run gets its own DDS domain, localhost-only discovery."""
+"""Test-session isolation and the two phases of tools/run_tests.sh.
+
+Every run gets its own DDS domain and localhost-only discovery; under ``pytest -n`` (xdist) each
+worker takes the next domain, so two workers never hear each other's graph. Tests in
+:data:`SERIAL` are marked ``serial``: tools/run_tests.sh runs them alone, after the others ran
+on two workers, because they measure the wall clock or pick domains themselves.
+"""
 
 import os
 import random
 
+import pytest
+
 # Set before rclpy is imported anywhere, so that child processes inherit them too.
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
+_base = int(os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100))))
+_worker = os.environ.get('PYTEST_XDIST_WORKER', '')  # gw0, gw1, ... under pytest -n
+if _worker.startswith('gw'):
+    os.environ['ROS_DOMAIN_ID'] = str((_base - 1 + int(_worker[2:])) % 100 + 1)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 # rclpy otherwise serialises an int assigned to a float64 field as garbage, without an error.
 os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
 
-from test.shared_study import finished_study  # noqa: F401 (a fixture for every module)
+from test.shared_study import finished_study  # noqa: E402, F401 (a fixture for every module)
+
+# Node ids (or their prefixes) run alone: realtime loops and stalls, timed replays and waits,
+# kills whose timing matters, concurrent processes, sessions that pick their own DDS domain.
+SERIAL = (
+    'test/run/test_domain.py',
+    'test/run/test_stalls.py',
+    'test/run/test_kills.py',
+    'test/replay/',
+    'test/display/test_node.py',
+    'test/session/test_display_in_session.py',
+    'test/session/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
+    'test/nodes/test_bad_input.py',
+    'test/io/test_bag.py',
+    'test/io/test_session_layout.py',
+    'test/study/test_study_e2e.py::test_study_killed_mid_way',
+)
+# Tests that read the one shared study (test/shared_study.py) go to one worker, so it runs once.
+SHARED_STUDY_GROUP = 'shared_study'
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark the SERIAL tests, and group the shared study's readers on one worker."""
+    for item in items:
+        if item.nodeid.startswith(SERIAL):
+            item.add_marker(pytest.mark.serial)
+        if 'finished_study' in getattr(item, 'fixturenames', ()):
+            item.add_marker(pytest.mark.xdist_group(SHARED_STUDY_GROUP))

@@ -1,8 +1,17 @@
 #!/usr/bin/env bash
-# Set up .venv and run the whole test suite (lint first). Extra arguments go to pytest.
+# Set up .venv and run the whole test suite (lint first), in two phases: every test not marked
+# serial on two workers (pytest-xdist, one DDS domain each), then the serial ones alone (they
+# measure the wall clock or pick their own domain: test/conftest.py SERIAL). Extra arguments go
+# to pytest in both phases; to run a subset, call .venv/bin/python -m pytest directly.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 bash "$root/tools/setup_venv.sh"
 cd "$root"
 .venv/bin/ruff check .
-.venv/bin/python -m pytest "$@"
+parallel=0
+.venv/bin/python -m pytest -n 2 --dist loadgroup -m 'not serial' "$@" || parallel=$?
+serial=0
+.venv/bin/python -m pytest -m serial "$@" || serial=$?
+echo "run_tests: parallel phase exit $parallel, serial phase exit $serial"
+# 5: that phase had no test to run (a subset given as arguments)
+[[ $parallel =~ ^[05]$ && $serial =~ ^[05]$ && $parallel$serial != 55 ]]
