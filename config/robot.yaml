@@ -4,12 +4,8 @@
 # these with a ParameterDescriptor (meaning, unit, range) and logs them at startup.
 # Write doubles with a decimal point (1.0, not 1).
 #
-# A real driver instead of iiwa_sim (lbr-stack/lbr_fri_ros2_stack, namespace /lbr):
-#   joint_states_topic: /lbr/joint_states          (but effort there is the MEASURED torque: the
-#                                                   external torque is /lbr/lbr_state, LBRState
-#                                                   .external_torque, and needs an adapter)
-#   command_topic: /lbr/forward_position_controller/commands
-#   command_on: state                              (least latency; see the bridge's docstring)
+# A real driver instead of iiwa_sim: config/drivers.yaml holds its topics as a profile
+# (hvroc session --robot-driver PROFILE); the run file sets the driver keys below from it.
 
 # Shared by both robot nodes (they must agree on the arm, its start pose and the topics). No
 # session node declares these names, so this block is harmless if the file is loaded for all.
@@ -23,6 +19,14 @@
     joint_states_topic: /iiwa/joint_states
     command_topic: /iiwa/forward_position_controller/commands
     log_throttle: 1.0             # s, a repeated error is logged at most once per period
+    # The arm's force input (the bridge and driver_emulator): joint_states (effort of
+    # joint_states_topic, iiwa_sim's convention) | joint_torques | wrench | lbr_state
+    # (config/drivers.yaml says which topic and message carries it).
+    input_kind: joint_states
+    input_topic: ''               # the force input's own topic (every kind but joint_states)
+    wrench_frame: ''              # frame of a wrench input, a frame of the model
+    driver_joint_names: []        # the driver's joint names in model joint order; empty: the model's
+    driver_qos: false             # true: the arm's topics with ros2_control's QoS (reliable, volatile)
 
 /**/iiwa_sim:
   ros__parameters:
@@ -49,3 +53,25 @@
     min_command_subscribers: 2    # iiwa_sim, recorder
     startup_timeout: 60.0         # s
     report_file: ''               # JSON report at shutdown; empty: none
+
+# The driver emulator (hvroc session --robot-driver PROFILE --emulate-driver): a driver that
+# behaves like a real one, on its own timer. The run file sets the profile's keys (topics,
+# input_kind, period) and the subscriber counts.
+/**/driver_emulator:
+  ros__parameters:
+    applied_wrench_topic: /iiwa/ee_wrench_applied
+    task_frame: world             # frame_id of 1-D wrenches (force.x along the task axis)
+    period: 0.005                 # s, the driver cycle (kuka_drivers' mock round trip: 5 ms)
+    command_time_constant: 0.02   # s, first-order smoothing of the position commands (0: none)
+    velocity_limit_scale: 1.0     # -, fraction of the model's joint velocity limits whose
+                                  # excess cuts the connection (FRI's command guard)
+    torque_noise_std: 1.0         # Nm, white noise on each external torque estimate
+    torque_bias: []               # Nm per joint, constant (an uncalibrated load); empty: none
+    torque_cutoff_frequency: 10.0 # Hz, first-order low-pass of the external torques (0: none)
+    wrench_damping: 0.2           # -, lambda of the damped pseudo-inverse (input_kind wrench)
+    force_dead_band: 2.0          # N, per component (input_kind wrench)
+    torque_dead_band: 0.5         # Nm, per component (input_kind wrench)
+    transport_delay: 0.0          # s, from measurement to publication (whole cycles)
+    min_joint_state_subscribers: 2  # iiwa_admittance_bridge, recorder
+    min_input_subscribers: 2      # iiwa_admittance_bridge, recorder
+    startup_timeout: 60.0         # s

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from hvroc_ros import contract
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.driver_profiles import DriverProfile
 
 DISPLAY_MODES = ('headless', 'windowed', 'fullscreen')
 ROBOT_CHAINS = ('sim', 'driver', 'none')
@@ -32,15 +33,24 @@ class Mode:
         The simulated participant answers each state (else a person's force comes from outside).
     robot : str
         ``sim``: the simulated iiwa and the admittance bridge carry the simulated participant's
-        force; ``driver``: the bridge faces a real robot driver (a person at the robot);
-        ``none``: the force reaches the mass directly.
+        force; ``driver``: the bridge faces a robot driver (a person at the robot, or the
+        driver emulator); ``none``: the force reaches the mass directly.
     display : str or None
         Display mode, or None for no display.
+    driver : DriverProfile or None
+        The driver's topics (``robot`` ``driver`` only; None where a node rebuilds the mode
+        from the node names, :func:`mode_from_nodes`: then the driver's topics are unknown and
+        left out of the edges).
+    emulate : bool
+        The driver emulator stands in for the driver, and the simulated participant pushes on
+        its flange.
     """
 
     sim_human: bool = True
     robot: str = 'sim'
     display: str | None = None
+    driver: DriverProfile | None = None
+    emulate: bool = False
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOT_CHAINS:
@@ -49,21 +59,35 @@ class Mode:
             raise GraphError(f'display: expected one of {DISPLAY_MODES}, got {self.display!r}')
         if self.robot == 'sim' and not self.sim_human:
             raise GraphError('the simulated robot needs the simulated participant (--sim-human)')
-        if self.robot == 'driver' and self.sim_human:
+        if self.driver is not None and self.robot != 'driver':
+            raise GraphError('a driver profile belongs to the robot driver chain only')
+        if self.emulate and self.robot != 'driver':
+            raise GraphError('--emulate-driver needs --robot-driver PROFILE')
+        if self.emulate and not self.sim_human:
             raise GraphError(
-                'a robot driver is driven by a person: drop --sim-human or --robot-driver'
+                '--emulate-driver needs --sim-human (someone must push on the emulated flange)'
+            )
+        if self.robot == 'driver' and self.sim_human and not self.emulate:
+            raise GraphError(
+                'a robot driver is driven by a person: drop --sim-human or --robot-driver, '
+                'or add --emulate-driver'
             )
 
 
 def mode_from_options(
-    *, sim_human: bool, no_robot: bool = False, robot_driver: bool = False,
-    display: str | None = None,
+    *, sim_human: bool, no_robot: bool = False, robot_driver: DriverProfile | None = None,
+    emulate_driver: bool = False, display: str | None = None,
 ) -> Mode:
     """Return the mode the command-line options describe (``hvroc session|study|graph``)."""
     if no_robot and robot_driver:
         raise GraphError('--no-robot contradicts --robot-driver')
+    if emulate_driver and robot_driver is None:
+        raise GraphError('--emulate-driver needs --robot-driver PROFILE')
     if robot_driver:
-        return Mode(sim_human=sim_human, robot='driver', display=display)
+        return Mode(
+            sim_human=sim_human, robot='driver', display=display, driver=robot_driver,
+            emulate=emulate_driver,
+        )
     robot = 'sim' if sim_human and not no_robot else 'none'
     return Mode(sim_human=sim_human, robot=robot, display=display)
 
@@ -109,19 +133,36 @@ def _always(mode: Mode) -> bool:
 
 
 def _human_force(mode: Mode) -> contract.Topic:
-    """Return where the simulated participant pushes: the arm in a robot session, else the mass."""
-    return contract.APPLIED_WRENCH if mode.robot == 'sim' else contract.HUMAN_WRENCH
+    """Return where the simulated participant pushes: the (emulated) arm, else the mass."""
+    arm = mode.robot == 'sim' or mode.emulate
+    return contract.APPLIED_WRENCH if arm else contract.HUMAN_WRENCH
+
+
+def _driver_outputs(mode: Mode) -> tuple[contract.Topic, ...]:
+    """Return what the arm publishes: iiwa_sim's joint states, or a driver's two topics."""
+    if mode.robot != 'driver':
+        return (contract.JOINT_STATES,)
+    return () if mode.driver is None else (mode.driver.joint_states, mode.driver.force_input)
+
+
+def _commands(mode: Mode) -> tuple[contract.Topic, ...]:
+    if mode.robot != 'driver':
+        return (contract.JOINT_COMMANDS,)
+    return () if mode.driver is None else (mode.driver.commands,)
 
 
 def _recorded(mode: Mode) -> tuple[contract.Topic, ...]:
     robot = contract.ROBOT_TOPICS if mode.robot == 'sim' else ()
-    robot = (contract.JOINT_STATES, contract.JOINT_COMMANDS) if mode.robot == 'driver' else robot
+    if mode.robot == 'driver':
+        applied = (contract.APPLIED_WRENCH,) if mode.emulate else ()
+        robot = (*_driver_outputs(mode), *_commands(mode), *applied)
     display = (contract.DISPLAY_FLIP,) if mode.display else ()
     return (*contract.SESSION_TOPICS, *display, *robot)
 
 
 SIM = 'mass_damper_sim'
 RECORDER = 'recorder'
+EMULATOR = 'driver_emulator'
 
 # Start order is the table's order: the recorder first (it subscribes to everything), the sim
 # last (it takes the first step once everything it waits for has matched). The force's topic
@@ -157,10 +198,16 @@ NODES = (
         node_class='IiwaSim', stop_rank=5,
     ),
     NodeSpec(
+        EMULATOR, 'driver_emulator', 'hvroc_ros.nodes.driver_emulator', lambda m: m.emulate,
+        publishes=_driver_outputs,
+        subscribes=lambda m: (*_commands(m), contract.APPLIED_WRENCH),
+        node_class='DriverEmulator', stop_rank=5,
+    ),
+    NodeSpec(
         'iiwa_admittance_bridge', 'iiwa_admittance_bridge',
         'hvroc_ros.nodes.iiwa_admittance_bridge', lambda m: m.robot != 'none',
-        publishes=lambda m: (contract.HUMAN_WRENCH, contract.JOINT_COMMANDS),
-        subscribes=lambda m: (contract.STATE, contract.JOINT_STATES),
+        publishes=lambda m: (contract.HUMAN_WRENCH, *_commands(m)),
+        subscribes=lambda m: (contract.STATE, *_driver_outputs(m)),
         node_class='IiwaAdmittanceBridge', stop_rank=4,
     ),
     NodeSpec(
@@ -208,8 +255,8 @@ def external_topics(mode: Mode) -> tuple[contract.Topic, ...]:
     start (a robot driver's bridge run elsewhere, or a test); with a real driver, the driver
     publishes the joint states and takes the commands.
     """
-    if mode.robot == 'driver':
-        return (contract.JOINT_STATES, contract.JOINT_COMMANDS)
+    if mode.robot == 'driver' and not mode.emulate:
+        return (*_driver_outputs(mode), *_commands(mode))
     if not mode.sim_human:
         return (contract.HUMAN_WRENCH,)
     return ()
@@ -337,7 +384,10 @@ def describe(mode: Mode) -> dict:
     ``{"mode": {...}, "nodes": [{"name", "executable", "publishes", "subscribes"}, ...]}``
     """
     return {
-        'mode': {'sim_human': mode.sim_human, 'robot': mode.robot, 'display': mode.display},
+        'mode': {
+            'sim_human': mode.sim_human, 'robot': mode.robot, 'display': mode.display,
+            **({'driver': mode.driver.name, 'emulate': mode.emulate} if mode.driver else {}),
+        },
         'nodes': [
             {
                 'name': spec.name,
@@ -359,4 +409,5 @@ def mode_from_nodes(names: Iterable[str]) -> Mode:
         sim_human='sim_human' in names,
         robot=robot,
         display='headless' if 'display' in names else None,
+        emulate=EMULATOR in names,
     )

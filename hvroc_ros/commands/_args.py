@@ -263,6 +263,28 @@ def add_option(
     return parser.add_argument(*(flags or default_flags), **{**settings, **changes})
 
 
+def add_driver_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--robot-driver PROFILE``, ``--emulate-driver`` and ``--driver-profiles FILE``.
+
+    The profile is checked with the rest of the run spec (unknown, malformed, a frame the model
+    lacks), before anything is written.
+    """
+    parser.add_argument(
+        '--robot-driver', metavar='PROFILE', default=None,
+        help='a robot driver profile of config/drivers.yaml (kuka_drivers, lbr_wrench, '
+        'lbr_state): start the admittance bridge, not the simulated iiwa, against its topics',
+    )
+    parser.add_argument(
+        '--emulate-driver', action='store_true',
+        help='with --robot-driver, --sim-human and --realtime: the driver emulator stands in for '
+        'the driver (own cycle, smoothing, velocity-limit cut, noisy filtered estimate, delay)',
+    )
+    parser.add_argument(
+        '--driver-profiles', type=existing_file, default=None, metavar='FILE',
+        help='drivers file instead of the shipped config/drivers.yaml',
+    )
+
+
 def add_subcommand(
     subparsers: argparse._SubParsersAction,
     run: Callable[[argparse.Namespace], int],

@@ -3,8 +3,9 @@
 import argparse
 import json
 
-from hvroc_ros.commands._args import add_subcommand
+from hvroc_ros.commands._args import add_driver_options, add_subcommand
 from hvroc_ros.commands._run import command
+from hvroc_ros.driver_profiles import load_profile
 from hvroc_ros.graph import DISPLAY_MODES, describe, mode_from_options
 
 HELP = 'print the node graph a session with these options starts'
@@ -21,8 +22,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help='with the simulated participant')
     parser.add_argument('--no-robot', action='store_true',
                         help='with --sim-human: the direct path, without the simulated iiwa')
-    parser.add_argument('--robot-driver', action='store_true',
-                        help='a person at a real robot: the bridge faces its driver')
+    add_driver_options(parser)
     parser.add_argument('--display', choices=DISPLAY_MODES, help='with the display')
     parser.add_argument('--json', action='store_true', help='print the graph as JSON')
 
@@ -39,9 +39,12 @@ def _text(graph: dict) -> str:
 @command
 def run(args: argparse.Namespace) -> int:
     """Print the graph; returns the exit code."""
+    driver = (
+        load_profile(args.robot_driver, args.driver_profiles) if args.robot_driver else None
+    )
     mode = mode_from_options(
-        sim_human=args.sim_human, no_robot=args.no_robot, robot_driver=args.robot_driver,
-        display=args.display,
+        sim_human=args.sim_human, no_robot=args.no_robot, robot_driver=driver,
+        emulate_driver=args.emulate_driver, display=args.display,
     )
     graph = describe(mode)
     print(json.dumps(graph, indent=2) if args.json else _text(graph))

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 from hvroc_ros.commands._args import (
     NEW_FOLDERS,
+    add_driver_options,
     add_option,
     add_subcommand,
     existing_file,
@@ -105,12 +106,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
         help='with --sim-human: apply the force to the sim directly, not through the simulated '
         'iiwa and the admittance bridge (for debugging)',
     )
-    parser.add_argument(
-        '--robot-driver',
-        action='store_true',
-        help='a person at a real robot: start the admittance bridge (not the simulated iiwa) '
-        'against the driver topics of config/robot.yaml',
-    )
+    add_driver_options(parser)
     parser.add_argument(
         '--display',
         choices=DISPLAY_MODES,

@@ -14,13 +14,15 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 
+from hvroc_ros.driver_profiles import DRIVER_QOS
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
-from hvroc_ros.nodes._ros import STREAM_QOS, connect_when_matched
+from hvroc_ros.nodes._ros import STREAM_QOS, connect_when_matched, qos_profile
 from hvroc_ros.robot.model import ROBOT_CHOICES, load_robot
 
 ROBOT_CONFIG = 'robot.yaml'
+ARM_DRIVER_QOS = qos_profile(DRIVER_QOS)
 
 # Parameters both robot nodes declare (one value in the /** block of config/robot.yaml).
 ROBOT_PARAMETERS = (
@@ -53,6 +55,30 @@ ROBOT_PARAMETERS = (
         'log_throttle', 'A repeated error is logged at most once per this period [s]', 0.0, 3600.0
     ),
     GRAPH_NODES,
+)
+INPUT_KINDS = ('joint_states', 'joint_torques', 'wrench', 'lbr_state')
+# What the bridge and the driver emulator share about the arm's force input
+# (config/drivers.yaml; the run file sets them from the driver profile).
+DRIVER_PARAMETERS = (
+    Param(
+        'input_kind',
+        "What carries the person's force: joint_states (effort of joint_states_topic), "
+        'joint_torques (JointState effort on input_topic), wrench (WrenchStamped on input_topic '
+        'in wrench_frame) or lbr_state (lbr_fri_idl/LBRState.external_torque on input_topic)',
+        choices=INPUT_KINDS,
+    ),
+    Param('input_topic', 'Topic of the force input (every input_kind but joint_states)'),
+    Param('wrench_frame', 'Frame of a wrench input, a frame of the robot model'),
+    Param(
+        'driver_joint_names',
+        "The driver's joint names in the model's joint order (empty: the model's names)",
+        item_type=str,
+    ),
+    Param(
+        'driver_qos',
+        "The arm's topics with ros2_control's QoS (reliable, volatile) instead of the "
+        "session's stream QoS (transient local)",
+    ),
 )
 # The session dt, from config/session.yaml like every node's; both robot nodes declare it.
 DT_PARAMETER = Param(
@@ -150,6 +176,22 @@ class RobotNode(Node):
         """Return a subscription to the topic a parameter names, with the stream QoS."""
         return self.create_subscription(
             msg_type, self.params[topic_parameter], callback, STREAM_QOS
+        )
+
+    def _arm_qos(self) -> object:
+        """Return the QoS of the arm's topics: a driver's (``driver_qos``) or the stream's."""
+        return ARM_DRIVER_QOS if self.params.get('driver_qos') else STREAM_QOS
+
+    def _arm_publisher(self, msg_type: type, topic_parameter: str) -> Publisher:
+        """Return a publisher on one of the arm's topics (joint states, commands, input)."""
+        return self.create_publisher(msg_type, self.params[topic_parameter], self._arm_qos())
+
+    def _arm_subscription(
+        self, msg_type: type, topic_parameter: str, callback: Callable[[Any], None]
+    ) -> Subscription:
+        """Return a subscription to one of the arm's topics."""
+        return self.create_subscription(
+            msg_type, self.params[topic_parameter], callback, self._arm_qos()
         )
 
     def _outputs(self) -> list[tuple[Publisher, int, str]]:

@@ -39,10 +39,15 @@ What the robot chain costs in latency and lockstep speed is measured by bench/be
 and bench/bench_bridge_latency.py (figures in the README, "Robot in the loop"); in realtime a
 force that misses its step is held over to the next by the sim.
 
-Facing a real driver (lbr-stack/lbr_fri_ros2_stack, namespace ``/lbr``, docs/driver_notes.md
-section 1.1; ``config/robot.yaml`` has the topics): there the joint states' effort is the
-*measured* torque; the external torque is ``LBRState.external_torque`` on ``/lbr/lbr_state``, so
-an adapter must republish it as JointState.effort. Base ``lbr_link_0`` and flange
+Facing a driver (``input_kind``, set from a profile of ``config/drivers.yaml``): the joint
+states give q only, and the force comes from ``input_topic``, one force per message, stamped
+with it and computed at the newest q: ``joint_torques`` (JointState effort, kuka_drivers'
+external_torque_broadcaster), ``wrench`` (WrenchStamped in ``wrench_frame``, lbr's
+force_torque_broadcaster, rotated into base axes and projected onto the axis) or
+``lbr_state`` (``LBRState.external_torque``, imported only then: lbr_fri_idl is not on PyPI).
+The driver's joint names (``driver_joint_names``) are mapped onto the model's. If the driver's
+topics have no publisher after ``startup_timeout`` the bridge logs which and exits with
+:data:`DRIVER_MISSING_EXIT`, which ends the session. Base ``lbr_link_0`` and flange
 ``lbr_link_ee`` are named as here (docs/ros_notes.md section 1.1). The slew starts from s = 0,
 the start pose, so a real arm must be at the start pose when the bridge starts.
 
@@ -64,7 +69,9 @@ Parameter defaults: ``config/robot.yaml`` (see :func:`hvroc_ros.nodes.iiwa_sim.r
 """
 
 import math
+import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -76,18 +83,26 @@ from std_msgs.msg import Float64MultiArray
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.files import write_json
 from hvroc_ros.nodes._params import Param
-from hvroc_ros.nodes._robot import DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
-from hvroc_ros.nodes._ros import read_state, run_node, stamp_to_ns, wrench_message
-from hvroc_ros.robot.bridge import Bridge, BridgeSettings, Command, JointOrder
+from hvroc_ros.nodes._robot import DRIVER_PARAMETERS, DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
+from hvroc_ros.nodes._ros import (
+    read_state,
+    run_node,
+    stamp_to_ns,
+    wait_for_subscribers,
+    wrench_message,
+)
+from hvroc_ros.robot.bridge import Bridge, BridgeForce, BridgeSettings, Command, JointOrder
 from hvroc_ros.robot.model import start_configuration
 from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis, unit_direction
 from hvroc_ros.session.timing import DurationRecorder
 
 NODE_NAME = 'iiwa_admittance_bridge'
+DRIVER_MISSING_EXIT = 3  # the driver's topics never appeared
 CALLBACK_CAPACITY = 200_000  # callback durations kept for the report (later ones counted)
 COMMAND_ON = ('joint_states', 'state')
 PARAMETERS = (
     *ROBOT_PARAMETERS,
+    *DRIVER_PARAMETERS,
     DT_PARAMETER,
     Param(
         'state_topic', 'State of the simulated mass (sensor_msgs/JointState, position[0] = p [m])'
@@ -143,6 +158,21 @@ PARAMETERS = (
 )
 
 
+class DriverMissingError(HvrocError, RuntimeError):
+    """The robot driver's topics have no publisher after the start-up timeout."""
+
+
+def _lbr_state_type() -> type:
+    """Return lbr_fri_idl's LBRState (a Jazzy workspace with lbr_fri_ros2_stack only)."""
+    try:
+        from lbr_fri_idl.msg import LBRState
+    except ImportError:
+        raise HvrocError(
+            'input_kind lbr_state needs lbr_fri_idl (build lbr_fri_ros2_stack in the workspace)'
+        ) from None
+    return LBRState
+
+
 class IiwaAdmittanceBridge(RobotNode):
     """The admittance bridge node; call :meth:`connect` with its executor, then spin."""
 
@@ -171,8 +201,12 @@ class IiwaAdmittanceBridge(RobotNode):
             ),
         )
         self.bridge = Bridge(robot, axis, q_start=q0, settings=settings)
-        self.order = JointOrder(robot.joint_names)
+        self.order = JointOrder(prm['driver_joint_names'] or robot.joint_names)
         self.on_joint_states = prm['command_on'] == 'joint_states'
+        # A driver's joint states give q only; the force comes on input_topic at the newest q.
+        self.separate_input = prm['input_kind'] != 'joint_states'
+        self.newest_q: np.ndarray | None = None
+        self.input_sub = None
         self.forces = 0
         self.newest_state_ns: int | None = None
         self.stale_targets = 0  # joint states stamped after the newest state (lockstep: 0)
@@ -188,7 +222,7 @@ class IiwaAdmittanceBridge(RobotNode):
             f'on each {prm["command_on"].replace("_", " ")}'
         )
         self.wrench_pub = self._stream_publisher(WrenchStamped, 'human_wrench_topic')
-        self.command_pub = self._stream_publisher(Float64MultiArray, 'command_topic')
+        self.command_pub = self._arm_publisher(Float64MultiArray, 'command_topic')
         self.state_sub = None
         self.joint_states_sub = None
 
@@ -203,9 +237,45 @@ class IiwaAdmittanceBridge(RobotNode):
         # The state first: with a backlog, rclpy's executors take ready subscriptions in creation
         # order, so a state is handled before the joint state that answers it.
         self.state_sub = self._stream_subscription(JointState, 'state_topic', self._on_state)
-        self.joint_states_sub = self._stream_subscription(
+        self.joint_states_sub = self._arm_subscription(
             JointState, 'joint_states_topic', self._on_joint_state
         )
+        kind = self.params['input_kind']
+        if kind == 'joint_torques':
+            self.input_sub = self._arm_subscription(JointState, 'input_topic', self._on_torques)
+        elif kind == 'wrench':
+            self.input_sub = self._arm_subscription(WrenchStamped, 'input_topic', self._on_wrench)
+        elif kind == 'lbr_state':
+            self.input_sub = self._arm_subscription(
+                _lbr_state_type(), 'input_topic', self._on_lbr_state
+            )
+
+    def connect(self, executor: Any) -> bool:
+        """Connect as every robot node; facing a driver, also wait for the driver's topics.
+
+        Raises
+        ------
+        DriverMissingError
+            If a driver topic has no publisher after ``startup_timeout`` (logged first).
+        """
+        matched = super().connect(executor)
+        if not self.separate_input:
+            return matched
+        prm = self.params
+        inputs = [
+            (self.joint_states_sub, prm['joint_states_topic']),
+            (self.input_sub, prm['input_topic']),
+        ]
+        problem = wait_for_subscribers(executor, [], prm['startup_timeout'], inputs)
+        if problem:
+            missing = [topic for sub, topic in inputs if sub.get_publisher_count() == 0]
+            text = (
+                f'robot driver not found: no publisher of {", ".join(missing)} after '
+                f'{prm["startup_timeout"]} s (is the driver running, with its controllers?)'
+            )
+            self._error(text)
+            raise DriverMissingError(text)
+        return matched
 
     # -- callbacks ---------------------------------------------------------------------------
 
@@ -258,21 +328,77 @@ class IiwaAdmittanceBridge(RobotNode):
     def _on_joint_state(self, msg: JointState) -> None:
         wall_ns, cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        force, q, problem, estimate = 0.0, None, '', None
         try:
-            q = self.order.take(msg.name, msg.position, 'positions')
-            tau = self.order.take(msg.name, msg.effort, 'efforts')
-            result = self.bridge.on_joint_state(q, tau)
+            q, problem = self.order.take(msg.name, msg.position, 'positions'), ''
         except HvrocError as error:
-            q, problem = None, f'joint state stamped {stamp_ns} ns unusable ({error})'
-        else:
-            force, estimate = result.force, result.estimate
+            q, problem = None, str(error)
         if q is not None:
+            self.newest_q = q
             self.bridge.track(q)  # against the command executed so far
         if self.on_joint_states:
             # Before the force: the next force follows it causally, so the arm gets the
             # command first even if the two sim steps in between were instantaneous.
             self._send(self.bridge.take_command())
+        if not self.separate_input:
+
+            def force() -> BridgeForce:
+                if q is None:
+                    raise HvrocError(problem)
+                tau = self.order.take(msg.name, msg.effort, 'efforts')
+                return self.bridge.on_joint_state(q, tau)
+
+            self._publish_force(stamp_ns, force)
+        elif problem:
+            self._error(
+                f'joint state stamped {stamp_ns} ns unusable ({problem})', kind='joint_state'
+            )
+        self._timed('joint_state', wall_ns, cpu_ns)
+
+    def _at_newest_q(self) -> np.ndarray:
+        if self.newest_q is None:
+            raise HvrocError(f'no joint state on {self.params["joint_states_topic"]} yet')
+        return self.newest_q
+
+    def _on_torques(self, msg: JointState) -> None:
+        self._publish_force(
+            stamp_to_ns(msg.header.stamp),
+            lambda: self.bridge.on_joint_state(
+                self._at_newest_q(), self.order.take(msg.name, msg.effort, 'efforts')
+            ),
+        )
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        frame = self.params['wrench_frame']
+
+        def force() -> BridgeForce:
+            if msg.header.frame_id != frame:
+                raise HvrocError(f'wrench in frame {msg.header.frame_id!r}, expected {frame!r}')
+            f, m = msg.wrench.force, msg.wrench.torque
+            return self.bridge.on_wrench(
+                self._at_newest_q(), (f.x, f.y, f.z), (m.x, m.y, m.z), frame
+            )
+
+        self._publish_force(stamp_to_ns(msg.header.stamp), force)
+
+    def _on_lbr_state(self, msg: Any) -> None:
+        # LBRState has no header; its arrays are in joint order A1..A7, the model's.
+        self._publish_force(
+            self.get_clock().now().nanoseconds,
+            lambda: self.bridge.on_joint_state(
+                msg.measured_joint_position, msg.external_torque
+            ),
+        )
+
+    def _publish_force(self, stamp_ns: int, compute: Callable[[], BridgeForce]) -> None:
+        """Publish the human force ``compute`` gives, stamped ``stamp_ns``; 0 N if it fails."""
+        force, problem, estimate = 0.0, '', None
+        try:
+            result = compute()
+        except HvrocError as error:
+            source = 'force input' if self.separate_input else 'joint state'
+            problem = f'{source} stamped {stamp_ns} ns unusable ({error})'
+        else:
+            force, estimate = result.force, result.estimate
         self.wrench_pub.publish(wrench_message(stamp_ns, force))
         self.forces += 1
         if self.newest_state_ns is not None and stamp_ns > self.newest_state_ns:
@@ -287,7 +413,6 @@ class IiwaAdmittanceBridge(RobotNode):
             self.get_logger().info(
                 f'wrench estimate valid again (sigma_min {estimate.sigma_min:.3g})'
             )
-        self._timed('joint_state', wall_ns, cpu_ns)
 
     # -- report ------------------------------------------------------------------------------
 
@@ -335,8 +460,14 @@ class IiwaAdmittanceBridge(RobotNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node (``ros2 run hvroc_ros iiwa_admittance_bridge``)."""
-    run_node(IiwaAdmittanceBridge, args)
+    """Run the node (``ros2 run hvroc_ros iiwa_admittance_bridge``).
+
+    Exits with :data:`DRIVER_MISSING_EXIT` when the robot driver never appeared.
+    """
+    try:
+        run_node(IiwaAdmittanceBridge, args)
+    except DriverMissingError:
+        sys.exit(DRIVER_MISSING_EXIT)
 
 
 if __name__ == '__main__':

@@ -27,7 +27,7 @@ from hvroc_ros.robot.tracking import (
     track_axis,
     tracking_error,
 )
-from hvroc_ros.robot.wrench import WrenchEstimate, estimate_wrench
+from hvroc_ros.robot.wrench import WrenchEstimate, estimate_wrench, frame_rotation
 
 
 @dataclass(frozen=True)
@@ -256,6 +256,33 @@ class Bridge:
             force = 0.0
             self.refusals += 1
         return BridgeForce(force, estimate)
+
+    def on_wrench(
+        self, q: object, force: Sequence[float], torque: Sequence[float], frame: str
+    ) -> BridgeForce:
+        """Project a driver's wrench, in the axes of model frame ``frame`` at q, onto the axis.
+
+        For a driver that estimates the flange wrench itself (lbr's force_torque_broadcaster,
+        frame ``lbr_link_ee``): rotated into base axes at the arm's newest joint positions q
+        (nq,) [rad]; the force [N] along the task axis is the human force (the moment, about
+        the frame's origin, adds nothing along a force axis). No singularity guard: the driver
+        made the estimate.
+
+        Raises
+        ------
+        DimensionError, ParameterError
+            A bad q, a frame the model does not have, non-finite values.
+        """
+        wrench = np.array([*force, *torque], dtype=float)
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            raise ParameterError(f'wrench: expected 6 finite values, got {wrench.tolist()}')
+        rotation = frame_rotation(self.robot, self.data, q, frame)
+        in_base = np.concatenate([rotation @ wrench[:3], rotation @ wrench[3:]])
+        estimate = WrenchEstimate(
+            wrench=in_base, raw_wrench=in_base, valid=True, reason='',
+            sigma_min=float('nan'), residual=float('nan'),
+        )
+        return BridgeForce(float(in_base[:3] @ self.axis.direction), estimate)
 
     def track(self, q: object) -> TrackingError:
         """Return (and add to ``stats``) the tracking error of the measured q (nq,) [rad].

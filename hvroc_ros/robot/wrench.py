@@ -194,3 +194,45 @@ def joint_torques_from_wrench(
     if np.any(noise_std > 0):
         tau = tau + noise_std * rng.standard_normal(robot.nv)
     return tau
+
+
+def frame_rotation(robot: RobotModel, data: pin.Data, q: object, frame: str) -> np.ndarray:
+    """Return the rotation (3, 3) from the axes of model frame ``frame`` to base axes at ``q``.
+
+    A wrench a driver gives in a frame of the arm (lbr's ``lbr_link_ee``) is R f in base axes;
+    R^T f takes a base-axes wrench into that frame. ``data`` is overwritten.
+
+    Raises
+    ------
+    ParameterError
+        If the model has no frame ``frame``; DimensionError / ParameterError for a bad ``q``.
+    """
+    q = robot.check_configuration(q)
+    if not robot.model.existFrame(frame):
+        raise ParameterError(f'frame {frame!r} is not a frame of the {robot.name} model')
+    pin.forwardKinematics(robot.model, data, q)
+    placement = pin.updateFramePlacement(robot.model, data, robot.model.getFrameId(frame))
+    return placement.rotation.copy()
+
+
+def damped_flange_wrench(
+    robot: RobotModel, data: pin.Data, q: object, tau_ext: object, damping: float
+) -> np.ndarray:
+    """Return lbr_fri_ros2's estimated flange wrench (6,) [N, Nm] in base axes, before dead band.
+
+    F = (J_lambda^+)^T tau_ext with the damped pseudo-inverse J_lambda^+ = V diag(s / (s^2 +
+    lambda^2)) U^T of the flange Jacobian (lbr_fri_ros2/pinv.hpp, ft_estimator.cpp; damping
+    lambda = 0.2 there). Biased towards 0 where s is small compared with lambda, which is what
+    the driver emulator reproduces; the bridge's own estimate (`estimate_wrench`) is unbiased.
+
+    Raises
+    ------
+    DimensionError, ParameterError
+        Malformed q or tau_ext, or a negative damping.
+    """
+    q = robot.check_configuration(q)
+    tau_ext = as_array(tau_ext, (robot.nv,), 'tau_ext')
+    if not np.isfinite(damping) or damping < 0:
+        raise ParameterError(f'damping: must be finite and >= 0, got {damping!r}')
+    u, singular_values, vt = np.linalg.svd(flange_jacobian(robot, data, q), full_matrices=False)
+    return u @ (singular_values / (singular_values**2 + damping**2) * (vt @ tau_ext))

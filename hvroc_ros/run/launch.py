@@ -23,7 +23,9 @@ ARGUMENTS = {
     'subject': ('', 'subject YAML (default: the paper subject)'),
     'sim_human': ('false', 'start the simulated participant'),
     'robot': ('true', 'with sim_human: through the simulated iiwa and the bridge'),
-    'robot_driver': ('false', 'a person at a real robot: the bridge faces its driver'),
+    'robot_driver': ('', 'driver profile of config/drivers.yaml: the bridge faces that driver '
+                     '(empty: none)'),
+    'emulate_driver': ('false', 'with robot_driver and sim_human: the driver emulator stands in'),
     'display': ('', 'headless, windowed or fullscreen (empty: no display)'),
     'lockstep': ('false', 'lockstep (needs sim_human) instead of the wall clock'),
     'trials': ('', 'reaches of the alternating sequence (default: config/session.yaml)'),
@@ -71,7 +73,8 @@ def spec_from_arguments(values: Mapping[str, str]) -> SessionSpec:
         subject=Path(value['subject']) if value['subject'] else None,
         sim_human=_flag('sim_human', value['sim_human']),
         robot=_flag('robot', value['robot']),
-        robot_driver=_flag('robot_driver', value['robot_driver']),
+        robot_driver=value['robot_driver'] or None,
+        emulate_driver=_flag('emulate_driver', value['emulate_driver']),
         display=value['display'] or None,
         lockstep=_flag('lockstep', value['lockstep']),
         trials=_integer('trials', value['trials']) if value['trials'] else None,
@@ -90,7 +93,6 @@ def launch_plan(values: Mapping[str, str]) -> list[LaunchNode]:
     subject_path = check_spec(spec)
     bag = Path(values['bag']).resolve()
     private_dir(bag.parent)
-    params = write_run_parameters(
-        spec, subject_path, Path(f'{bag}_params.yaml'), bag, Path(f'{bag}_report.json')
-    )
+    params = Path(f'{bag}_params.yaml')
+    write_run_parameters(spec, subject_path, params, bag, Path(f'{bag}_report.json'))
     return [LaunchNode(node.name, node.executable, params) for node in graph.nodes(spec.mode)]

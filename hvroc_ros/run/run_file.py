@@ -10,15 +10,30 @@ from typing import Any
 import yaml
 
 from hvroc_ros import contract, graph
+from hvroc_ros.driver_profiles import DriverProfile
 from hvroc_ros.io.files import write_text
 from hvroc_ros.io.node_config import node_defaults
+from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
-from hvroc_ros.run.spec import SessionSpec, model_path
+from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, model_path
 
 
 def bridge_report_path(report: Path) -> Path:
     """Return where the bridge writes its report, next to the sim's."""
     return report.with_name(report.name.replace('_report.json', '_bridge.json'))
+
+
+def driver_parameters(profile: DriverProfile) -> dict[str, Any]:
+    """Return the robot nodes' parameters that a driver profile sets (bridge and emulator)."""
+    return {
+        'joint_states_topic': profile.joint_states_topic,
+        'command_topic': profile.command_topic,
+        'input_kind': profile.input,
+        'input_topic': profile.input_topic,
+        'wrench_frame': profile.wrench_frame,
+        'driver_joint_names': list(profile.joint_names),
+        'driver_qos': True,
+    }
 
 
 def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Path) -> dict:
@@ -83,11 +98,28 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
         params['/**/iiwa_sim'] = {
             'min_subscribers': waits('iiwa_sim', contract.JOINT_STATES)
         }
+    driver = mode.driver
+    commands = driver.commands if driver else contract.JOINT_COMMANDS
     if 'iiwa_admittance_bridge' in names:
         params['/**/iiwa_admittance_bridge'] = {
             'report_file': str(bridge_report_path(report)),
             'min_wrench_subscribers': waits('iiwa_admittance_bridge', contract.HUMAN_WRENCH),
-            'min_command_subscribers': waits('iiwa_admittance_bridge', contract.JOINT_COMMANDS),
+            'min_command_subscribers': waits('iiwa_admittance_bridge', commands),
+        }
+    if driver is not None:
+        # A driver runs on its own clock: the command goes out on each state, the least
+        # latency (the bridge's docstring, "When the command is sent").
+        params['/**/iiwa_admittance_bridge'].update(
+            driver_parameters(driver), command_on='state'
+        )
+    if graph.EMULATOR in names:
+        # Every emulator parameter, so that the run file (and session.json) records them all.
+        params[f'/**/{graph.EMULATOR}'] = {
+            **node_defaults(graph.EMULATOR, str(config_file(ROBOT_CONFIG))),
+            **driver_parameters(driver),
+            'period': driver.period,
+            'min_joint_state_subscribers': waits(graph.EMULATOR, driver.joint_states),
+            'min_input_subscribers': waits(graph.EMULATOR, driver.force_input),
         }
     for node, values in spec.overrides.items():
         key = node if node.startswith('/') else f'/**/{node}'
@@ -95,9 +127,25 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     return {key: {'ros__parameters': values} for key, values in params.items()}
 
 
+def driver_record(spec: SessionSpec, parameters: dict) -> dict[str, Any] | None:
+    """Return what ``session.json`` records of the driver: profile, emulated, emulator settings.
+
+    ``parameters`` is :func:`run_parameters`' result; None without a driver.
+    """
+    driver = spec.driver
+    if driver is None:
+        return None
+    emulator = parameters.get(f'/**/{graph.EMULATOR}', {}).get('ros__parameters')
+    return {'profile': driver.as_record(), 'emulated': spec.emulate_driver, 'emulator': emulator}
+
+
 def write_run_parameters(
     spec: SessionSpec, subject_path: Path, path: Path, bag: Path, report: Path
-) -> Path:
-    """Write the run file of ``spec`` to ``path``; ``subject_path`` is :func:`check_spec`'s."""
-    text = yaml.safe_dump(run_parameters(spec, subject_path, bag, report), sort_keys=False)
-    return write_text(path, text)
+) -> dict:
+    """Write the run file of ``spec`` to ``path`` and return its content.
+
+    ``subject_path`` is :func:`check_spec`'s.
+    """
+    parameters = run_parameters(spec, subject_path, bag, report)
+    write_text(path, yaml.safe_dump(parameters, sort_keys=False))
+    return parameters

@@ -31,7 +31,7 @@ from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, u
 from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
-from hvroc_ros.run.run_file import write_run_parameters
+from hvroc_ros.run.run_file import driver_record, write_run_parameters
 from hvroc_ros.run.spec import (
     DISCOVERY_ENV,
     DISCOVERY_RANGES,
@@ -189,10 +189,12 @@ def _run(
     run, bag = allocate_run(session_dir)
     paths = run_paths(session_dir, run)
     report_file = paths.report
-    write_run_parameters(spec, subject_path, paths.params, bag, report_file)
+    parameters = write_run_parameters(spec, subject_path, paths.params, bag, report_file)
     processes = NodeProcesses(paths.params, private_dir(paths.logs), env)
+    driver = driver_record(spec, parameters)
     update_run(
-        session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport
+        session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport,
+        **({'robot_driver': driver} if driver else {}),
     )
     failure = _supervise(spec, processes, mode)
     report = json.loads(report_file.read_text()) if report_file.exists() else {}

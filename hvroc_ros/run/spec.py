@@ -7,10 +7,14 @@ from typing import Any
 
 from hvroc_ros import contract
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.driver_profiles import DriverProfile, DriverProfileError, load_profile
 from hvroc_ros.graph import GraphError, Mode, mode_from_options
 from hvroc_ros.io.gains_file import load_gains
+from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
+
+ROBOT_CONFIG = 'robot.yaml'
 
 DISCOVERY_RANGES = {
     'localhost': 'LOCALHOST',
@@ -65,9 +69,13 @@ class SessionSpec:
     robot : bool
         With the simulated participant: route its force through the simulated iiwa and the
         admittance bridge; False keeps the direct path (``--no-robot``, for debugging).
-    robot_driver : bool
-        A person at a real robot: start the bridge (not the simulated iiwa) against the driver
-        topics of ``config/robot.yaml``.
+    robot_driver : str, optional
+        Driver profile (``config/drivers.yaml``): start the bridge (not the simulated iiwa)
+        against that driver's topics, a person at the robot or the emulator.
+    emulate_driver : bool
+        Start the driver emulator in place of the driver (with the simulated participant).
+    driver_profiles : Path, optional
+        Drivers file instead of the shipped ``config/drivers.yaml``.
     display : str, optional
         Also start the falling-block display in this mode (``headless``, ``windowed``,
         ``fullscreen``).
@@ -92,9 +100,18 @@ class SessionSpec:
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     timeout_s: float | None = None
     robot: bool = True
-    robot_driver: bool = False
+    robot_driver: str | None = None
+    emulate_driver: bool = False
+    driver_profiles: Path | None = None
     display: str | None = None
     transport: str = 'dds'
+
+    @property
+    def driver(self) -> DriverProfile | None:
+        """The driver profile (raises DriverProfileError for an unknown or malformed one)."""
+        if self.robot_driver is None:
+            return None
+        return load_profile(self.robot_driver, self.driver_profiles)
 
     @property
     def mode(self) -> Mode:
@@ -102,7 +119,8 @@ class SessionSpec:
         return mode_from_options(
             sim_human=self.sim_human,
             no_robot=not self.robot,
-            robot_driver=self.robot_driver,
+            robot_driver=self.driver,
+            emulate_driver=self.emulate_driver,
             display=self.display,
         )
 
@@ -115,6 +133,30 @@ def subject_path(spec: SessionSpec) -> Path:
 def model_path(spec: SessionSpec) -> Path:
     """Return the subject file the automation loads (``spec.model``, else the subject)."""
     return spec.model.resolve() if spec.model else subject_path(spec)
+
+
+def check_driver(profile: DriverProfile) -> None:
+    """Check a driver profile against the robot model of ``config/robot.yaml``.
+
+    Raises
+    ------
+    SessionError
+        A wrench frame the model does not have, or not one joint name per model joint.
+    """
+    from hvroc_ros.robot.model import load_robot  # Pinocchio: only for driver sessions
+
+    shipped = node_defaults('', str(config_file(ROBOT_CONFIG)))
+    robot = load_robot(shipped['robot'], shipped['urdf_file'])
+    if profile.wrench_frame and not robot.model.existFrame(profile.wrench_frame):
+        raise SessionError(
+            f'driver profile {profile.name!r}: wrench_frame {profile.wrench_frame!r} is not a '
+            f'frame of the {robot.name} model'
+        )
+    if len(profile.joint_names) != robot.nq:
+        raise SessionError(
+            f'driver profile {profile.name!r}: {len(profile.joint_names)} joint_names for the '
+            f'{robot.nq} joints of the {robot.name} model'
+        )
 
 
 def check_spec(spec: SessionSpec) -> Path:
@@ -138,9 +180,15 @@ def check_spec(spec: SessionSpec) -> Path:
     if spec.lockstep and not spec.sim_human:
         raise SessionError('--lockstep needs --sim-human (a person cannot wait for the sim)')
     try:
-        spec.mode  # noqa: B018 (validates the options)
-    except GraphError as error:
+        mode = spec.mode
+    except (GraphError, DriverProfileError) as error:
         raise SessionError(str(error)) from None
+    if mode.driver is not None:
+        check_driver(mode.driver)
+        if mode.emulate and spec.lockstep:
+            raise SessionError(
+                '--emulate-driver runs on its own clock, as a driver does: add --realtime'
+            )
     if spec.transport not in TRANSPORTS:
         raise SessionError(
             f'transport: expected one of {list(TRANSPORTS)}, got {spec.transport!r}'
