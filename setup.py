@@ -31,6 +31,7 @@ setup(
             'sim_human = hvroc_ros.nodes.sim_human:main',
             'recorder = hvroc_ros.nodes.recorder:main',
             'iiwa_sim = hvroc_ros.nodes.iiwa_sim:main',
+            'driver_emulator = hvroc_ros.nodes.driver_emulator:main',
             'iiwa_admittance_bridge = hvroc_ros.nodes.iiwa_admittance_bridge:main',
             'hvroc_display = hvroc_ros.display.node:main',
             'hvroc_questionnaire = hvroc_ros.commands.questionnaire:main',

@@ -113,6 +113,23 @@ def _start(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> Non
         processes.start(node)
 
 
+def last_error(log: Path) -> str:
+    """Return the text of the last error a node logged (rclpy's ``[ERROR] [t] [node]: text``)."""
+    if not log.exists():
+        return ''
+    errors = [line for line in log.read_text(errors='replace').splitlines() if '[ERROR]' in line]
+    return errors[-1].partition(']: ')[2].strip() if errors else ''
+
+
+def _early_exit(processes: NodeProcesses, early: dict[str, int]) -> str:
+    """Say which nodes ended before the sim, with their exit codes and last logged errors."""
+    parts = []
+    for name, code in early.items():
+        error = last_error(processes.log_dir / f'{name}.log')
+        parts.append(f'{name} exited early ({code})' + (f': {error}' if error else ''))
+    return '; '.join(parts)
+
+
 def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> str:
     """Start the graph, wait for the sim to end, stop everything; return why it failed, or ''."""
     interrupted: list[int] = []
@@ -128,7 +145,7 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
         while sim not in processes.exited():
             early = processes.exited()
             if early:
-                failure = f'{", ".join(early)} exited early ({early})'
+                failure = _early_exit(processes, early)
                 break
             if interrupted:
                 failure = 'interrupted'
