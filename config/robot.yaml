@@ -47,6 +47,11 @@
     axis_limit: 0.3               # m, largest |s| the flange is sent to
     max_axis_speed: 1.5           # m/s, commanded flange speed along the axis at most (the
                                   # simulated participant's mass stays below 1.3 m/s)
+    driver_max_axis_speed: 0.5    # m/s, max_axis_speed facing a driver (the run file sets it):
+                                  # at the start pose 1 m/s along the axis needs 1.74 rad/s on
+                                  # A1 (limit 1.48 rad/s), and a real driver cuts the connection
+                                  # beyond the limit; 0.5 m/s needs 0.87 rad/s, and the
+                                  # emulated command smoothing ripples about 30 % above it
     ik_max_iterations: 20         # -, Newton steps per state
     ik_tolerance: 1.0e-10         # m and rad
     min_wrench_subscribers: 2     # mass_damper_sim, recorder
@@ -62,7 +67,7 @@
     applied_wrench_topic: /iiwa/ee_wrench_applied
     task_frame: world             # frame_id of 1-D wrenches (force.x along the task axis)
     period: 0.005                 # s, the driver cycle (kuka_drivers' mock round trip: 5 ms)
-    command_time_constant: 0.02   # s, first-order smoothing of the position commands (0: none)
+    command_time_constant: 0.05   # s, first-order smoothing of the position commands (0: none)
     velocity_limit_scale: 1.0     # -, fraction of the model's joint velocity limits whose
                                   # excess cuts the connection (FRI's command guard)
     torque_noise_std: 1.0         # Nm, white noise on each external torque estimate

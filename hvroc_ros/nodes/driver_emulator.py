@@ -20,11 +20,13 @@ cuts it: one error naming the joint, nothing published any more, and the node ex
 everything up to the cut). Bad commands are ignored and bad wrenches count as none (throttled
 errors).
 
-Startup: the publishers first; the inputs and the timer once both outputs have their
-subscribers (the bridge and the recorder).
+Startup: the publishers and the command subscription first (as a driver's controller, which the
+bridge waits for); the applied wrench and the timer once both outputs have their subscribers
+(the bridge and the recorder).
 """
 
 import sys
+import time
 from typing import Any
 
 import numpy as np
@@ -126,9 +128,14 @@ class DriverEmulator(RobotNode):
         self.joint_states_pub = self._arm_publisher(JointState, 'joint_states_topic')
         input_type = JointState if prm['input_kind'] == 'joint_torques' else WrenchStamped
         self.input_pub = self._arm_publisher(input_type, 'input_topic')
-        self.command_sub = None
+        # From the start, as a driver's controller: the bridge waits for this subscription
+        # before it takes the joint states that this node waits for.
+        self.command_sub = self._arm_subscription(
+            Float64MultiArray, 'command_topic', self._on_command
+        )
         self.wrench_sub = None
         self.timer = None
+        self.last_cycle_ns: int | None = None
 
     def _outputs(self) -> list[tuple[Publisher, int, str]]:
         prm = self.params
@@ -138,9 +145,6 @@ class DriverEmulator(RobotNode):
         ]
 
     def _subscribe_inputs(self) -> None:
-        self.command_sub = self._arm_subscription(
-            Float64MultiArray, 'command_topic', self._on_command
-        )
         self.wrench_sub = self._stream_subscription(
             WrenchStamped, 'applied_wrench_topic', self._on_wrench
         )
@@ -167,7 +171,10 @@ class DriverEmulator(RobotNode):
         self.applied = applied.wrench
 
     def _cycle(self) -> None:
-        sample = self.arm.cycle(self.applied)
+        now_ns = time.monotonic_ns()
+        elapsed = None if self.last_cycle_ns is None else (now_ns - self.last_cycle_ns) * 1e-9
+        self.last_cycle_ns = now_ns
+        sample = self.arm.cycle(self.applied, elapsed or None)
         if self.arm.cut:
             self.timer.cancel()
             self._error(f'velocity limit exceeded: {self.arm.cut}')
@@ -197,6 +204,15 @@ class DriverEmulator(RobotNode):
             wrench.wrench.torque.x, wrench.wrench.torque.y, wrench.wrench.torque.z = m.tolist()
             self.input_pub.publish(wrench)
         self.published += 1
+
+    def destroy_node(self) -> None:
+        """Log what the emulated driver did, then destroy the node."""
+        self.get_logger().info(
+            f'{self.arm.cycles} cycles, {self.published} published, peak joint velocity '
+            f'{self.arm.peak_velocity_ratio:.3f} of the cut limit'
+            + (f'; {self.arm.cut}' if self.arm.cut else '')
+        )
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:

@@ -99,12 +99,11 @@ class EmulatorSettings:
         if self.delay_cycles < 0:
             raise ParameterError(f'delay_cycles: must be >= 0, got {self.delay_cycles!r}')
 
-    @property
-    def command_gain(self) -> float:
-        """Per-cycle gain of the command smoothing, 1 - exp(-period / time constant)."""
+    def command_gain(self, elapsed: float) -> float:
+        """Gain of the command smoothing over ``elapsed`` [s], 1 - exp(-elapsed / constant)."""
         if self.command_time_constant == 0:
             return 1.0
-        return 1.0 - math.exp(-self.period / self.command_time_constant)
+        return 1.0 - math.exp(-elapsed / self.command_time_constant)
 
     @property
     def torque_filter_gain(self) -> float:
@@ -177,6 +176,7 @@ class EmulatedArm:
         self._queue: deque[DriverSample] = deque()
         self.cycles = 0
         self.cut = ''
+        self.peak_velocity_ratio = 0.0  # largest |v| / cut limit so far [-]
 
     def command(self, q_command: object) -> None:
         """Take a joint position command (nq,) [rad]; it is followed from the next cycle.
@@ -188,8 +188,12 @@ class EmulatedArm:
         """
         self._target = self.robot.check_configuration(q_command, 'q_command').copy()
 
-    def cycle(self, applied_wrench: object) -> DriverSample | None:
+    def cycle(self, applied_wrench: object, elapsed: float | None = None) -> DriverSample | None:
         """Run one driver cycle with the person's flange wrench (6,) [N, Nm] in base axes.
+
+        ``elapsed`` [s] is the time since the previous cycle (default: the period). A real
+        driver's cycle is hard realtime; a late timer here must not look like a fast arm, so the
+        node passes the wall time it actually took.
 
         Returns the sample to publish now (None while the transport delay fills, and once the
         connection is cut: then ``cut`` says why).
@@ -197,10 +201,13 @@ class EmulatedArm:
         if self.cut:
             return None
         settings, robot = self.settings, self.robot
-        step = settings.command_gain * pin.difference(robot.model, self._q, self._target)
-        velocity = step / settings.period
+        elapsed = settings.period if elapsed is None else check_positive(elapsed, 'elapsed')
+        step = settings.command_gain(elapsed) * pin.difference(robot.model, self._q, self._target)
+        velocity = step / elapsed
         limit = settings.velocity_limit_scale * robot.v_max
-        over = np.flatnonzero(np.abs(velocity) > limit)
+        ratio = np.abs(velocity) / limit
+        self.peak_velocity_ratio = max(self.peak_velocity_ratio, float(ratio.max()))
+        over = np.flatnonzero(ratio > 1)
         if over.size:
             joint = int(over[0])
             self.cut = (

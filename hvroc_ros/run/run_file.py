@@ -109,8 +109,13 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     if driver is not None:
         # A driver runs on its own clock: the command goes out on each state, the least
         # latency (the bridge's docstring, "When the command is sent").
-        params['/**/iiwa_admittance_bridge'].update(
-            driver_parameters(driver), command_on='state'
+        bridge = graph.node('iiwa_admittance_bridge').name
+        params[f'/**/{bridge}'].update(
+            driver_parameters(driver),
+            command_on='state',
+            max_axis_speed=node_defaults(bridge, str(config_file(ROBOT_CONFIG)))[
+                'driver_max_axis_speed'
+            ],
         )
     if graph.EMULATOR in names:
         # Every emulator parameter, so that the run file (and session.json) records them all.
