@@ -1,0 +1,267 @@
+"""Parity of a robot-driver session: the force the bridge published against the force applied.
+
+A session through a driver (or the driver emulator) records both ends of the force path: what
+the participant applied at the flange (``/iiwa/ee_wrench_applied``, force.x along the task axis)
+and what the bridge published to the mass (``/hvroc/human/wrench``). Per session and per trial:
+
+- ``lag_s``: the delay of the published force behind the applied one, the peak of their
+  cross-correlation (both held between messages, on a 1 ms grid of receive times): a
+  first-order low-pass shows up as about its group delay;
+- ``gain``, ``bias_n``: the least-squares line published = gain * applied(t - lag) + bias
+  (a load bias shows up as the offset, lbr's damped pseudo-inverse as a gain below 1);
+- ``residual_rms_n``: the RMS about that line (the estimate's noise, plus what a pure delay
+  does not explain of the filter); ``rms_error_n``: published - applied at the same instant,
+  what the mass actually got wrong;
+- ``input_age_ms``: receive time - stamp of the published forces (median, p95), the age of the
+  sim's input when it arrives (the stamp is the driver's measurement time);
+- ``first_order``: the fit published = gain * lowpass_tau(applied)(t - delay) + bias, whose
+  tau gives the filter's cutoff and whose residual (``noise_rms_n``) the estimate's noise: the
+  simulated participant's force changes every step, so the raw residual is mostly the
+  filter's smoothing, not noise.
+
+Time bases: the applied force at its receive time (the recorder hears sim_human's message when
+the driver does), the published force at its stamp, the driver's measurement time on the same
+wall clock; so the lag and the fit describe the driver's own pipeline, and the transport to
+the sim is the input age. On a loaded machine receive times jitter by tens of milliseconds
+(p99), which would otherwise swamp a 16 ms filter delay.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hvroc_ros import contract
+from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.io.bag import read_messages
+from hvroc_ros.session.events import trial_from_event
+
+GRID_S = 1e-3
+MAX_LAG_S = 0.2
+MIN_SAMPLES = 20  # published forces a window needs for a fit
+MAX_MODEL_S = 0.06  # largest time constant and delay the first-order fit tries
+
+
+class ParityError(HvrocError, ValueError):
+    """A bag without both ends of the force path; the message names the bag and the topic."""
+
+
+@dataclass(frozen=True, eq=False)
+class ForceSeries:
+    """A force topic as recorded.
+
+    Attributes
+    ----------
+    time_ns : (n,) ndarray of int
+        When the force held [ns], increasing (receive time or stamp, see the module).
+    force : (n,) ndarray
+        force.x [N].
+    age_ns : (n,) ndarray of int
+        Receive time - stamp [ns].
+    """
+
+    time_ns: np.ndarray
+    force: np.ndarray
+    age_ns: np.ndarray
+
+    def held(self, times_ns: np.ndarray) -> np.ndarray:
+        """Return the newest value at or before each time (NaN before the first)."""
+        index = np.searchsorted(self.time_ns, times_ns, side='right') - 1
+        values = self.force[np.clip(index, 0, None)]
+        return np.where(index >= 0, values, np.nan)
+
+
+@dataclass(frozen=True, eq=False)
+class ParityRecording:
+    """What parity needs of a bag: both forces and the trials' windows of receive time."""
+
+    applied: ForceSeries
+    published: ForceSeries
+    trials: list[tuple[int, int, int]]  # (trial index, first, last state received [ns])
+
+
+def estimate_lag(
+    applied: ForceSeries, published: ForceSeries, start_ns: int, stop_ns: int,
+    *, max_lag_s: float = MAX_LAG_S, grid_s: float = GRID_S,
+) -> float:
+    """Return the lag [s] (0 .. max_lag_s) maximising the cross-correlation in a window."""
+    grid = np.arange(start_ns, stop_ns, round(grid_s * 1e9))
+    target = published.held(grid)
+    lags = np.arange(round(max_lag_s / grid_s) + 1)
+    source = applied.held(grid[:, None] - lags[None, :] * round(grid_s * 1e9))
+    usable = np.isfinite(target)[:, None] & np.isfinite(source)
+    scores = np.full(lags.size, -np.inf)
+    for k in lags:
+        ok = usable[:, k]
+        if ok.sum() < MIN_SAMPLES:
+            continue
+        x, y = source[ok, k] - source[ok, k].mean(), target[ok] - target[ok].mean()
+        denominator = np.sqrt((x @ x) * (y @ y))
+        scores[k] = (x @ y) / denominator if denominator > 0 else -np.inf
+    return float(lags[int(np.argmax(scores))] * grid_s)
+
+
+def first_order_fit(
+    applied: ForceSeries, published: ForceSeries, start_ns: int, stop_ns: int,
+    *, grid_s: float = GRID_S,
+) -> dict[str, float] | None:
+    """Fit published = gain * lowpass_tau(applied)(t - delay) + bias in a window.
+
+    The applied force, held between messages on a ``grid_s`` grid, goes through a first-order
+    low-pass of time constant tau (0: none) and a pure delay; tau and the delay are searched
+    on the grid (0 .. :data:`MAX_MODEL_S`), gain and bias are least squares at each published
+    force's receive time. A driver's first-order torque filter of cutoff f_c shows up as
+    tau = 1 / (2 pi f_c); what the line leaves (``noise_rms_n``) is the estimate's own noise.
+    None if the window holds too few forces.
+    """
+    from scipy.signal import lfilter
+
+    step_ns = round(grid_s * 1e9)
+    margin = round(MAX_MODEL_S / grid_s)
+    grid = np.arange(start_ns - margin * step_ns, stop_ns + step_ns, step_ns)
+    source = applied.held(grid)
+    known = np.isfinite(source)
+    if known.sum() < MIN_SAMPLES:
+        return None
+    source = np.where(known, source, source[known][0])  # before the first: its value
+    inside = (published.time_ns >= start_ns) & (published.time_ns <= stop_ns)
+    if inside.sum() < MIN_SAMPLES:
+        return None
+    measured = published.force[inside]
+    at = ((published.time_ns[inside] - grid[0]) // step_ns).astype(int)
+    delays = np.arange(margin + 1)
+    columns = at[:, None] - delays[None, :]  # (n, delays), all >= 0 since at >= margin
+    best = None
+    for tau_steps in range(margin + 1):
+        alpha = 1.0 if tau_steps == 0 else 1.0 - np.exp(-1.0 / tau_steps)
+        filtered, _ = lfilter([alpha], [1.0, alpha - 1.0], source, zi=[(1 - alpha) * source[0]])
+        x = filtered[columns]
+        x_centred = x - x.mean(axis=0)
+        y_centred = measured - measured.mean()
+        sxx = np.einsum('ij,ij->j', x_centred, x_centred)
+        sxy = x_centred.T @ y_centred
+        gain = np.divide(sxy, sxx, out=np.zeros_like(sxy), where=sxx > 0)
+        sse = y_centred @ y_centred - gain * sxy
+        k = int(np.argmin(sse))
+        if best is None or sse[k] < best[0]:
+            bias = measured.mean() - gain[k] * x[:, k].mean()
+            best = (sse[k], tau_steps, k, gain[k], bias)
+    sse, tau_steps, delay_steps, gain, bias = best
+    tau = tau_steps * grid_s
+    return {
+        'time_constant_s': tau,
+        'cutoff_hz': float(1 / (2 * np.pi * tau)) if tau > 0 else float('inf'),
+        'delay_s': delay_steps * grid_s,
+        'gain': float(gain),
+        'bias_n': float(bias),
+        'noise_rms_n': float(np.sqrt(max(sse, 0.0) / measured.size)),
+    }
+
+
+def window_parity(
+    applied: ForceSeries, published: ForceSeries, start_ns: int, stop_ns: int
+) -> dict | None:
+    """Return the parity figures of one window of receive time (None: too few forces).
+
+    ``lag_s`` (cross-correlation peak), ``gain`` and ``bias_n`` of the line published =
+    gain * applied(t - lag) + bias, ``residual_rms_n`` about it, ``rms_error_n`` (published -
+    applied at the same instant), ``input_age_ms`` and the ``first_order`` model fit.
+    """
+    inside = (published.time_ns >= start_ns) & (published.time_ns <= stop_ns)
+    if inside.sum() < MIN_SAMPLES:
+        return None
+    lag = estimate_lag(applied, published, start_ns, stop_ns)
+    times = published.time_ns[inside]
+    measured = published.force[inside]
+    aligned = applied.held(times - round(lag * 1e9))
+    same_time = applied.held(times)
+    ok = np.isfinite(aligned) & np.isfinite(same_time)
+    if ok.sum() < MIN_SAMPLES:
+        return None
+    design = np.column_stack([aligned[ok], np.ones(ok.sum())])
+    (gain, bias), *_ = np.linalg.lstsq(design, measured[ok], rcond=None)
+    residual = measured[ok] - design @ (gain, bias)
+    age_ms = published.age_ns[inside] * 1e-6
+    return {
+        'samples': int(ok.sum()),
+        'lag_s': lag,
+        'gain': float(gain),
+        'bias_n': float(bias),
+        'residual_rms_n': float(np.sqrt(np.mean(residual**2))),
+        'rms_error_n': float(np.sqrt(np.mean((measured[ok] - same_time[ok]) ** 2))),
+        'input_age_ms': {
+            'median': float(np.median(age_ms)), 'p95': float(np.percentile(age_ms, 95))
+        },
+        'first_order': first_order_fit(applied, published, start_ns, stop_ns),
+    }
+
+
+def _series(rows: list[tuple[int, float, int]], *, at_stamp: bool) -> ForceSeries:
+    received = np.array([row[0] for row in rows], dtype=np.int64)
+    stamps = np.array([row[2] for row in rows], dtype=np.int64)
+    times = stamps if at_stamp else received
+    order = np.argsort(times, kind='stable')
+    force = np.array([row[1] for row in rows], dtype=float)
+    return ForceSeries(times[order], force[order], (received - stamps)[order])
+
+
+def read_parity(bag: str | Path) -> ParityRecording:
+    """Read both forces and the trial windows of a session bag.
+
+    Raises
+    ------
+    ParityError
+        If the bag lacks the applied or the published force (not a robot-driver session).
+    BagError
+        If it cannot be read.
+    """
+    applied, published, states = [], [], {}
+    announced = []
+    for topic, received, msg in read_messages(bag):
+        if topic in (contract.APPLIED_WRENCH.name, contract.HUMAN_WRENCH.name):
+            stamp = msg.header.stamp.sec * contract.NS_PER_S + msg.header.stamp.nanosec
+            row = (received, float(msg.wrench.force.x), stamp)
+            (applied if topic == contract.APPLIED_WRENCH.name else published).append(row)
+        elif topic == contract.STATE.name:
+            states[msg.header.stamp.sec * contract.NS_PER_S + msg.header.stamp.nanosec] = received
+        elif topic == contract.EVENTS.name:
+            event = contract.decode_event(msg.data)
+            if event['phase'] == 'announce':
+                announced.append(trial_from_event(event))
+    for rows, topic in ((applied, contract.APPLIED_WRENCH), (published, contract.HUMAN_WRENCH)):
+        if len(rows) < MIN_SAMPLES:
+            raise ParityError(
+                f'{bag}: {len(rows)} messages on {topic.name}; parity needs a session through a '
+                'robot driver or its emulator (the applied and the published force)'
+            )
+    trials = []
+    for trial in announced:
+        dt_ns = contract.dt_to_ns(trial.dt)
+        seen = [
+            states[stamp]
+            for stamp in range(trial.due_ns, trial.due_ns + trial.samples * dt_ns, dt_ns)
+            if stamp in states
+        ]
+        if seen:
+            trials.append((trial.index, min(seen), max(seen)))
+    return ParityRecording(
+        _series(applied, at_stamp=False), _series(published, at_stamp=True), trials
+    )
+
+
+def bag_parity(bag: str | Path) -> dict:
+    """Return ``{"bag", "session": figures, "trials": [{"trial", ...figures}]}`` of a bag."""
+    recording = read_parity(bag)
+    applied, published = recording.applied, recording.published
+    start = int(max(applied.time_ns[0], published.time_ns[0]))
+    stop = int(min(applied.time_ns[-1], published.time_ns[-1]))
+    trials = []
+    for index, first, last in recording.trials:
+        figures = window_parity(applied, published, first, last)
+        if figures is not None:
+            trials.append({'trial': index, **figures})
+    return {
+        'bag': str(bag),
+        'session': window_parity(applied, published, start, stop),
+        'trials': trials,
+    }
