@@ -22,6 +22,7 @@ SUBCOMMANDS = (
     'group',
     'cohort',
     'power',
+    'parity',
 )
 
 

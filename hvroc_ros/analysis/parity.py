@@ -17,7 +17,9 @@ and what the bridge published to the mass (``/hvroc/human/wrench``). Per session
 - ``first_order``: the fit published = gain * lowpass_tau(applied)(t - delay) + bias, whose
   tau gives the filter's cutoff and whose residual (``noise_rms_n``) the estimate's noise: the
   simulated participant's force changes every step, so the raw residual is mostly the
-  filter's smoothing, not noise.
+  filter's smoothing, not noise;
+- ``quiet``: where the applied force has been steady for 0.2 s (between reaches), the offset
+  (the bias at rest) and the noise of published - applied, free of timing jitter.
 
 Time bases: the applied force at its receive time (the recorder hears sim_human's message when
 the driver does), the published force at its stamp, the driver's measurement time on the same
@@ -40,6 +42,8 @@ GRID_S = 1e-3
 MAX_LAG_S = 0.2
 MIN_SAMPLES = 20  # published forces a window needs for a fit
 MAX_MODEL_S = 0.06  # largest time constant and delay the first-order fit tries
+QUIET_S = 0.2  # the applied force steady this long: more than 10 time constants of 10 Hz
+QUIET_RANGE_N = 1.0  # and within this range
 
 
 class ParityError(HvrocError, ValueError):
@@ -158,6 +162,35 @@ def first_order_fit(
     }
 
 
+def quiet_parity(
+    applied: ForceSeries, published: ForceSeries, times_ns: np.ndarray, measured: np.ndarray
+) -> dict[str, float]:
+    """Return the published force's offset and noise where the applied force is steady.
+
+    Where the applied force stayed within :data:`QUIET_RANGE_N` for :data:`QUIET_S` (between
+    reaches), any filter has settled and timing no longer matters: published - applied is the
+    estimate's bias (``offset_n``) plus its noise (``noise_rms_n``, about the offset). The
+    simulated participant's force changes by up to 2 N per millisecond within a reach, so
+    there a millisecond of timing jitter looks like 2 N of noise.
+    """
+    step_ns = round(GRID_S * 1e9)
+    width = round(QUIET_S / GRID_S)
+    grid = np.arange(times_ns[0] - width * step_ns, times_ns[-1] + step_ns, step_ns)
+    held = applied.held(grid)
+    spans = np.ptp(np.lib.stride_tricks.sliding_window_view(held, width + 1), axis=1)
+    ends = ((times_ns - grid[0]) // step_ns).astype(int) - width  # window ending at each time
+    quiet = np.isfinite(spans[ends]) & (spans[ends] <= QUIET_RANGE_N)
+    difference = measured[quiet] - held[ends[quiet] + width]
+    if difference.size < MIN_SAMPLES:
+        return {'samples': int(difference.size), 'offset_n': float('nan'),
+                'noise_rms_n': float('nan')}
+    return {
+        'samples': int(difference.size),
+        'offset_n': float(difference.mean()),
+        'noise_rms_n': float(difference.std()),
+    }
+
+
 def window_parity(
     applied: ForceSeries, published: ForceSeries, start_ns: int, stop_ns: int
 ) -> dict | None:
@@ -165,7 +198,8 @@ def window_parity(
 
     ``lag_s`` (cross-correlation peak), ``gain`` and ``bias_n`` of the line published =
     gain * applied(t - lag) + bias, ``residual_rms_n`` about it, ``rms_error_n`` (published -
-    applied at the same instant), ``input_age_ms`` and the ``first_order`` model fit.
+    applied at the same instant), ``input_age_ms``, the ``first_order`` model fit and the
+    offset and noise where the applied force is steady (``quiet``).
     """
     inside = (published.time_ns >= start_ns) & (published.time_ns <= stop_ns)
     if inside.sum() < MIN_SAMPLES:
@@ -193,6 +227,7 @@ def window_parity(
             'median': float(np.median(age_ms)), 'p95': float(np.percentile(age_ms, 95))
         },
         'first_order': first_order_fit(applied, published, start_ns, stop_ns),
+        'quiet': quiet_parity(applied, published, times, measured),
     }
 
 

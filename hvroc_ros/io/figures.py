@@ -172,3 +172,45 @@ def plot_power(path: str | Path, rows: Sequence[dict[str, Any]]) -> None:
     axes[0][-1].legend(fontsize=8)
     figure.tight_layout()
     _save(figure, path)
+
+
+def plot_parity(path: str | Path, bag: str | Path, document: dict[str, Any]) -> None:
+    """Write a PNG of parity: applied and published force over time, and their scatter.
+
+    ``document`` is :func:`hvroc_ros.analysis.parity.bag_parity` of ``bag``; the left panel
+    shows two seconds of the session's middle, the right one published against the applied
+    force shifted by the lag, with the fitted line.
+    """
+    from hvroc_ros.analysis.parity import read_parity
+
+    recording = read_parity(bag)
+    applied, published = recording.applied, recording.published
+    figures = document['session']
+    lag_ns = round(figures['lag_s'] * 1e9)
+    middle = (published.time_ns[0] + published.time_ns[-1]) // 2
+    shown = (published.time_ns >= middle - 1_000_000_000) & (published.time_ns < middle + 10**9)
+    times = published.time_ns[shown]
+    grid = np.arange(times[0], times[-1], 1_000_000)
+    plt = _pyplot()
+    figure, (series_axis, scatter_axis) = plt.subplots(1, 2, figsize=(10.0, 4.0))
+    series_axis.plot((grid - grid[0]) * 1e-9, applied.held(grid), color='tab:red',
+                     label='applied at the flange')
+    series_axis.plot((times - grid[0]) * 1e-9, published.force[shown], color='tab:blue',
+                     linewidth=0.8, label='published by the bridge')
+    series_axis.set_xlabel('time [s]')
+    series_axis.set_ylabel('force along the task axis [N]')
+    series_axis.legend(loc='best')
+    aligned = applied.held(published.time_ns - lag_ns)
+    scatter_axis.plot(aligned, published.force, '.', markersize=1.5, color='tab:blue')
+    limits = np.array([np.nanmin(aligned), np.nanmax(aligned)])
+    scatter_axis.plot(limits, figures['gain'] * limits + figures['bias_n'], color='black',
+                      label=f'gain {figures["gain"]:.3f}, bias {figures["bias_n"]:+.2f} N')
+    scatter_axis.plot(limits, limits, ':', color='grey', label='ideal')
+    scatter_axis.set_xlabel(f'applied, {1e3 * figures["lag_s"]:.0f} ms earlier [N]')
+    scatter_axis.set_ylabel('published [N]')
+    scatter_axis.legend(loc='upper left')
+    for axis in (series_axis, scatter_axis):
+        axis.grid(alpha=0.3)
+    figure.suptitle(f'Parity: {Path(bag).name}')
+    figure.tight_layout()
+    _save(figure, path)
