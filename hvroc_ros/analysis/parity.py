@@ -42,6 +42,9 @@ GRID_S = 1e-3
 MAX_LAG_S = 0.2
 MIN_SAMPLES = 20  # published forces a window needs for a fit
 MAX_MODEL_S = 0.06  # largest time constant and delay the first-order fit tries
+# A driver filters the newest sample in each cycle (y_k = y_k-1 + alpha (x_k - y_k-1)), the
+# continuous filter of the same cutoff advanced by one cycle: the fit allows that much lead.
+MAX_LEAD_S = 0.012
 QUIET_S = 0.2  # the applied force steady this long: more than 10 time constants of 10 Hz
 QUIET_RANGE_N = 1.0  # and within this range
 
@@ -112,17 +115,18 @@ def first_order_fit(
     """Fit published = gain * lowpass_tau(applied)(t - delay) + bias in a window.
 
     The applied force, held between messages on a ``grid_s`` grid, goes through a first-order
-    low-pass of time constant tau (0: none) and a pure delay; tau and the delay are searched
-    on the grid (0 .. :data:`MAX_MODEL_S`), gain and bias are least squares at each published
-    force's receive time. A driver's first-order torque filter of cutoff f_c shows up as
-    tau = 1 / (2 pi f_c); what the line leaves (``noise_rms_n``) is the estimate's own noise.
+    low-pass of time constant tau (0: none) and a pure delay; tau (0 .. :data:`MAX_MODEL_S`)
+    and the delay (-:data:`MAX_LEAD_S` .. :data:`MAX_MODEL_S`) are searched on the grid, gain
+    and bias are least squares at each published force's time. A driver's first-order torque
+    filter of cutoff f_c shows up as tau = 1 / (2 pi f_c), its group delay; what the line
+    leaves (``noise_rms_n``) is the estimate's own noise where timing is exact.
     None if the window holds too few forces.
     """
     from scipy.signal import lfilter
 
     step_ns = round(grid_s * 1e9)
-    margin = round(MAX_MODEL_S / grid_s)
-    grid = np.arange(start_ns - margin * step_ns, stop_ns + step_ns, step_ns)
+    margin, lead = round(MAX_MODEL_S / grid_s), round(MAX_LEAD_S / grid_s)
+    grid = np.arange(start_ns - margin * step_ns, stop_ns + (lead + 1) * step_ns, step_ns)
     source = applied.held(grid)
     known = np.isfinite(source)
     if known.sum() < MIN_SAMPLES:
@@ -133,8 +137,8 @@ def first_order_fit(
         return None
     measured = published.force[inside]
     at = ((published.time_ns[inside] - grid[0]) // step_ns).astype(int)
-    delays = np.arange(margin + 1)
-    columns = at[:, None] - delays[None, :]  # (n, delays), all >= 0 since at >= margin
+    delays = np.arange(-lead, margin + 1)
+    columns = at[:, None] - delays[None, :]  # (n, delays), all inside the grid
     best = None
     for tau_steps in range(margin + 1):
         alpha = 1.0 if tau_steps == 0 else 1.0 - np.exp(-1.0 / tau_steps)
@@ -150,12 +154,12 @@ def first_order_fit(
         if best is None or sse[k] < best[0]:
             bias = measured.mean() - gain[k] * x[:, k].mean()
             best = (sse[k], tau_steps, k, gain[k], bias)
-    sse, tau_steps, delay_steps, gain, bias = best
+    sse, tau_steps, delay_index, gain, bias = best
     tau = tau_steps * grid_s
     return {
         'time_constant_s': tau,
         'cutoff_hz': float(1 / (2 * np.pi * tau)) if tau > 0 else float('inf'),
-        'delay_s': delay_steps * grid_s,
+        'delay_s': float(delays[delay_index] * grid_s),
         'gain': float(gain),
         'bias_n': float(bias),
         'noise_rms_n': float(np.sqrt(max(sse, 0.0) / measured.size)),
