@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from hvroc_ros import contract, graph
+from hvroc_ros.driver_profiles import load_profile
 
 ROOT = Path(__file__).resolve().parents[1]
 MODES = [
@@ -77,10 +78,13 @@ def test_derived_counts_equal_the_former_hand_counts(key, display):
 
 
 def test_contradictory_options_are_refused():
+    driver = load_profile('kuka_drivers')
     with pytest.raises(graph.GraphError, match='--no-robot contradicts --robot-driver'):
-        graph.mode_from_options(sim_human=False, no_robot=True, robot_driver=True)
+        graph.mode_from_options(sim_human=False, no_robot=True, robot_driver=driver)
     with pytest.raises(graph.GraphError, match='drop --sim-human or --robot-driver'):
-        graph.mode_from_options(sim_human=True, robot_driver=True)
+        graph.mode_from_options(sim_human=True, robot_driver=driver)
+    with pytest.raises(graph.GraphError, match='--emulate-driver needs --robot-driver'):
+        graph.mode_from_options(sim_human=True, emulate_driver=True)
     with pytest.raises(graph.GraphError, match='display'):
         graph.mode_from_options(sim_human=True, display='3d')
     # Without the simulated participant --no-robot changes nothing: there is no simulated arm.
@@ -213,8 +217,10 @@ def test_hvroc_graph_json_lists_nodes_and_edges():
 @pytest.mark.parametrize(
     'argv, words',
     [
-        (['--no-robot', '--robot-driver'], '--no-robot contradicts --robot-driver'),
-        (['--sim-human', '--robot-driver'], 'drop --sim-human or --robot-driver'),
+        (['--no-robot', '--robot-driver', 'kuka_drivers'],
+         '--no-robot contradicts --robot-driver'),
+        (['--sim-human', '--robot-driver', 'kuka_drivers'], 'drop --sim-human or --robot-driver'),
+        (['--robot-driver', 'kuka'], "unknown robot driver profile 'kuka'"),
         (['--display', 'holo'], '--display'),
     ],
 )

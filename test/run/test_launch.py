@@ -14,9 +14,9 @@ from hvroc_ros.run.spec import SessionError, SessionSpec
 MODES = [
     {'sim_human': sim, 'robot': robot, 'robot_driver': driver, 'display': display}
     for sim, robot, driver, display in itertools.product(
-        ('true', 'false'), ('true', 'false'), ('true', 'false'), ('', 'headless')
+        ('true', 'false'), ('true', 'false'), ('', 'kuka_drivers'), ('', 'headless')
     )
-    if driver == 'false' or (sim, robot) == ('false', 'true')
+    if driver == '' or (sim, robot) == ('false', 'true')
 ]
 
 
@@ -38,8 +38,10 @@ def test_launch_plan_starts_the_runners_nodes(tmp_path, values):
     [
         ({}, 'bag:=DIR is required'),
         ({'bag': 'x', 'lockstep': 'maybe'}, "lockstep:='maybe'"),
-        ({'bag': 'x', 'sim_human': 'true', 'robot_driver': 'true'}, 'drop --sim-human'),
-        ({'bag': 'x', 'robot': 'false', 'robot_driver': 'true'}, '--no-robot contradicts'),
+        ({'bag': 'x', 'sim_human': 'true', 'robot_driver': 'kuka_drivers'}, 'drop --sim-human'),
+        ({'bag': 'x', 'robot': 'false', 'robot_driver': 'kuka_drivers'},
+         '--no-robot contradicts'),
+        ({'bag': 'x', 'robot_driver': 'ur5'}, "unknown robot driver profile 'ur5'"),
         ({'bag': 'x', 'trials': 'ten'}, "trials:='ten'"),
         ({'bag': 'x', 'colour': 'red'}, "unknown launch arguments ['colour']"),
     ],
