@@ -169,8 +169,25 @@ def write_inputs(root: Path) -> None:
     (root / 'not_a_bag').mkdir()
     (root / 'a_file').write_text('x')
     (root / 'model.png').mkdir()  # the default figure of identify --out model.yaml
+    (root / 'drivers.yaml').write_text(DRIVERS)
 
 
+DRIVERS = '''
+no_input:
+  joint_states_topic: /joint_states
+  joint_names: [j1, j2, j3, j4, j5, j6, j7]
+  input: joint_torques
+  command_topic: /forward_position_controller/commands
+  period: 0.005
+tool_frame:
+  joint_states_topic: /lbr/joint_states
+  joint_names: [j1, j2, j3, j4, j5, j6, j7]
+  input: wrench
+  input_topic: /lbr/force_torque_broadcaster/wrench
+  wrench_frame: tool0
+  command_topic: /lbr/forward_position_controller/commands
+  period: 0.01
+'''
 GOOD_SHAPES = ((99, 1, 5), (99, 5, 2), (99, 1, 5))
 GAINS = {
     'empty.npz': 'No data left',
@@ -299,9 +316,20 @@ def cases() -> list[Case]:
         '{d}/gains/good.npz')
     add('session condition bogus', '--condition', *SESSION, '--condition', 'medium')
     add('graph --no-robot --robot-driver', '--robot-driver', 'graph', '--no-robot',
-        '--robot-driver')
+        '--robot-driver', 'kuka_drivers')
     add('graph --sim-human --robot-driver', '--robot-driver', 'graph', '--sim-human',
-        '--robot-driver')
+        '--robot-driver', 'kuka_drivers')
+    driver = (*SESSION, '--condition', 'human', '--realtime', '--emulate-driver')
+    add('session --robot-driver unknown', "profile 'ur5'|kuka_drivers", *driver,
+        '--robot-driver', 'ur5')
+    add('session --robot-driver missing a topic', "'no_input'|missing input_topic", *driver,
+        '--driver-profiles', '{d}/drivers.yaml', '--robot-driver', 'no_input')
+    add('session --robot-driver frame not in the model', "'tool0' is not a frame", *driver,
+        '--driver-profiles', '{d}/drivers.yaml', '--robot-driver', 'tool_frame')
+    add('session --emulate-driver without --robot-driver', '--emulate-driver', *driver)
+    add('session --emulate-driver lockstep', '--realtime', *SESSION, '--condition', 'human',
+        '--robot-driver', 'kuka_drivers', '--emulate-driver')
+    add('graph --robot-driver unknown', "profile 'ur5'", 'graph', '--robot-driver', 'ur5')
     add('graph --display bogus', '--display', 'graph', '--display', 'bogus')
     add('session --transport bogus', '--transport', *SESSION, '--condition', 'human',
         '--transport', 'bogus')

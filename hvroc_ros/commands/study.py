@@ -13,6 +13,7 @@ from hvroc_ros.commands._args import (
     NEW_FOLDERS,
     SEED_RANGE,
     TRIALS_RANGE,
+    add_driver_options,
     add_option,
     add_subcommand,
     from_args,
@@ -44,6 +45,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--display', choices=DISPLAY_MODES, default=None,
                         help='start the falling-block display in every block')
     add_option(parser, 'transport')
+    add_driver_options(parser)
     parser.add_argument('--repair-checkpoint', action='store_true',
                         help='rebuild study.json from the files on disk (the sessions\' '
                         'sidecars and bags, model/, the answers, report/), keeping the old one '

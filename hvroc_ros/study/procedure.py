@@ -51,7 +51,7 @@ from hvroc_ros.io.session_layout import (
 )
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.run.runner import run_session
-from hvroc_ros.run.spec import SessionSpec
+from hvroc_ros.run.spec import SessionSpec, check_spec
 from hvroc_ros.study.answers import answers_filename, read_answers, write_answers
 from hvroc_ros.study.forms import administer
 from hvroc_ros.study.report import write_report
@@ -79,6 +79,9 @@ SETTING_USERS: dict[str, tuple[str, ...]] = {
     'subject': _BLOCKS,
     'display': _BLOCKS,
     'transport': _BLOCKS,
+    'robot_driver': _BLOCKS,
+    'emulate_driver': _BLOCKS,
+    'driver_profiles': _BLOCKS,
 }
 
 
@@ -109,6 +112,9 @@ class StudySpec:
     transport : str
         ``dds`` or ``inprocess`` (simulated participant only, no display), see
         :class:`hvroc_ros.run.spec.SessionSpec`.
+    robot_driver, emulate_driver, driver_profiles
+        Every block through this robot driver profile (or its emulator, whose blocks run in
+        realtime), as :class:`hvroc_ros.run.spec.SessionSpec` takes them.
     """
 
     participant: str
@@ -120,6 +126,31 @@ class StudySpec:
     subject: Path | None = None
     display: str | None = None
     transport: str = 'dds'
+    robot_driver: str | None = None
+    emulate_driver: bool = False
+    driver_profiles: Path | None = None
+
+    @property
+    def lockstep(self) -> bool:
+        """Whether the blocks run lockstep: simulated, and not against an emulated driver."""
+        return self.sim_human and not self.emulate_driver
+
+    def block_spec(self, condition: str, **values: Any) -> SessionSpec:
+        """Return the session spec of one block (``values``: what differs per block)."""
+        return SessionSpec(
+            participant=self.participant,
+            condition=condition,
+            out=Path(self.out),
+            subject=self.subject,
+            sim_human=self.sim_human,
+            lockstep=self.lockstep,
+            display=self.display,
+            transport=self.transport,
+            robot_driver=self.robot_driver,
+            emulate_driver=self.emulate_driver,
+            driver_profiles=self.driver_profiles,
+            **values,
+        )
 
 
 def simulated_subject_file(spec: StudySpec) -> Path:
@@ -157,6 +188,8 @@ def check_study_spec(spec: StudySpec) -> None:
             '--transport inprocess needs --sim-human and runs no display (a person and a '
             'screen need the DDS graph)'
         )
+    if spec.robot_driver is not None or spec.emulate_driver:
+        check_spec(spec.block_spec('human'))  # the driver options as a block takes them
     subject = load_subject(simulated_subject_file(spec)).subject
     last_session = HUMAN_SESSION + len(ASSISTED)
     if spec.seed + last_session > MAX_SEED:
@@ -230,7 +263,9 @@ class Study:
     def _settings(self) -> dict[str, Any]:
         settings = asdict(self.spec)
         settings['out'] = str(self.spec.out)
-        settings['subject'] = None if self.spec.subject is None else str(self.spec.subject)
+        for name in ('subject', 'driver_profiles'):
+            value = getattr(self.spec, name)
+            settings[name] = None if value is None else str(value)
         return settings
 
     def _open(self) -> dict[str, Any]:
@@ -395,21 +430,14 @@ class Study:
     def _block(self, session: int, condition: str, gains: Path | None) -> dict[str, Any]:
         trials = self.spec.human_trials if condition == 'human' else self.spec.assisted_trials
         model = None if gains is None else self.paths.identified_subject
-        result = run_session(SessionSpec(
-            participant=self.spec.participant,
-            condition=condition,
-            out=Path(self.spec.out),
+        result = run_session(self.spec.block_spec(
+            condition,
             session=session,
             order='-'.join(['human', *self.state['order']]),
             gains=gains,
-            subject=self.spec.subject,
             model=model,
-            sim_human=self.spec.sim_human,
             trials=trials,
             seed=self.spec.seed + session,
-            lockstep=self.spec.sim_human,
-            display=self.spec.display,
-            transport=self.spec.transport,
         ))
         self.say(result.summary)
         if not result.ok:
