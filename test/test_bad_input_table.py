@@ -330,6 +330,10 @@ def cases() -> list[Case]:
     add('session --emulate-driver lockstep', '--realtime', *SESSION, '--condition', 'human',
         '--robot-driver', 'kuka_drivers', '--emulate-driver')
     add('graph --robot-driver unknown', "profile 'ur5'", 'graph', '--robot-driver', 'ur5')
+    add('study --robot-driver unknown', "profile 'ur5'", *STUDY, '--robot-driver', 'ur5',
+        '--emulate-driver')
+    add('study --emulate-driver without --robot-driver', '--emulate-driver', *STUDY,
+        '--emulate-driver')
     add('graph --display bogus', '--display', 'graph', '--display', 'bogus')
     add('session --transport bogus', '--transport', *SESSION, '--condition', 'human',
         '--transport', 'bogus')

@@ -1,0 +1,153 @@
+"""The real-robot path over DDS in realtime: sessions against the driver emulator.
+
+Each profile's session runs once per module (a few trials) and several tests read it. The
+references are the configured non-idealities and closed forms on the recorded joint positions
+(Pinocchio's Jacobian here, numpy's pseudo-inverses), never the emulator's or parity's code.
+"""
+
+import json
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from hvroc_ros.analysis.parity import bag_parity
+from hvroc_ros.io.bag import read_messages
+from hvroc_ros.robot.model import load_iiwa14
+from hvroc_ros.run.runner import run_session
+from hvroc_ros.run.spec import SessionSpec
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+AXIS = np.array([0.0, 1.0, 0.0])
+TRIALS = 6
+NOISE_NM, CUTOFF_HZ, BIAS_NM = 1.0, 10.0, (2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+GROUP_DELAY_S = 1 / (2 * math.pi * CUTOFF_HZ)  # 15.9 ms
+EMULATOR = {'torque_noise_std': NOISE_NM, 'torque_cutoff_frequency': CUTOFF_HZ}
+
+
+def driver_session(root, profile, emulator=None, trials=TRIALS, **values):
+    return run_session(SessionSpec(
+        'P01', 'human', root, trials=trials, seed=3, lockstep=False, robot_driver=profile,
+        emulate_driver=True, overrides={'driver_emulator': {**EMULATOR, **(emulator or {})}},
+        timeout_s=240, **values,
+    ))
+
+
+@pytest.fixture(scope='module')
+def kuka(tmp_path_factory):
+    return driver_session(tmp_path_factory.mktemp('kuka'), 'kuka_drivers',
+                          {'torque_bias': list(BIAS_NM)})
+
+
+@pytest.fixture(scope='module')
+def lbr(tmp_path_factory):
+    return driver_session(tmp_path_factory.mktemp('lbr'), 'lbr_wrench', trials=4)
+
+
+def recorded(result, topic):
+    return [msg for name, _, msg in read_messages(result.bag, [topic]) if name == topic]
+
+
+def driver_errors(result):
+    """Errors logged by the driver path (the emulator and the bridge)."""
+    return [
+        (msg.name, msg.msg) for msg in recorded(result, '/rosout')
+        if msg.level >= 40 and msg.name in ('driver_emulator', 'iiwa_admittance_bridge')
+    ]
+
+
+def jacobians(result, joint_states):
+    """Flange Jacobians (LOCAL_WORLD_ALIGNED) at every recorded joint position."""
+    robot = load_iiwa14()
+    data, frame = robot.model.createData(), robot.model.getFrameId('lbr_link_ee')
+    return [
+        pin.computeFrameJacobian(robot.model, data, np.array(msg.position), frame,
+                                 pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        for msg in recorded(result, joint_states)
+    ]
+
+
+def test_kuka_drivers_session_runs_the_real_path(kuka):
+    report = kuka.report
+    print(f'\n{kuka.summary}')
+    assert report.get('finished'), kuka.summary
+    assert driver_errors(kuka) == []
+    session = json.loads((kuka.session_dir / 'session.json').read_text())
+    run = session['runs'][-1]
+    assert run['status'] == 'complete', run
+    driver = run['robot_driver']
+    assert driver['profile']['name'] == 'kuka_drivers' and driver['emulated'] is True
+    assert driver['emulator']['torque_bias'] == list(BIAS_NM)
+    assert driver['emulator']['period'] == 0.005
+    torques = recorded(kuka, '/external_torque_broadcaster/joint_states')
+    assert len(torques) > 0.8 * report['steps'] * 0.01 / 0.005  # its own 5 ms cycle
+    assert list(torques[0].name) == [f'joint_{i}' for i in range(1, 8)]
+    commands = recorded(kuka, '/forward_position_controller/commands')
+    assert len(commands) >= report['steps'] - 5 and len(commands[-1].data) == 7
+    assert 'iiwa_sim' not in kuka.exit_codes
+
+
+def test_kuka_parity_recovers_the_configured_filter_bias_and_noise(kuka):
+    figures = bag_parity(kuka.bag)['session']
+    fit, quiet = figures['first_order'], figures['quiet']
+    # Force along the axis per joint torque, at every recorded pose.
+    along = [AXIS @ np.linalg.pinv(j.T)[:3] for j in jacobians(kuka, '/joint_states')]
+    bias = [a @ BIAS_NM for a in along]
+    alpha = 1 - math.exp(-2 * math.pi * CUTOFF_HZ * 0.005)
+    noise = [np.linalg.norm(a) * NOISE_NM * math.sqrt(alpha / (2 - alpha)) for a in along]
+    print(f'\nparity {figures}\nexpected bias {min(bias):.3f} .. {max(bias):.3f} N, noise '
+          f'{min(noise):.3f} .. {max(noise):.3f} N, group delay {1e3 * GROUP_DELAY_S:.1f} ms')
+    assert fit['gain'] == pytest.approx(1.0, abs=0.05)
+    # The filter as its group delay; DDS jitter on this shared machine blurs a few ms.
+    assert 0.010 <= fit['time_constant_s'] <= 0.025
+    assert 0.5 * GROUP_DELAY_S <= figures['lag_s'] <= GROUP_DELAY_S + 0.015
+    # Between reaches: the load bias as the offset, the estimate's noise as its RMS.
+    assert min(bias) - 0.3 <= quiet['offset_n'] <= max(bias) + 0.3
+    assert 0.8 * min(noise) <= quiet['noise_rms_n'] <= 1.3 * max(noise)
+    assert figures['input_age_ms']['median'] < 10
+
+
+def test_lbr_wrench_session_publishes_the_estimated_ft_sensor(lbr):
+    print(f'\n{lbr.summary}')
+    assert lbr.report.get('finished'), lbr.summary
+    assert driver_errors(lbr) == []
+    wrenches = recorded(lbr, '/lbr/force_torque_broadcaster/wrench')
+    assert wrenches and {w.header.frame_id for w in wrenches} == {'lbr_link_ee'}
+    # lbr's damped pseudo-inverse (lambda 0.2) shrinks the force along the axis.
+    gains = []
+    for j in jacobians(lbr, '/lbr/joint_states'):
+        damped = j.T @ np.linalg.inv(j @ j.T + 0.2**2 * np.eye(6))
+        gains.append(AXIS @ (damped.T @ j.T)[:3, :3] @ AXIS)
+    figures = bag_parity(lbr.bag)['session']
+    print(f'parity {figures}\nexpected gain {min(gains):.3f} .. {max(gains):.3f}')
+    # The 2 N dead band takes up to 2 N off every force, a few per cent of the slope.
+    assert min(gains) - 0.06 <= figures['first_order']['gain'] <= max(gains) + 0.01
+    assert figures['quiet']['noise_rms_n'] < 0.5  # the dead band swallows most of the noise
+
+
+def test_velocity_limit_cut_ends_the_session_cleanly(tmp_path):
+    result = driver_session(tmp_path, 'kuka_drivers', {'velocity_limit_scale': 0.3}, trials=4)
+    print(f'\n{result.summary}')
+    assert not result.ok
+    assert 'driver_emulator exited early (4)' in result.summary
+    assert 'velocity limit exceeded' in result.summary and 'connection cut' in result.summary
+    run = json.loads((result.session_dir / 'session.json').read_text())['runs'][-1]
+    assert run['status'] == 'interrupted'
+    states = recorded(result, '/hvroc/state')  # readable up to the cut
+    assert states and result.exit_codes['recorder'] == 0
+    assert all(code != -9 for code in result.exit_codes.values())  # nothing needed a kill
+
+
+def test_a_driver_that_never_appears_is_named(tmp_path):
+    result = run_session(SessionSpec(
+        'P01', 'human', tmp_path, sim_human=False, lockstep=False,
+        robot_driver='kuka_drivers', timeout_s=120,
+        overrides={'iiwa_admittance_bridge': {'startup_timeout': 2.0}},
+    ))
+    print(f'\n{result.summary}')
+    assert not result.ok and result.exit_codes['iiwa_admittance_bridge'] == 3
+    assert 'robot driver not found' in result.summary
+    assert '/joint_states' in result.summary
+    assert '/external_torque_broadcaster/joint_states' in result.summary
