@@ -47,7 +47,7 @@
     axis_limit: 0.3               # m, largest |s| the flange is sent to
     max_axis_speed: 1.5           # m/s, commanded flange speed along the axis at most (the
                                   # simulated participant's mass stays below 1.3 m/s)
-    driver_max_axis_speed: 0.5    # m/s, max_axis_speed facing a driver (the run file sets it):
+    driver_max_axis_speed: 0.5    # m/s, max_axis_speed facing a driver (input_kind not joint_states):
                                   # at the start pose 1 m/s along the axis needs 1.74 rad/s on
                                   # A1 (limit 1.48 rad/s), and a real driver cuts the connection
                                   # beyond the limit; 0.5 m/s needs 0.87 rad/s, and the

@@ -9,6 +9,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -19,6 +21,7 @@ from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import STREAM_QOS, connect_when_matched, qos_profile
+from hvroc_ros.robot.arm_sim import applied_wrench
 from hvroc_ros.robot.model import ROBOT_CHOICES, load_robot
 
 ROBOT_CONFIG = 'robot.yaml'
@@ -79,6 +82,11 @@ DRIVER_PARAMETERS = (
         "The arm's topics with ros2_control's QoS (reliable, volatile) instead of the "
         "session's stream QoS (transient local)",
     ),
+)
+# What the arms the person pushes on (iiwa_sim, driver_emulator) declare about that push.
+APPLIED_WRENCH_PARAMETERS = (
+    Param('applied_wrench_topic', 'Wrench the person applies to the flange (WrenchStamped)'),
+    Param('task_frame', 'frame_id of 1-D wrenches: force.x along the task axis [N]'),
 )
 # The session dt, from config/session.yaml like every node's; both robot nodes declare it.
 DT_PARAMETER = Param(
@@ -177,6 +185,25 @@ class RobotNode(Node):
         return self.create_subscription(
             msg_type, self.params[topic_parameter], callback, STREAM_QOS
         )
+
+    def _applied_wrench(self, msg: WrenchStamped) -> np.ndarray:
+        """Return the (6,) base-frame wrench a person applies (zeros if unusable, logged).
+
+        Needs ``task_frame`` (:data:`APPLIED_WRENCH_PARAMETERS`) and the node's ``base_frame``
+        and unit ``direction`` (the task axis).
+        """
+        force, torque = msg.wrench.force, msg.wrench.torque
+        applied = applied_wrench(
+            msg.header.frame_id,
+            (force.x, force.y, force.z),
+            (torque.x, torque.y, torque.z),
+            task_frame=self.params['task_frame'],
+            base=self.base_frame,
+            direction=self.direction,
+        )
+        if applied.problem:
+            self._error(f'applied wrench counts as none: {applied.problem}', kind='wrench')
+        return applied.wrench
 
     def _arm_qos(self) -> object:
         """Return the QoS of the arm's topics: a driver's (``driver_qos``) or the stream's."""

@@ -38,9 +38,13 @@ from std_msgs.msg import Float64MultiArray
 
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.nodes._params import Param
-from hvroc_ros.nodes._robot import DRIVER_PARAMETERS, ROBOT_PARAMETERS, RobotNode
+from hvroc_ros.nodes._robot import (
+    APPLIED_WRENCH_PARAMETERS,
+    DRIVER_PARAMETERS,
+    ROBOT_PARAMETERS,
+    RobotNode,
+)
 from hvroc_ros.nodes._ros import ns_to_stamp, run_node, spin_until
-from hvroc_ros.robot.arm_sim import applied_wrench
 from hvroc_ros.robot.driver_emulator import DriverSample, EmulatedArm, EmulatorSettings
 from hvroc_ros.robot.model import base_frame, start_configuration
 from hvroc_ros.robot.tracking import unit_direction
@@ -53,8 +57,7 @@ PARAMETERS = (
     *ROBOT_PARAMETERS,
     *DRIVER_PARAMETERS,
     Param('seed', 'Seed of the torque noise generator [-]', 0, 2**31 - 1),
-    Param('applied_wrench_topic', 'Wrench the person applies to the flange (WrenchStamped)'),
-    Param('task_frame', 'frame_id of 1-D wrenches: force.x along the task axis [N]'),
+    *APPLIED_WRENCH_PARAMETERS,
     Param('period', 'Driver cycle, its own timer [s]', 5e-4, 0.1),
     Param(
         'command_time_constant', 'First-order smoothing of the commands [s] (0: none)', 0.0, 10.0
@@ -157,18 +160,7 @@ class DriverEmulator(RobotNode):
             self._error(f'command ignored ({len(msg.data)} values): {error}', kind='command')
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        force, torque = msg.wrench.force, msg.wrench.torque
-        applied = applied_wrench(
-            msg.header.frame_id,
-            (force.x, force.y, force.z),
-            (torque.x, torque.y, torque.z),
-            task_frame=self.params['task_frame'],
-            base=self.base_frame,
-            direction=self.direction,
-        )
-        if applied.problem:
-            self._error(f'applied wrench counts as none: {applied.problem}', kind='wrench')
-        self.applied = applied.wrench
+        self.applied = self._applied_wrench(msg)
 
     def _cycle(self) -> None:
         now_ns = time.monotonic_ns()

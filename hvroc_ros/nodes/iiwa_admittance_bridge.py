@@ -130,6 +130,13 @@ PARAMETERS = (
         1e-3,
         10.0,
     ),
+    Param(
+        'driver_max_axis_speed',
+        'max_axis_speed facing a driver (input_kind not joint_states), which cuts the connection '
+        "when a joint exceeds its velocity limit [m/s]",
+        1e-3,
+        10.0,
+    ),
     Param('ik_max_iterations', 'Newton steps of the IK per state, at most [-]', 1, 1000),
     Param(
         'ik_tolerance',
@@ -188,12 +195,15 @@ class IiwaAdmittanceBridge(RobotNode):
             robot, robot.create_data(), q0, unit_direction(prm['task_direction'], 'task_direction')
         )
         tolerance = prm['ik_tolerance']
+        # A driver's joints are limited for real: config/robot.yaml says why 0.5 m/s.
+        self.separate_input = prm['input_kind'] != 'joint_states'
+        self.axis_speed = prm['driver_max_axis_speed' if self.separate_input else 'max_axis_speed']
         settings = BridgeSettings(
             sigma_min_threshold=prm['sigma_min_threshold'],
             force_dead_band=prm['force_dead_band'],
             torque_dead_band=prm['torque_dead_band'],
             axis_limit=prm['axis_limit'],
-            max_axis_step=prm['max_axis_speed'] * prm['dt'],
+            max_axis_step=self.axis_speed * prm['dt'],
             ik=IKSettings(
                 max_iterations=prm['ik_max_iterations'],
                 position_tolerance=tolerance,
@@ -204,7 +214,6 @@ class IiwaAdmittanceBridge(RobotNode):
         self.order = JointOrder(prm['driver_joint_names'] or robot.joint_names)
         self.on_joint_states = prm['command_on'] == 'joint_states'
         # A driver's joint states give q only; the force comes on input_topic at the newest q.
-        self.separate_input = prm['input_kind'] != 'joint_states'
         self.newest_q: np.ndarray | None = None
         self.input_sub = None
         self.forces = 0
@@ -319,7 +328,7 @@ class IiwaAdmittanceBridge(RobotNode):
             if self.admit('slewed') is not None:
                 self.get_logger().warning(
                     f'mass at p = {p:.4f} m, flange sent to s = {command.s:.4f} m: following '
-                    f'at max_axis_speed {self.params["max_axis_speed"]} m/s'
+                    f'at {self.axis_speed} m/s'
                 )
         if not self.on_joint_states:
             self._send(self.bridge.take_command())
@@ -329,7 +338,8 @@ class IiwaAdmittanceBridge(RobotNode):
         wall_ns, cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
         stamp_ns = stamp_to_ns(msg.header.stamp)
         try:
-            q, problem = self.order.take(msg.name, msg.position, 'positions'), ''
+            positions = self.order.take(msg.name, msg.position, 'positions')
+            q, problem = self.robot.check_configuration(positions), ''
         except HvrocError as error:
             q, problem = None, str(error)
         if q is not None:

@@ -37,9 +37,14 @@ from std_msgs.msg import Float64MultiArray
 
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.nodes._params import Param
-from hvroc_ros.nodes._robot import DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
+from hvroc_ros.nodes._robot import (
+    APPLIED_WRENCH_PARAMETERS,
+    DT_PARAMETER,
+    ROBOT_PARAMETERS,
+    RobotNode,
+)
 from hvroc_ros.nodes._ros import run_node
-from hvroc_ros.robot.arm_sim import RobotSim, applied_wrench
+from hvroc_ros.robot.arm_sim import RobotSim
 from hvroc_ros.robot.model import base_frame, start_configuration
 from hvroc_ros.robot.tracking import unit_direction
 
@@ -49,8 +54,7 @@ PARAMETERS = (
     *ROBOT_PARAMETERS,
     DT_PARAMETER,
     Param('seed', 'Seed of the torque noise generator [-]', 0, 2**31 - 1),
-    Param('applied_wrench_topic', 'Wrench the person applies to the flange (WrenchStamped)'),
-    Param('task_frame', 'frame_id of 1-D wrenches: force.x along the task axis [N]'),
+    *APPLIED_WRENCH_PARAMETERS,
     Param(
         'torque_noise_std', 'Std of the white noise on each external joint torque [Nm]', 0.0, 100.0
     ),
@@ -110,23 +114,13 @@ class IiwaSim(RobotNode):
             )
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        force, torque = msg.wrench.force, msg.wrench.torque
-        applied = applied_wrench(
-            msg.header.frame_id,
-            (force.x, force.y, force.z),
-            (torque.x, torque.y, torque.z),
-            task_frame=self.params['task_frame'],
-            base=self.base_frame,
-            direction=self.direction,
-        )
-        if applied.problem:
-            self._error(f'applied wrench counts as none: {applied.problem}', kind='wrench')
+        wrench = self._applied_wrench(msg)
         state = JointState()
         state.header.stamp = msg.header.stamp
         state.name = self.joint_names
         state.position = self.sim.q.tolist()
         state.velocity = self.sim.v.tolist()
-        state.effort = self.sim.external_torques(applied.wrench).tolist()
+        state.effort = self.sim.external_torques(wrench).tolist()
         self.joint_states_pub.publish(state)
         self.answered += 1
 

@@ -109,13 +109,8 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     if driver is not None:
         # A driver runs on its own clock: the command goes out on each state, the least
         # latency (the bridge's docstring, "When the command is sent").
-        bridge = graph.node('iiwa_admittance_bridge').name
-        params[f'/**/{bridge}'].update(
-            driver_parameters(driver),
-            command_on='state',
-            max_axis_speed=node_defaults(bridge, str(config_file(ROBOT_CONFIG)))[
-                'driver_max_axis_speed'
-            ],
+        params['/**/iiwa_admittance_bridge'].update(
+            driver_parameters(driver), command_on='state'
         )
     if graph.EMULATOR in names:
         # Every emulator parameter, so that the run file (and session.json) records them all.

@@ -7,6 +7,7 @@ import pytest
 import yaml
 from rclpy.exceptions import InvalidParameterValueException
 
+from hvroc_ros.graph import EMULATOR
 from hvroc_ros.graph import NODES as GRAPH_NODES
 from hvroc_ros.io.node_config import SHARED_KEY, node_defaults
 from hvroc_ros.io.paths import config_file
@@ -15,7 +16,8 @@ from test.nodes.conftest import overrides
 
 # The robot nodes take their defaults from config/robot.yaml (test/robot_nodes).
 NODES = tuple(
-    importlib.import_module(node.module) for node in GRAPH_NODES if 'iiwa' not in node.name
+    importlib.import_module(node.module) for node in GRAPH_NODES
+    if 'iiwa' not in node.name and node.name != EMULATOR
 )
 
 

@@ -16,9 +16,9 @@ from std_msgs.msg import Float64MultiArray
 from hvroc_ros import contract
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.nodes import iiwa_admittance_bridge, iiwa_sim
+from hvroc_ros.nodes import driver_emulator, iiwa_admittance_bridge, iiwa_sim
 from hvroc_ros.nodes._params import node_defaults
-from hvroc_ros.nodes._robot import robot_defaults
+from hvroc_ros.nodes._robot import DRIVER_PARAMETERS, robot_defaults
 from hvroc_ros.nodes._ros import (
     HUMAN_WRENCH_TOPIC,
     STATE_TOPIC,
@@ -235,7 +235,7 @@ def test_the_robot_defaults_are_written_once():
     with open(config_file('robot.yaml')) as stream:
         robot_yaml = yaml.safe_load(stream)
     session_shared = set(node_defaults('nobody'))  # the /** block of session.yaml
-    for module in (iiwa_sim, iiwa_admittance_bridge):
+    for module in (iiwa_sim, iiwa_admittance_bridge, driver_emulator):
         specs = {spec.name for spec in module.PARAMETERS}
         defaults = robot_defaults(module.NODE_NAME)
         assert specs <= set(defaults), specs - set(defaults)
@@ -248,7 +248,8 @@ def test_the_robot_defaults_are_written_once():
     session_keys = {key for block in session_yaml.values() for key in block['ros__parameters']}
     assert not shared & session_keys, shared & session_keys  # harmless if loaded for all nodes
     # graph_nodes is every session node's, in session.yaml's /** block.
-    assert shared == {spec.name for spec in iiwa_sim.ROBOT_PARAMETERS} - session_shared
+    robot = {spec.name for spec in (*iiwa_sim.ROBOT_PARAMETERS, *DRIVER_PARAMETERS)}
+    assert shared == robot - session_shared
     bridge_defaults = robot_defaults(iiwa_admittance_bridge.NODE_NAME)
     assert bridge_defaults['sigma_min_threshold'] == DEFAULT_SIGMA_MIN
     assert load_robot(bridge_defaults['robot']).name == 'iiwa14'
