@@ -2,7 +2,8 @@
 
 For sessions through a robot driver or its emulator: per session and trial, the lag
 (cross-correlation peak), gain and bias of the line published against applied, the RMS error,
-the input age, and a first-order fit (time constant, delay, gain, bias, noise). Check it on an
+the input age, a first-order fit (time constant, delay, gain, bias, noise) and, where the
+applied force is steady, the offset and noise. Check it on an
 emulated session before the first participant (README, "Running with the real robot").
 """
 
@@ -33,7 +34,8 @@ def _line(label: str, figures: dict) -> str:
         f'first order: tau {1e3 * fit.get("time_constant_s", float("nan")):.0f} ms '
         f'({fit.get("cutoff_hz", float("nan")):.1f} Hz), delay '
         f'{1e3 * fit.get("delay_s", float("nan")):.0f} ms, noise '
-        f'{fit.get("noise_rms_n", float("nan")):.2f} N'
+        f'{fit.get("noise_rms_n", float("nan")):.2f} N; at rest: offset '
+        f'{figures["quiet"]["offset_n"]:+.2f} N, noise {figures["quiet"]["noise_rms_n"]:.2f} N'
     )
 
 
