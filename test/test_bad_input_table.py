@@ -169,10 +169,10 @@ def write_inputs(root: Path) -> None:
     (root / 'not_a_bag').mkdir()
     (root / 'a_file').write_text('x')
     (root / 'model.png').mkdir()  # the default figure of identify --out model.yaml
-    (root / 'drivers.yaml').write_text(DRIVERS)
+    (root / 'drivers.yaml').write_text(DRIVER_PROFILES)
 
 
-DRIVERS = '''
+DRIVER_PROFILES = '''
 no_input:
   joint_states_topic: /joint_states
   joint_names: [j1, j2, j3, j4, j5, j6, j7]
