@@ -116,15 +116,20 @@ def test_lbr_wrench_session_publishes_the_estimated_ft_sensor(lbr):
     wrenches = recorded(lbr, '/lbr/force_torque_broadcaster/wrench')
     assert wrenches and {w.header.frame_id for w in wrenches} == {'lbr_link_ee'}
     # lbr's damped pseudo-inverse (lambda 0.2) shrinks the force along the axis.
-    gains = []
+    gains, noise = [], []
+    alpha = 1 - math.exp(-2 * math.pi * CUTOFF_HZ * 0.01)  # lbr's 10 ms cycle
     for j in jacobians(lbr, '/lbr/joint_states'):
         damped = j.T @ np.linalg.inv(j @ j.T + 0.2**2 * np.eye(6))
         gains.append(AXIS @ (damped.T @ j.T)[:3, :3] @ AXIS)
+        along = AXIS @ damped.T[:3]
+        noise.append(np.linalg.norm(along) * NOISE_NM * math.sqrt(alpha / (2 - alpha)))
     figures = bag_parity(lbr.bag)['session']
-    print(f'parity {figures}\nexpected gain {min(gains):.3f} .. {max(gains):.3f}')
+    print(f'parity {figures}\nexpected gain {min(gains):.3f} .. {max(gains):.3f}, noise '
+          f'without the dead band {min(noise):.3f} .. {max(noise):.3f} N')
     # The 2 N dead band takes up to 2 N off every force, a few per cent of the slope.
     assert min(gains) - 0.06 <= figures['first_order']['gain'] <= max(gains) + 0.01
-    assert figures['quiet']['noise_rms_n'] < 0.5  # the dead band swallows most of the noise
+    # The 2 N dead band swallows most of the noise at rest (measured 0.18-0.60 N).
+    assert figures['quiet']['noise_rms_n'] < 0.75 * min(noise)
 
 
 def test_velocity_limit_cut_ends_the_session_cleanly(tmp_path):
