@@ -330,6 +330,9 @@ def cases() -> list[Case]:
     add('session --emulate-driver lockstep', '--realtime', *SESSION, '--condition', 'human',
         '--robot-driver', 'kuka_drivers', '--emulate-driver')
     add('graph --robot-driver unknown', "profile 'ur5'", 'graph', '--robot-driver', 'ur5')
+    add('parity a bag without a driver', '/iiwa/ee_wrench_applied', 'parity', '{d}/bag',
+        '--json', '{d}/parity.json')
+    add('parity not a bag', 'not_a_bag', 'parity', '{d}/not_a_bag', '--plot', '{d}/parity.png')
     add('study --robot-driver unknown', "profile 'ur5'", *STUDY, '--robot-driver', 'ur5',
         '--emulate-driver')
     add('study --emulate-driver without --robot-driver', '--emulate-driver', *STUDY,

@@ -264,17 +264,16 @@ def read_parity(bag: str | Path) -> ParityRecording:
         elif topic == contract.STATE.name:
             states[msg.header.stamp.sec * contract.NS_PER_S + msg.header.stamp.nanosec] = received
         elif topic == contract.EVENTS.name:
-            event = contract.decode_event(msg.data)
-            if event['phase'] == 'announce':
-                announced.append(trial_from_event(event))
+            announced.append(msg.data)  # decoded once the bag is known to be a driver session
     for rows, topic in ((applied, contract.APPLIED_WRENCH), (published, contract.HUMAN_WRENCH)):
         if len(rows) < MIN_SAMPLES:
             raise ParityError(
                 f'{bag}: {len(rows)} messages on {topic.name}; parity needs a session through a '
                 'robot driver or its emulator (the applied and the published force)'
             )
+    events = [contract.decode_event(data) for data in announced]
     trials = []
-    for trial in announced:
+    for trial in (trial_from_event(e) for e in events if e['phase'] == 'announce'):
         dt_ns = contract.dt_to_ns(trial.dt)
         seen = [
             states[stamp]

@@ -109,6 +109,19 @@ def test_kuka_parity_recovers_the_configured_filter_bias_and_noise(kuka):
     assert figures['input_age_ms']['median'] < 10
 
 
+def test_hvroc_parity_writes_its_figures_and_plot(kuka, tmp_path, capsys):
+    from hvroc_ros.cli import main
+
+    document, figure = tmp_path / 'parity.json', tmp_path / 'parity.png'
+    assert main(['parity', str(kuka.bag), '--json', str(document), '--plot', str(figure)]) == 0
+    written = json.loads(document.read_text())['bags'][0]
+    assert written['session'] == bag_parity(kuka.bag)['session']
+    assert len(written['trials']) == TRIALS
+    assert {'lag_s', 'gain', 'bias_n', 'rms_error_n', 'input_age_ms'} <= set(written['trials'][0])
+    assert figure.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert 'lag' in capsys.readouterr().out
+
+
 def test_lbr_wrench_session_publishes_the_estimated_ft_sensor(lbr):
     print(f'\n{lbr.summary}')
     assert lbr.report.get('finished'), lbr.summary
