@@ -223,7 +223,7 @@ class IiwaAdmittanceBridge(RobotNode):
         # Callback durations: wall clock, and CPU time of this thread (without preemption).
         self.times = {
             name: (DurationRecorder(CALLBACK_CAPACITY), DurationRecorder(CALLBACK_CAPACITY))
-            for name in ('state', 'joint_state')
+            for name in ('state', 'joint_state', 'input')
         }
         self.get_logger().info(
             f'{robot.name}: flange {robot.ee_frame}, task axis through '
@@ -400,7 +400,11 @@ class IiwaAdmittanceBridge(RobotNode):
         )
 
     def _publish_force(self, stamp_ns: int, compute: Callable[[], BridgeForce]) -> None:
-        """Publish the human force ``compute`` gives, stamped ``stamp_ns``; 0 N if it fails."""
+        """Publish the human force ``compute`` gives, stamped ``stamp_ns``; 0 N if it fails.
+
+        Facing a driver this is the whole input callback, timed as ``input``.
+        """
+        wall_ns, cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
         force, problem, estimate = 0.0, '', None
         try:
             result = compute()
@@ -423,6 +427,8 @@ class IiwaAdmittanceBridge(RobotNode):
             self.get_logger().info(
                 f'wrench estimate valid again (sigma_min {estimate.sigma_min:.3g})'
             )
+        if self.separate_input:
+            self._timed('input', wall_ns, cpu_ns)
 
     # -- report ------------------------------------------------------------------------------
 
@@ -431,7 +437,8 @@ class IiwaAdmittanceBridge(RobotNode):
 
         ``state_callback`` is the IK (and the command in ``command_on: state``),
         ``joint_state_callback`` the wrench estimate and the force (and the command in
-        ``command_on: joint_states``), each as wall-clock and thread CPU time.
+        ``command_on: joint_states``), ``input_callback`` a driver's force input (empty
+        otherwise), each as wall-clock and thread CPU time.
         """
         bridge = self.bridge
         return {
