@@ -147,3 +147,19 @@ def test_parity_recovers_the_emulated_filter_bias_and_noise(robot, q0):
     # The raw cross-correlation lag depends on the force's spectrum (a random walk here):
     # short of the group delay, never beyond it plus a cycle.
     assert 0.5 * group_delay <= figures['lag_s'] <= group_delay + period
+
+
+def test_lbr_wrench_pipeline_through_the_bridge(robot, q0):
+    """Emulated lbr F/T sensor -> the bridge: lbr's damped pinv and dead band, nothing else."""
+    settings = quiet(output='wrench', wrench_frame='lbr_link_ee')
+    arm = EmulatedArm(robot, settings, q0=q0)
+    bridge = Bridge(robot, horizontal_task_axis(robot, robot.create_data(), q0, AXIS), q_start=q0)
+    jacobian = flange_jacobian(robot, robot.create_data(), q0)
+    damped = jacobian.T @ np.linalg.inv(jacobian @ jacobian.T + 0.2**2 * np.eye(6))
+    for applied in (-40.0, -1.0, 0.0, 2.5, 30.0):
+        sample = arm.cycle(np.concatenate([applied * AXIS, np.zeros(3)]))
+        raw = damped.T @ (jacobian.T @ np.concatenate([applied * AXIS, np.zeros(3)]))
+        band = np.repeat([2.0, 0.5], 3)
+        expected = np.sign(raw) * np.maximum(np.abs(raw) - band, 0.0)  # lbr's dead band
+        found = bridge.on_wrench(sample.q, sample.wrench[:3], sample.wrench[3:], 'lbr_link_ee')
+        assert found.force == pytest.approx(AXIS @ expected[:3], abs=1e-9), applied
