@@ -32,7 +32,7 @@ from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, u
 from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
-from hvroc_ros.run.run_file import write_run_parameters
+from hvroc_ros.run.run_file import driver_record, write_run_parameters
 from hvroc_ros.run.spec import (
     DISCOVERY_ENV,
     DISCOVERY_RANGES,
@@ -114,6 +114,23 @@ def _start(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> Non
         processes.start(node)
 
 
+def last_error(log: Path) -> str:
+    """Return the text of the last error a node logged (rclpy's ``[ERROR] [t] [node]: text``)."""
+    if not log.exists():
+        return ''
+    errors = [line for line in log.read_text(errors='replace').splitlines() if '[ERROR]' in line]
+    return errors[-1].partition(']: ')[2].strip() if errors else ''
+
+
+def _early_exit(processes: NodeProcesses, early: dict[str, int]) -> str:
+    """Say which nodes ended before the sim, with their exit codes and last logged errors."""
+    parts = []
+    for name, code in early.items():
+        error = last_error(processes.log_dir / f'{name}.log')
+        parts.append(f'{name} exited early ({code})' + (f': {error}' if error else ''))
+    return '; '.join(parts)
+
+
 def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> str:
     """Start the graph, wait for the sim to end, stop everything; return why it failed, or ''."""
     interrupted: list[int] = []
@@ -131,7 +148,7 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
         while sim not in processes.exited():
             early = processes.exited()
             if early:
-                failure = f'{", ".join(early)} exited early ({early})'
+                failure = _early_exit(processes, early)
                 break
             if interrupted:
                 failure = 'interrupted'
@@ -192,10 +209,12 @@ def _run(
     run, bag = allocate_run(session_dir)
     paths = run_paths(session_dir, run)
     report_file = paths.report
-    write_run_parameters(spec, subject_path, paths.params, bag, report_file)
+    parameters = write_run_parameters(spec, subject_path, paths.params, bag, report_file)
     processes = NodeProcesses(paths.params, private_dir(paths.logs), env)
+    driver = driver_record(spec, parameters)
     update_run(
-        session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport
+        session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport,
+        **({'robot_driver': driver} if driver else {}),
     )
     failure = _supervise(spec, processes, mode)
     report = json.loads(report_file.read_text()) if report_file.exists() else {}
