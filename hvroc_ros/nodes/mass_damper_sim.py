@@ -371,7 +371,10 @@ class MassDamperSim(Node):
             executor.spin_once(timeout_sec=remaining / 1e9)
 
     def _run_realtime(self, executor: Executor) -> bool:
-        deadline = time.monotonic_ns() + self.dt_ns
+        started = time.monotonic_ns()
+        for guard in self.inputs.values():
+            guard.start(started)
+        deadline = started + self.dt_ns
         while rclpy.ok():
             if self.trial_clock.is_finished(self.stamp_ns):
                 return True

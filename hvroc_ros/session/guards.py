@@ -69,6 +69,9 @@ class InputGuard:
         Used in reports, e.g. ``'human force'``.
     timeout_ns : int
         Age [ns] after which a held value is stale (zero-order hold only).
+    started_ns : int, optional
+        When the hold began (:meth:`start`): an input that has not spoken yet is missing only
+        once the timeout has passed since then, as a silent one is stale.
     """
 
     name: str
@@ -77,7 +80,12 @@ class InputGuard:
     stamp_ns: int | None = None
     received_ns: int | None = None
     finite: bool = True
+    started_ns: int | None = None
     _reported: InputStatus = InputStatus.OK
+
+    def start(self, now_ns: int) -> None:
+        """Begin the zero-order hold at ``now_ns`` (the first realtime step's time)."""
+        self.started_ns = int(now_ns)
 
     def receive(self, value: object, stamp_ns: int, received_ns: int) -> bool:
         """Latch a new message; a non-finite value is latched as 0 and flagged. Returns finite."""
@@ -91,7 +99,9 @@ class InputGuard:
     def hold(self, now_ns: int) -> Reading:
         """Zero-order hold: the newest value if finite and younger than the timeout, else 0."""
         if self.received_ns is None:
-            return Reading(0.0, InputStatus.MISSING)
+            # The first answer crosses each link for the first time; 0 N until then, as if stale.
+            waiting = self.started_ns is not None and now_ns - self.started_ns <= self.timeout_ns
+            return Reading(0.0, InputStatus.OK if waiting else InputStatus.MISSING)
         if now_ns - self.received_ns > self.timeout_ns:
             return Reading(0.0, InputStatus.STALE)
         if not self.finite:

@@ -73,3 +73,14 @@ def test_report_only_on_transitions():
     assert guard.report(stale) is None  # still stale: no repeat
     guard.receive(1.0, 1, 10 * MS)
     assert 'recovered' in guard.report(guard.hold(10 * MS))
+
+
+def test_an_input_that_has_not_spoken_yet_is_missing_only_after_the_timeout():
+    guard = InputGuard('human force', 100 * MS)
+    guard.start(1_000 * MS)
+    waiting = guard.hold(1_100 * MS)
+    assert waiting.ok and waiting.value == 0.0
+    assert guard.report(waiting) is None
+    assert guard.hold(1_101 * MS).status is InputStatus.MISSING
+    guard.receive(3.0, 0, 1_050 * MS)
+    assert guard.hold(1_101 * MS).value == 3.0
