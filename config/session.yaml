@@ -28,6 +28,14 @@
     startup_timeout: 60.0         # s
     min_subscribers: 4            # subscribers of /hvroc/state; a session's run file counts them from the node table
     report_file: ''               # JSON run report; empty: none
+    # Safety envelope (hvroc_ros.session.safety): clamps and logs, never disconnects. The paper's
+    # simulated participant pushes up to about 250 N on the 50 kg mass, so 300 N, not less.
+    max_human_force: 300.0        # N, largest |f_H| on the mass
+    max_automation_force: 300.0   # N, largest |f_A| (the automation's share) on the mass
+    max_speed: 1.5                # m/s, no force pushes the mass faster (the bridge's max_axis_speed)
+    workspace_limit: 0.3          # m, no force pushes the mass beyond |p| (the bridge's axis_limit)
+    watchdog_ramp: 0.1            # s, realtime: a stale or non-finite input fades to 0 N over this
+    log_throttle: 1.0             # s, a repeated safety message is logged at most once per period
 
 /**/sim_human:
   ros__parameters:

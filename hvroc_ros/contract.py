@@ -147,12 +147,14 @@ def finite_or_none(value: object) -> float | None:
 # ``stamp``); ``finished`` names the session's last step; ``invalid`` says that a node could not
 # act on a trial as the model assumes (a refused announcement, an input missing or stale during
 # it), so analysis and identification leave the trial out instead of fitting a corrupted reach.
-PHASES = ('announce', 'start', 'end', 'finished', 'invalid')
+PHASES = ('announce', 'start', 'end', 'finished', 'invalid', 'safety')
 TRIAL_FIELDS = ('trial', 'start', 'target', 'condition', 'step', 'due_ns', 'samples', 'dt')
 FINISHED_FIELDS = ('trial', 'step', 'due_ns')
 INVALID_FIELDS = ('trial', 'node', 'reason')
-_TEXT_FIELDS = ('condition', 'node', 'reason')
-_REQUIRED = {'finished': FINISHED_FIELDS, 'invalid': INVALID_FIELDS}
+# The sim's safety envelope held a quantity to a bound (hvroc_ros.session.safety).
+SAFETY_FIELDS = ('node', 'limit', 'stamp_ns', 'value', 'bound')
+_TEXT_FIELDS = ('condition', 'node', 'reason', 'limit')
+_REQUIRED = {'finished': FINISHED_FIELDS, 'invalid': INVALID_FIELDS, 'safety': SAFETY_FIELDS}
 
 
 class EventError(HvrocError, ValueError):

@@ -59,7 +59,9 @@ LATCHED_QOS = qos_profile(contract.LATCHED_QOS)
 
 
 class InvalidTrialReporter:
-    """Publishes a node's ``invalid`` events (:class:`hvroc_ros.session.events.InvalidTrials`).
+    """Publishes a node's own events: ``invalid`` ones, and the sim's ``safety`` ones.
+
+    ``invalid`` events come from :class:`hvroc_ros.session.events.InvalidTrials`.
 
     The publisher is created at the first event, not before: the node's own events subscription
     would otherwise count it as the scheduler in the start-up wait. Events are latched, so the
@@ -74,8 +76,11 @@ class InvalidTrialReporter:
     def mark(self, trial: int, reason: str) -> None:
         """Report ``trial`` as invalid, once."""
         text = self.trials.mark(trial, reason)
-        if text is None:
-            return
+        if text is not None:
+            self.publish(text)
+
+    def publish(self, text: str) -> None:
+        """Publish one event of this node (``invalid``, or the sim's ``safety``)."""
         if self.pub is None:
             self.pub = self.node.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
         self.pub.publish(String(data=text))

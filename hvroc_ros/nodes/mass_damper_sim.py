@@ -38,7 +38,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros import contract, graph
-from hvroc_ros.contract import dt_to_ns
+from hvroc_ros.contract import dt_to_ns, encode_event
 from hvroc_ros.core.plant import PlantParameters, build_plant
 from hvroc_ros.io.files import write_json
 from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
@@ -62,6 +62,7 @@ from hvroc_ros.nodes._ros import (
 from hvroc_ros.session.events import TrialClock, take_event
 from hvroc_ros.session.guards import FollowerWindow, InputGuard, Reading
 from hvroc_ros.session.plant_side import SplitForcePlant
+from hvroc_ros.session.safety import Intervention, SafetyEnvelope, SafetyLimits
 from hvroc_ros.session.timing import DurationRecorder, LoopTimer, bare_loop, timing_warning
 
 NODE_NAME = 'mass_damper_sim'
@@ -120,6 +121,26 @@ PARAMETERS = (
         'min_subscribers', 'Subscribers of /hvroc/state needed before the first step [-]', 0, 100
     ),
     Param('report_file', 'Write a JSON run report (steps, rates, timing) here; empty: none'),
+    Param('max_human_force', 'Safety envelope: largest |human force| on the mass [N]', 1.0, 1e4),
+    Param(
+        'max_automation_force',
+        "Safety envelope: largest |automation force share f_A| on the mass [N]", 1.0, 1e4,
+    ),
+    Param(
+        'max_speed', 'Safety envelope: no force pushes the mass beyond this speed [m/s]',
+        0.01, 10.0,
+    ),
+    Param(
+        'workspace_limit', 'Safety envelope: no force pushes the mass beyond this |p| [m]',
+        0.01, 10.0,
+    ),
+    Param(
+        'watchdog_ramp',
+        'Safety envelope, realtime: a lost input fades to 0 N over this time [s] (0: a step)',
+        0.0, 10.0,
+    ),
+    Param('log_throttle', 'A repeated safety message is logged at most once per period [s]',
+          0.0, 600.0),
     GRAPH_NODES,
 )
 
@@ -164,6 +185,11 @@ class MassDamperSim(Node):
         self.delays = {name: DurationRecorder() for name in INPUTS}
         self.published_ns = 0
         self.baseline: dict | None = None
+        self.safety = SafetyEnvelope(
+            SafetyLimits(prm['max_human_force'], prm['max_automation_force'], prm['max_speed'],
+                         prm['workspace_limit'], prm['watchdog_ramp']),
+            prm['dt'],
+        )
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_QOS)
         self.input_subs = [
             self.create_subscription(
@@ -234,12 +260,46 @@ class MassDamperSim(Node):
                 f'{", ".join(bad)} input {readings[bad[0]].status.value} at t = {where.t}',
             )
         noisy = self.noisy and where is not None and where.t < where.trial.samples - 1
-        self.plant.step(readings['automation'].value, readings['human'].value, noisy=noisy)
+        human, automation = self._enveloped(readings)
+        self.plant.step(automation, human, noisy=noisy)
         self.step_index += 1
         starting = self.trial_clock.starting_at(self.stamp_ns)
         if starting is not None and self.params['reset_at_trial_start']:
             self.plant.reset(starting.start)
+        plant = self.plant
+        plant.p, plant.v, bounded = self.safety.bound_state(self.stamp_ns, plant.p, plant.v)
+        self._report_safety(bounded)
         self._publish()
+
+    def _enveloped(self, readings: dict[str, Reading]) -> tuple[float, float]:
+        """Return the human force and the automation command the safety envelope lets through.
+
+        The watchdog's ramp is for a person's input (realtime); in lockstep a missing answer is
+        a fault of the simulation and counts as 0 N, as it always did.
+        """
+        plant, stamp = self.plant, self.stamp_ns
+        started: list[Intervention] = []  # the watchdog's
+        if self.params['lockstep']:
+            values = {name: reading.value for name, reading in readings.items()}
+        else:
+            values, started = self.safety.watchdog(stamp, readings)
+        human, automation, crossed = self.safety.apply(
+            stamp, values['human'], (values['automation'], *plant.automation_share()),
+        )
+        self._report_safety(started + crossed)
+        return human, automation
+
+    def _report_safety(self, interventions: list[Intervention]) -> None:
+        for intervention in interventions:
+            self.invalid.publish(encode_event('safety', {
+                'node': NODE_NAME, 'limit': intervention.limit, 'stamp_ns': intervention.stamp_ns,
+                'value': intervention.value, 'bound': intervention.bound,
+            }))
+            self.get_logger().warning(
+                f'safety: {intervention.limit} {intervention.value:.4g} held to '
+                f'{intervention.bound:.4g} at {intervention.stamp_ns} ns',
+                throttle_duration_sec=self.params['log_throttle'],
+            )
 
     def _wait_for_graph(self, executor: Executor) -> bool:
         publishers = [(self.state_pub, self.params['min_subscribers'])]
@@ -402,6 +462,7 @@ class MassDamperSim(Node):
             'errors': self.errors,
             'follower_stalls': self.stalls,
             'dt': self.params['dt'],
+            'safety': self.safety.summary(),
         }
         kind = 'round_trip' if self.params['lockstep'] else 'age'
         report['inputs'] = {

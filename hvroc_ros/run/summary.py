@@ -79,12 +79,14 @@ def summarise(
         status = 'finished with errors'
     logged = ', '.join(f'{node} {n}' for node, n in sorted(errors.items()))
     warning = report.get('timing_warning')
+    safety = ', '.join(f'{limit} {n}' for limit, n in recording.safety.items())
     line = (
         f'{head}: {status}, {len(complete)}/{len(recording.trials)} trials recorded '
         f'({analysed} analysed{f", {invalid} marked invalid" if invalid else ""}), '
         f'{steps:,} steps recorded{pace}{f", {lost:,} states lost" if lost else ""}, '
         f'{count:,} messages in {bag}, {sum(errors.values())} errors logged'
         + (f' ({logged})' if logged else '')
+        + (f', safety envelope held {safety}' if safety else '')
         + (f', timing warning: {warning}' if warning else '')
         + tail
     )

@@ -5,6 +5,7 @@ from the announcements and cut out of ``/hvroc/state`` by stamp (``due_ns + t * 
 missing state shows up as a gap, not as a shifted trial.
 """
 
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,6 +48,11 @@ class Recording:
     def invalid(self) -> set[int]:
         """Return the trials a node marked invalid (it could not act on them)."""
         return {int(e['trial']) for e in self.events if e['phase'] == 'invalid'}
+
+    @property
+    def safety(self) -> dict[str, int]:
+        """Return the sim's safety interventions (episodes) per limit, in the order first seen."""
+        return dict(Counter(e['limit'] for e in self.events if e['phase'] == 'safety'))
 
     @property
     def finished(self) -> bool:

@@ -63,6 +63,10 @@ class SplitForcePlant:
         """Total force on the mass f = f_H + f_A [N]."""
         return self.f_H + self.f_A
 
+    def automation_share(self) -> tuple[float, float]:
+        """Return (c, g) of the automation's force share after the next step, f_A = c + g u_A."""
+        return self._f_decay * self.f_A, self._u_gain
+
     def step(self, u_A: float, f_H_next: float, *, noisy: bool = False) -> None:
         """Advance one sample: p, v from the current f; f_A from u_A [N]; f_H := f_H_next [N]."""
         x = np.array([self.p, self.v, self.effort, 0.0, 0.0])

@@ -87,6 +87,9 @@ def test_a_stalled_participant_marks_the_trials_it_could_not_act_on(tmp_path):
     assert code == 1 and 'invalid' in output, output
     kept, p = trial_positions(recording)
     assert not {trial.index for trial in kept} & invalid
+    # The safety envelope's watchdog faded the participant's last force to 0 N, not a step.
+    faded = [e for e in recording.events if e['phase'] == 'safety' and e['limit'] == 'watchdog']
+    assert faded and report['safety']['episodes']['watchdog'] == len(faded), report['safety']
     # Every analysed trial kept is a real reach of about 0.24 m, none a participant standing still.
     assert len(kept) >= 2 and np.all(p[:, -1] > 0.15), p[:, -1]
     # hvroc analyze leaves them out too, and says how many.
