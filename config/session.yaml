@@ -85,3 +85,10 @@
     vsync: false                  # wait for the vertical blank on flip (windowed/fullscreen)
     png_dir: ''                   # directory for PNG frame dumps; empty: none
     png_every: 0                  # frames, dump every k-th frame; 0: none
+    pilot_input: none             # none | mouse | gamepad | keyboard: the pilot's force (hvroc_ros/display/pilot_input.py)
+    mouse_stiffness: 1000.0       # N/m, mouse: F = k (x_pointer - p) - b v
+    mouse_damping: 200.0          # N s/m, b (with the plant's 75 kg/s: damping ratio 0.62 at k = 1000 N/m, 50 kg)
+    gamepad_force: 80.0           # N, at full deflection of the first axis
+    gamepad_deadzone: 0.05        # -, |axis| below this is 0 N
+    key_force: 60.0               # N, with an arrow key held
+    key_ramp_s: 0.3               # s, 0 to key_force (and back on release)

@@ -15,6 +15,7 @@ from hvroc_ros import contract
 from hvroc_ros.core.exceptions import HvrocError
 
 DISPLAY_MODES = ('headless', 'windowed', 'fullscreen')
+PILOT_INPUTS = ('mouse', 'gamepad', 'keyboard')  # hvroc_ros.display.pilot_input.INPUTS
 ROBOT_CHAINS = ('sim', 'driver', 'none')
 
 
@@ -36,11 +37,15 @@ class Mode:
         ``none``: the force reaches the mass directly.
     display : str or None
         Display mode, or None for no display.
+    pilot_input : str or None
+        A pilot session: a person drives the mass with this device through the display's
+        window (no robot, no simulated participant), and the display publishes the force.
     """
 
     sim_human: bool = True
     robot: str = 'sim'
     display: str | None = None
+    pilot_input: str | None = None
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOT_CHAINS:
@@ -53,19 +58,38 @@ class Mode:
             raise GraphError(
                 'a robot driver is driven by a person: drop --sim-human or --robot-driver'
             )
+        if self.pilot_input is not None:
+            self._check_pilot()
+
+    def _check_pilot(self) -> None:
+        if self.pilot_input not in PILOT_INPUTS:
+            raise GraphError(f'input: expected one of {PILOT_INPUTS}, got {self.pilot_input!r}')
+        if self.sim_human:
+            raise GraphError('--input is a person at the screen: drop --sim-human or --input')
+        if self.robot != 'none':
+            raise GraphError('--input pilots without a robot: drop --robot-driver or --input')
+        if self.display not in ('windowed', 'fullscreen'):
+            raise GraphError(
+                '--input reads the display window: use --display windowed or fullscreen'
+            )
+
+
+def default_display(display: str | None, pilot_input: str | None) -> str | None:
+    """Return the display mode to start: ``display``, or a window for a pilot without one."""
+    return display or ('windowed' if pilot_input else None)
 
 
 def mode_from_options(
     *, sim_human: bool, no_robot: bool = False, robot_driver: bool = False,
-    display: str | None = None,
+    display: str | None = None, pilot_input: str | None = None,
 ) -> Mode:
     """Return the mode the command-line options describe (``hvroc session|study|graph``)."""
     if no_robot and robot_driver:
         raise GraphError('--no-robot contradicts --robot-driver')
     if robot_driver:
-        return Mode(sim_human=sim_human, robot='driver', display=display)
+        return Mode(sim_human=sim_human, robot='driver', display=display, pilot_input=pilot_input)
     robot = 'sim' if sim_human and not no_robot else 'none'
-    return Mode(sim_human=sim_human, robot=robot, display=display)
+    return Mode(sim_human=sim_human, robot=robot, display=display, pilot_input=pilot_input)
 
 
 @dataclass(frozen=True)
@@ -86,9 +110,10 @@ class NodeSpec:
         The contract topics it publishes / subscribes in a mode.
     node_class : str
         The node's class in ``module`` (the in-process transport builds it directly).
-    waited_for : bool
-        Whether other nodes wait for its subscriptions before they start (the display is not
-        waited for: a late display only misses frames, never data).
+    waited_for : callable
+        Whether other nodes wait for its subscriptions before they start in a mode (the display
+        only in a pilot session, where it carries the person's force: elsewhere a late display
+        only misses frames, never data).
     stop_rank : int
         Stop order after the sim: lower first (the recorder last, after the drain).
     """
@@ -100,7 +125,7 @@ class NodeSpec:
     publishes: Callable[[Mode], tuple[contract.Topic, ...]]
     subscribes: Callable[[Mode], tuple[contract.Topic, ...]]
     node_class: str
-    waited_for: bool = True
+    waited_for: Callable[[Mode], bool] = lambda mode: True
     stop_rank: int = 0
 
 
@@ -165,9 +190,11 @@ NODES = (
     ),
     NodeSpec(
         'display', 'hvroc_display', 'hvroc_ros.display.node', lambda m: m.display is not None,
-        publishes=lambda m: (contract.DISPLAY_FLIP,),
+        publishes=lambda m: (
+            (contract.HUMAN_WRENCH,) if m.pilot_input else ()
+        ) + (contract.DISPLAY_FLIP,),
         subscribes=lambda m: (contract.STATE, contract.EVENTS),
-        node_class='DisplayNode', waited_for=False, stop_rank=0,
+        node_class='DisplayNode', waited_for=lambda m: m.pilot_input is not None, stop_rank=0,
     ),
     NodeSpec(
         SIM, 'mass_damper_sim', 'hvroc_ros.nodes.mass_damper_sim', _always,
@@ -236,7 +263,7 @@ def wait_counts(mode: Mode, name: str) -> dict[str, int]:
     for topic in spec.publishes(mode):
         counts[topic.name] = sum(
             1 for other in nodes(mode)
-            if other.waited_for and other.name != name and topic in other.subscribes(mode)
+            if other.waited_for(mode) and other.name != name and topic in other.subscribes(mode)
         )
     return counts
 
@@ -314,7 +341,7 @@ def missing_subscriptions(
         Empty when every waited-for node in the graph has all its subscriptions there.
     """
     present = {name for pair in observed.values() for names in pair for name in names}
-    waited = {spec.name for spec in nodes(mode) if spec.waited_for and spec.name in present}
+    waited = {spec.name for spec in nodes(mode) if spec.waited_for(mode) and spec.name in present}
     problems = []
     for topic, (_, expected) in sorted(endpoints(mode).items()):
         seen = Counter(observed.get(topic, ((), ()))[1])
@@ -337,7 +364,10 @@ def describe(mode: Mode) -> dict:
     ``{"mode": {...}, "nodes": [{"name", "executable", "publishes", "subscribes"}, ...]}``
     """
     return {
-        'mode': {'sim_human': mode.sim_human, 'robot': mode.robot, 'display': mode.display},
+        'mode': {
+            'sim_human': mode.sim_human, 'robot': mode.robot, 'display': mode.display,
+            'pilot_input': mode.pilot_input,
+        },
         'nodes': [
             {
                 'name': spec.name,

@@ -313,6 +313,22 @@ def cases() -> list[Case]:
         '--transport', 'inprocess', '--display', 'headless')
     add('study --transport inprocess without --sim-human', '--transport inprocess', 'study',
         '--participant', 'P07', '--out', '{d}/data', '--transport', 'inprocess')
+    # A pilot (issue 14): the table's drivers run without a screen (no DISPLAY) and, as on the CI
+    # machine, without a gamepad.
+    pilot = ('session', '--participant', 'P01', '--out', '{d}/data', '--condition', 'human')
+    add('session --input with --sim-human', '--input|--sim-human', *pilot, '--sim-human',
+        '--input', 'mouse')
+    add('session --display windowed without a screen', '--display windowed|no display', *pilot,
+        '--display', 'windowed')
+    add('session --input mouse without a screen', '--display windowed|no display', *pilot,
+        '--input', 'mouse')
+    add('session --input gamepad without a gamepad', '--input gamepad|no gamepad', *pilot,
+        '--input', 'gamepad')
+    add('session --input bogus', '--input', *pilot, '--input', 'pen')
+    add('session --input with --robot-driver', '--input|--robot-driver', *pilot,
+        '--robot-driver', '--input', 'keyboard')
+    add('session --input --display headless', '--input|--display windowed', *pilot,
+        '--input', 'mouse', '--display', 'headless')
     return table
 
 
@@ -408,6 +424,8 @@ def results(tmp_path_factory) -> dict[str, tuple[Case, Result, Path]]:
         jobs.append((argv, str(logs / f'{index}.out'), str(logs / f'{index}.err')))
     chunks = [jobs[i::DRIVERS] for i in range(DRIVERS)]
     env = dict(os.environ, PYTHONPATH=str(REPO))
+    for screen in ('DISPLAY', 'WAYLAND_DISPLAY'):  # the no-screen cases must find none
+        env.pop(screen, None)
 
     def drive(chunk: list) -> list[int]:
         done = subprocess.run(

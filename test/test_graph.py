@@ -22,6 +22,7 @@ MODES = [
     graph.Mode(sim_human=True, robot='none', display='windowed'),
     graph.Mode(sim_human=False, robot='none', display=None),
     graph.Mode(sim_human=False, robot='driver', display='fullscreen'),
+    graph.Mode(sim_human=False, robot='none', display='windowed', pilot_input='mouse'),
 ]
 
 
@@ -134,7 +135,7 @@ def test_the_sim_waits_for_every_subscription_of_the_chain_but_not_the_display(m
     assert graph.missing_subscriptions(mode, observed) == []
     assert graph.missing_subscriptions(mode, {}) == []  # nodes not there yet are not checked
     publishers_only = {t: (p, []) for t, (p, _) in observed.items()}
-    waited = {spec.name for spec in graph.nodes(mode) if spec.waited_for}
+    waited = {spec.name for spec in graph.nodes(mode) if spec.waited_for(mode)}
     publishing = {name for p, _ in observed.values() for name in p}
     assert len(graph.missing_subscriptions(mode, publishers_only)) == sum(
         1 for _, subs in observed.values() for name in subs
@@ -148,6 +149,31 @@ def test_the_sim_waits_for_every_subscription_of_the_chain_but_not_the_display(m
             for t, (p, s) in observed.items()
         }
         assert graph.missing_subscriptions(mode, without_display) == []
+
+
+def test_a_pilot_display_publishes_the_force_and_the_sim_waits_for_it():
+    pilot = graph.Mode(sim_human=False, robot='none', display='windowed', pilot_input='mouse')
+    plain = graph.Mode(sim_human=False, robot='none', display='windowed')
+    display = graph.node('display')
+    assert display.publishes(pilot)[0] == contract.HUMAN_WRENCH
+    assert contract.HUMAN_WRENCH not in display.publishes(plain)
+    # The sim's state waits for the display only when the display carries the person's force.
+    assert graph.wait_counts(pilot, graph.SIM)[contract.STATE.name] == (
+        graph.wait_counts(plain, graph.SIM)[contract.STATE.name] + 1
+    )
+    assert graph.describe(pilot)['mode']['pilot_input'] == 'mouse'
+
+
+@pytest.mark.parametrize('options, names', [
+    ({'sim_human': True, 'pilot_input': 'mouse', 'display': 'windowed'}, '--sim-human'),
+    ({'sim_human': False, 'robot_driver': True, 'pilot_input': 'mouse', 'display': 'windowed'},
+     '--robot-driver'),
+    ({'sim_human': False, 'pilot_input': 'mouse', 'display': 'headless'}, '--display windowed'),
+    ({'sim_human': False, 'pilot_input': 'pen', 'display': 'windowed'}, 'input'),
+])
+def test_contradictory_pilot_options_name_the_option(options, names):
+    with pytest.raises(graph.GraphError, match=names):
+        graph.mode_from_options(**options)
 
 
 def test_the_last_link_of_the_robot_chain_is_missing_until_it_subscribes():

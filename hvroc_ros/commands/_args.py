@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, NoReturn, TypeVar
 
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.graph import PILOT_INPUTS
 from hvroc_ros.io.hvroc_config import MAX_SEED
 from hvroc_ros.io.session_layout import LayoutError, validate_pseudonym
 from hvroc_ros.io.subject_file import MAX_HORIZON, check_horizon
@@ -230,6 +231,12 @@ COMMON: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
         'choices': TRANSPORTS, 'default': 'dds',
         'help': 'dds: one process per node over DDS (default); inprocess: the same nodes in one '
         'process without DDS, same bag (lockstep only, no display)',
+    }),
+    'pilot_input': (('--input',), {
+        'dest': 'pilot_input', 'choices': PILOT_INPUTS, 'default': None,
+        'help': 'pilot: a person drives the mass with this device through the display window '
+        '(realtime, no robot, no --sim-human; --display windowed unless given; the mapping '
+        'constants are config/session.yaml\'s /**/display block); marked PILOT everywhere',
     }),
     'subject': (('--subject',), {
         'type': existing_file, 'default': None, 'metavar': 'FILE',

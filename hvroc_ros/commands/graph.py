@@ -3,9 +3,9 @@
 import argparse
 import json
 
-from hvroc_ros.commands._args import add_subcommand
+from hvroc_ros.commands._args import add_option, add_subcommand
 from hvroc_ros.commands._run import command
-from hvroc_ros.graph import DISPLAY_MODES, describe, mode_from_options
+from hvroc_ros.graph import DISPLAY_MODES, default_display, describe, mode_from_options
 
 HELP = 'print the node graph a session with these options starts'
 DESCRIPTION = (
@@ -24,6 +24,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--robot-driver', action='store_true',
                         help='a person at a real robot: the bridge faces its driver')
     parser.add_argument('--display', choices=DISPLAY_MODES, help='with the display')
+    add_option(parser, 'pilot_input')
     parser.add_argument('--json', action='store_true', help='print the graph as JSON')
 
 
@@ -41,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
     """Print the graph; returns the exit code."""
     mode = mode_from_options(
         sim_human=args.sim_human, no_robot=args.no_robot, robot_driver=args.robot_driver,
-        display=args.display,
+        display=default_display(args.display, args.pilot_input),
+        pilot_input=args.pilot_input,
     )
     graph = describe(mode)
     print(json.dumps(graph, indent=2) if args.json else _text(graph))

@@ -20,7 +20,7 @@ from hvroc_ros.commands._args import (
 )
 from hvroc_ros.commands._run import command, output_root, run_alone
 from hvroc_ros.contract import CONDITIONS
-from hvroc_ros.graph import DISPLAY_MODES
+from hvroc_ros.graph import DISPLAY_MODES, default_display
 from hvroc_ros.run.runner import run_session as run_graph
 from hvroc_ros.run.spec import DISCOVERY_ENV, DISCOVERY_RANGES, SessionSpec
 
@@ -117,6 +117,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
         help='also start the falling-block display (headless renders off-screen)',
     )
     add_option(parser, 'transport')
+    add_option(parser, 'pilot_input')
     parser.add_argument(
         '--timeout',
         dest='timeout_s',
@@ -134,9 +135,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def spec_from_args(args: argparse.Namespace) -> SessionSpec:
-    """Build the :class:`SessionSpec` of parsed arguments (lockstep follows --sim-human)."""
+    """Build the :class:`SessionSpec` of parsed arguments.
+
+    Lockstep follows --sim-human; a pilot (--input) gets a window unless --display says which.
+    """
     lockstep = args.sim_human if args.lockstep is None else args.lockstep
-    return from_args(SessionSpec, args, lockstep=lockstep)
+    display = default_display(args.display, args.pilot_input)
+    return from_args(SessionSpec, args, lockstep=lockstep, display=display)
 
 
 @command

@@ -12,6 +12,12 @@ Topics (names and QoS from :mod:`hvroc_ros.contract`)
 ``/hvroc/display/flip`` (published after every flip, ``contract.FLIP_QOS``)
     ``stamp`` = ROS time right after ``flip()`` returned, ``frame_id`` = frame number (from 0),
     so display pacing and latency can be computed from the bag.
+``/hvroc/human/wrench`` (published every ``dt`` in a pilot session, ``pilot_input`` not ``none``)
+    The pilot's force on the handle, stamped with the ROS time of the reading: the window owns
+    the pointer, keys and gamepad events, so the display is the input node too. The mappings
+    (mouse spring-damper, gamepad axis, key ramp) are :mod:`hvroc_ros.display.pilot_input`; the
+    handle's p and v are the newest state's (``initial_position`` and 0 before the first), and
+    the force is published from the start so that the sim's first step already has an input.
 
 Parameters are declared from :data:`PARAMETERS` with their defaults in the ``/**/display`` block
 of ``config/session.yaml``, as for every node. The node runs its own loop
@@ -29,12 +35,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import Executor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros import contract
+from hvroc_ros.display.pilot_input import INPUTS, PilotInput
 from hvroc_ros.display.render import MODES, Renderer
 from hvroc_ros.display.scene import (
     Block,
@@ -46,7 +54,7 @@ from hvroc_ros.display.scene import (
 )
 from hvroc_ros.io.files import private_dir
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
-from hvroc_ros.nodes._ros import EVENTS_QOS, qos_profile, run_node
+from hvroc_ros.nodes._ros import EVENTS_QOS, qos_profile, run_node, wrench_message
 
 NODE_NAME = 'display'
 SCENE_PARAMETERS = (
@@ -64,6 +72,18 @@ PARAMETERS = (
     Param('vsync', 'Wait for the vertical blank on flip (windowed/fullscreen only)'),
     Param('png_dir', 'Directory for PNG frame dumps (empty: no dumps)'),
     Param('png_every', 'Dump every k-th frame as PNG (0: none) [frames]', 0, 1_000_000),
+    Param('dt', 'Sample time of the pilot input, the study rate [s]', 1e-4, 1.0),
+    Param('initial_position', 'Handle position before the first state [m]', -10.0, 10.0),
+    Param('pilot_input', 'Pilot input device (none: no force published)',
+          choices=('none', *INPUTS)),
+    *(Param(name, description, low, high) for name, description, low, high in (
+        ('mouse_stiffness', 'Mouse coupling stiffness k, pointer to handle [N/m]', 1.0, 1e5),
+        ('mouse_damping', 'Mouse coupling damping b on the handle velocity [N s/m]', 0.0, 1e4),
+        ('gamepad_force', 'Force at full gamepad axis deflection [N]', 1.0, 1e4),
+        ('gamepad_deadzone', 'Gamepad axis dead zone (|axis| below: 0 N) [-]', 0.0, 0.9),
+        ('key_force', 'Force with an arrow key held [N]', 1.0, 1e4),
+        ('key_ramp_s', 'Arrow key force ramp time, 0 to key_force [s]', 0.001, 10.0),
+    )),
 )
 
 
@@ -95,14 +115,17 @@ class DisplayNode(Node):
             private_dir(self._png_dir)
 
         self._pacer = FramePacer(params['rate_hz'])
+        kind = None if params['pilot_input'] == 'none' else params['pilot_input']
         self._renderer = Renderer(
             self._config,
             mode=params['mode'],
             vsync=params['vsync'],
             caption='hvroc participant display',
+            pilot_input=kind,
         )
         self._blocks: dict[int, Block] = {}
         self._cursor_m: float | None = None
+        self._handle = (params['initial_position'], 0.0)  # p [m], v [m/s] the pilot pushes
         self._state_received_s: float | None = None  # time.monotonic() of the newest state
         self._warned: set[str] = set()
         self._ignored_events = 0
@@ -115,6 +138,19 @@ class DisplayNode(Node):
         self._flip_pub = self.create_publisher(
             Header, contract.DISPLAY_FLIP.name, qos_profile(contract.DISPLAY_FLIP.qos)
         )
+        self._pilot = None if kind is None else PilotInput(
+            kind, **{name: params[name] for name in (
+                'mouse_stiffness', 'mouse_damping', 'gamepad_force', 'gamepad_deadzone',
+                'key_force', 'key_ramp_s',
+            )}, width_px=self._config.width_px, span_m=self._config.span_m,
+        )
+        if self._pilot is not None:
+            self._force = 0.0
+            self._wrench_pub = self.create_publisher(
+                WrenchStamped, contract.HUMAN_WRENCH.name, qos_profile(contract.HUMAN_WRENCH.qos)
+            )
+            self._input_period_s = params['dt']
+            self.create_timer(self._input_period_s, self._publish_force)
 
     def _warn_once(self, key: str, message: str) -> None:
         if key not in self._warned:
@@ -129,6 +165,16 @@ class DisplayNode(Node):
             return
         self._cursor_m = float(msg.position[0])
         self._state_received_s = time.monotonic()
+        if msg.velocity and math.isfinite(msg.velocity[0]):
+            self._handle = (self._cursor_m, float(msg.velocity[0]))
+
+    def _publish_force(self) -> None:
+        """Read the pilot's input, map it to a force and publish it (the timer, every dt)."""
+        assert self._pilot is not None
+        self._force = self._pilot.force(
+            self._renderer.read_input(), self._force, *self._handle, self._input_period_s
+        )
+        self._wrench_pub.publish(wrench_message(self.get_clock().now().nanoseconds, self._force))
 
     def _on_event(self, msg: String) -> None:
         try:
@@ -154,7 +200,10 @@ class DisplayNode(Node):
         now_s = self._now_s()
         kept = prune_blocks(self._config, list(self._blocks.values()), now_s)
         self._blocks = {b.trial: b for b in kept}
-        scene = build_scene(self._config, cursor_m=self._cursor_m, blocks=kept, now_s=now_s)
+        scene = build_scene(
+            self._config, cursor_m=self._cursor_m, blocks=kept, now_s=now_s,
+            pilot=self._pilot is not None,
+        )
         self._renderer.draw(scene)
         self._renderer.flip()
         flip_s = time.monotonic()

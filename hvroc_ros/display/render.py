@@ -9,6 +9,8 @@ floats so that its geometry is exact.
 """
 
 import os
+import sys
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -20,10 +22,13 @@ from hvroc_ros.display.scene import (
     RectShape,
     Scene,
     SceneConfig,
+    TextShape,
 )
 from hvroc_ros.io.files import atomic_writer
 
 MODES = ('headless', 'windowed', 'fullscreen')
+# SDL drivers that open no screen: a windowed display on them would show nobody anything.
+NO_SCREEN_DRIVERS = ('dummy', 'offscreen')
 
 
 class RenderError(HvrocError, RuntimeError):
@@ -48,9 +53,17 @@ def draw_primitives(surface: Any, scene: Scene) -> None:
         What to draw.
     """
     pygame = _pygame()
+    if not pygame.font.get_init():
+        pygame.font.init()
     surface.fill(scene.background)
     for primitive in scene.primitives:
         _draw_one(pygame, surface, primitive)
+
+
+@cache
+def _font(pygame: Any, size_px: int) -> Any:
+    """pygame-ce's bundled default font at one size (loaded once, not every frame)."""
+    return pygame.font.Font(None, size_px)
 
 
 def _draw_one(pygame: Any, surface: Any, primitive: Primitive) -> None:
@@ -62,12 +75,52 @@ def _draw_one(pygame: Any, surface: Any, primitive: Primitive) -> None:
     elif isinstance(primitive, CircleShape):
         centre = (round(primitive.cx), round(primitive.cy))
         pygame.draw.circle(surface, primitive.colour, centre, round(primitive.radius))
+    elif isinstance(primitive, TextShape):
+        surface.blit(
+            _font(pygame, primitive.size_px).render(primitive.text, True, primitive.colour),
+            (round(primitive.x), round(primitive.y)),
+        )
     elif isinstance(primitive, LineShape):
         start = (round(primitive.x0), round(primitive.y0))
         end = (round(primitive.x1), round(primitive.y1))
         pygame.draw.line(surface, primitive.colour, start, end, primitive.width)
     else:
         raise RenderError(f'cannot draw {type(primitive).__name__}')
+
+
+def screen_problem() -> str | None:
+    """Return why no window can be opened here (no X server, no Wayland), or None if one can.
+
+    Initialises SDL's video the way :class:`Renderer` does and closes it again, so a session can
+    refuse ``--display windowed`` before it records anything. On Linux without ``DISPLAY`` or
+    ``WAYLAND_DISPLAY`` (and no ``SDL_VIDEODRIVER`` chosen) SDL is not even asked: its probe
+    would print its own complaints on stderr beside our one line.
+    """
+    if sys.platform.startswith('linux') and not any(
+        os.environ.get(name) for name in ('DISPLAY', 'WAYLAND_DISPLAY', 'SDL_VIDEODRIVER')
+    ):
+        return 'no display available for a window (neither DISPLAY nor WAYLAND_DISPLAY is set)'
+    pygame = _pygame()
+    try:
+        pygame.display.init()
+        driver = pygame.display.get_driver()
+    except pygame.error as exc:
+        return f'no display available for a window ({exc}; is DISPLAY set?)'
+    finally:
+        pygame.display.quit()
+    if driver in NO_SCREEN_DRIVERS:
+        return f'no display available for a window (SDL video driver {driver!r})'
+    return None
+
+
+def gamepad_count() -> int:
+    """Return how many gamepads (SDL joysticks) are connected."""
+    pygame = _pygame()
+    pygame.joystick.init()
+    try:
+        return pygame.joystick.get_count()
+    finally:
+        pygame.joystick.quit()
 
 
 class Renderer:
@@ -84,11 +137,13 @@ class Renderer:
         ``SCALED``). Ignored in headless mode.
     caption : str
         Window title.
+    pilot_input : {'mouse', 'gamepad', 'keyboard'}, optional
+        The pilot's input device, read by :meth:`read_input` (the window owns its events).
 
     Raises
     ------
     RenderError
-        If the mode is unknown or SDL cannot open the display.
+        If the mode is unknown, SDL cannot open the display or the gamepad is missing.
     """
 
     def __init__(
@@ -98,6 +153,7 @@ class Renderer:
         mode: str = 'headless',
         vsync: bool = False,
         caption: str = 'hvroc',
+        pilot_input: str | None = None,
     ) -> None:
         if mode not in MODES:
             raise RenderError(f'display mode must be one of {", ".join(MODES)}, got {mode!r}')
@@ -123,7 +179,31 @@ class Renderer:
             raise RenderError(f'cannot open a {mode} display: {exc}') from None
         pygame.display.set_caption(caption)
         if mode != 'headless':
-            pygame.mouse.set_visible(False)
+            # The mouse pilot pulls the handle towards the pointer, so must see it.
+            pygame.mouse.set_visible(pilot_input == 'mouse')
+        self.pilot_input = pilot_input
+        self._gamepad = None
+        if pilot_input == 'gamepad':
+            pygame.joystick.init()
+            if pygame.joystick.get_count() == 0:
+                raise RenderError('no gamepad connected')
+            self._gamepad = pygame.joystick.Joystick(0)
+
+    def read_input(self) -> float:
+        """Return the pilot input's reading (:class:`~hvroc_ros.display.pilot_input.PilotInput`).
+
+        The pointer's column [px] (mouse), the first axis [-1, 1] (gamepad), or -1 / 0 / +1 for
+        the arrow keys (keyboard). Pumps SDL's events first (without taking them from the queue
+        :meth:`quit_requested` reads), so the reading is current between frames.
+        """
+        pygame = self._pygame
+        pygame.event.pump()
+        if self.pilot_input == 'mouse':
+            return float(pygame.mouse.get_pos()[0])
+        if self.pilot_input == 'gamepad':
+            return float(self._gamepad.get_axis(0))
+        keys = pygame.key.get_pressed()
+        return float(int(keys[pygame.K_RIGHT]) - int(keys[pygame.K_LEFT]))
 
     def draw(self, scene: Scene) -> None:
         """Draw ``scene`` onto the back buffer."""

@@ -45,6 +45,7 @@ class Palette:
     block: Colour = (255, 170, 0)
     landed: Colour = (150, 100, 30)
     cursor: Colour = (255, 40, 40)
+    pilot: Colour = (255, 0, 200)
 
 
 def _check_positive(value: float, name: str, *, integer: bool = False) -> None:
@@ -239,7 +240,21 @@ class LineShape:
     colour: Colour
 
 
-Primitive = RectShape | CircleShape | LineShape
+@dataclass(frozen=True)
+class TextShape:
+    """One line of text whose top-left corner is ``(x, y)`` [px], ``size_px`` high."""
+
+    role: str
+    x: float
+    y: float
+    text: str
+    size_px: int
+    colour: Colour
+
+
+Primitive = RectShape | CircleShape | LineShape | TextShape
+
+PILOT_MARK = 'PILOT'  # shown on every frame of a pilot session: never mistaken for real data
 
 
 @dataclass(frozen=True)
@@ -251,7 +266,7 @@ class Scene:
     primitives: tuple[Primitive, ...]
 
     def by_role(self, role: str) -> tuple[Primitive, ...]:
-        """Return the primitives of one role: axis, target, block, landed or cursor."""
+        """Return the primitives of one role: axis, target, block, landed, cursor or pilot."""
         return tuple(p for p in self.primitives if p.role == role)
 
 
@@ -296,7 +311,12 @@ def block_shape(config: SceneConfig, block: Block, now_s: float) -> RectShape:
 
 
 def build_scene(
-    config: SceneConfig, *, cursor_m: float | None, blocks: Sequence[Block], now_s: float
+    config: SceneConfig,
+    *,
+    cursor_m: float | None,
+    blocks: Sequence[Block],
+    now_s: float,
+    pilot: bool = False,
 ) -> Scene:
     """Return the primitives of one frame.
 
@@ -311,11 +331,14 @@ def build_scene(
         Announced blocks; those not visible at ``now_s`` are skipped.
     now_s : float
         Current time [s], on the same clock as the blocks' due times.
+    pilot : bool
+        Mark the frame as a pilot session's (:data:`PILOT_MARK`, top left).
 
     Returns
     -------
     Scene
-        Axis, target markers, blocks (earliest due drawn last, i.e. on top), then the cursor.
+        Axis, target markers, blocks (earliest due drawn last, i.e. on top), the cursor, then
+        the pilot mark.
     """
     palette = config.palette
     axis_y = config.axis_y_px
@@ -338,6 +361,9 @@ def build_scene(
         primitives.append(
             CircleShape('cursor', x, axis_y, config.cursor_radius_px, palette.cursor)
         )
+    if pilot:
+        size = 2 * config.block_height_px
+        primitives.append(TextShape('pilot', size / 2, size / 2, PILOT_MARK, size, palette.pilot))
     return Scene(now_s=now_s, background=palette.background, primitives=tuple(primitives))
 
 

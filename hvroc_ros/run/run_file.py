@@ -62,7 +62,9 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'bag_path': str(bag),
             'custom_data': f'participant={spec.participant};condition={spec.condition};'
             f'session={spec.session};seed={spec.seed};'
-            f'mode={"lockstep" if spec.lockstep else "realtime"}',
+            f'mode={"lockstep" if spec.lockstep else "realtime"};'
+            f'pilot={str(spec.pilot).lower()}'
+            + (f';pilot_input={spec.pilot_input}' if spec.pilot else ''),
             'extra_topics': list(
                 dict.fromkeys([*node_defaults(graph.RECORDER)['extra_topics'], *extra])
             ),
@@ -78,7 +80,7 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'min_subscribers': waits('sim_human', force),
         }
     if 'display' in names:
-        params['/**/display'] = {'mode': spec.display}
+        params['/**/display'] = {'mode': spec.display, 'pilot_input': spec.pilot_input or 'none'}
     if 'iiwa_sim' in names:
         params['/**/iiwa_sim'] = {
             'min_subscribers': waits('iiwa_sim', contract.JOINT_STATES)

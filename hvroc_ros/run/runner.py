@@ -78,7 +78,8 @@ def node_environment(spec: SessionSpec) -> dict[str, str]:
     """Return the nodes' environment: discovery range, unbuffered output."""
     env = dict(os.environ)
     choice = (
-        spec.discovery or env.get(DISCOVERY_ENV) or ('localhost' if spec.sim_human else 'inherit')
+        spec.discovery or env.get(DISCOVERY_ENV)
+        or ('localhost' if spec.on_this_machine else 'inherit')
     )
     if choice != 'inherit':
         if choice not in DISCOVERY_RANGES:
@@ -89,7 +90,7 @@ def node_environment(spec: SessionSpec) -> dict[str, str]:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[choice]
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
-    env.update(dds_environment(spec.sim_human, env))
+    env.update(dds_environment(spec.on_this_machine, env))
     return env
 
 
@@ -169,7 +170,7 @@ def run_session(spec: SessionSpec) -> SessionResult:
         # another graph, so no domain of its own is needed.
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
         return _run(spec, subject_path, env, env.get('ROS_DOMAIN_ID', '0'))
-    with session_domain(spec.mode, env, choose=spec.sim_human) as domain:
+    with session_domain(spec.mode, env, choose=spec.on_this_machine) as domain:
         return _run(spec, subject_path, env, domain)
 
 
@@ -184,7 +185,7 @@ def _run(
         condition=spec.condition,
         order=spec.order or spec.condition,
         gains_path=spec.gains,
-        extra={'simulated_participant': spec.sim_human},
+        extra={'simulated_participant': spec.sim_human, 'pilot': spec.pilot},
     )
     run, bag = allocate_run(session_dir)
     paths = run_paths(session_dir, run)
@@ -192,7 +193,8 @@ def _run(
     write_run_parameters(spec, subject_path, paths.params, bag, report_file)
     processes = NodeProcesses(paths.params, private_dir(paths.logs), env)
     update_run(
-        session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport
+        session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport,
+        pilot=spec.pilot, pilot_input=spec.pilot_input,
     )
     failure = _supervise(spec, processes, mode)
     report = json.loads(report_file.read_text()) if report_file.exists() else {}
@@ -200,7 +202,8 @@ def _run(
     label = f'{session_dir.parent.name}/{session_dir.name}/run-{run:02d}'
     pace = 'lockstep' if spec.lockstep else 'realtime'
     transport = ' in-process' if spec.transport == 'inprocess' else ''
-    head = f'hvroc session: {label} {spec.condition} {pace}{transport}'
+    pilot = f' PILOT ({spec.pilot_input})' if spec.pilot else ''
+    head = f'hvroc session: {label} {spec.condition} {pace}{transport}{pilot}'
     # A killed recorder leaves an unclosed bag: repair it here, so the summary and the next
     # reader see what it holds.
     killed = processes.procs[process_names(spec)[1]].returncode != 0

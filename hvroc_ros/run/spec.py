@@ -7,6 +7,7 @@ from typing import Any
 
 from hvroc_ros import contract
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.display.render import gamepad_count, screen_problem
 from hvroc_ros.graph import GraphError, Mode, mode_from_options
 from hvroc_ros.io.gains_file import load_gains
 from hvroc_ros.io.paths import config_file
@@ -74,6 +75,10 @@ class SessionSpec:
     transport : str
         ``dds``: one process per node over DDS; ``inprocess``: the same nodes in one process,
         messages handed over in memory (lockstep only; :mod:`hvroc_ros.nodes.inprocess`).
+    pilot_input : str, optional
+        A pilot session: a person drives the mass with ``mouse``, ``gamepad`` or ``keyboard``
+        through the display window, realtime, no robot (:mod:`hvroc_ros.display.pilot_input`).
+        Marked as pilot in ``session.json``, the bag's metadata and the summary line.
     """
 
     participant: str
@@ -95,6 +100,7 @@ class SessionSpec:
     robot_driver: bool = False
     display: str | None = None
     transport: str = 'dds'
+    pilot_input: str | None = None
 
     @property
     def mode(self) -> Mode:
@@ -104,7 +110,18 @@ class SessionSpec:
             no_robot=not self.robot,
             robot_driver=self.robot_driver,
             display=self.display,
+            pilot_input=self.pilot_input,
         )
+
+    @property
+    def pilot(self) -> bool:
+        """A pilot session (a person at the screen, no robot): never the study's real data."""
+        return self.pilot_input is not None
+
+    @property
+    def on_this_machine(self) -> bool:
+        """Every node runs here (simulated participant or pilot): loopback DDS, a free domain."""
+        return self.sim_human or self.pilot
 
 
 def subject_path(spec: SessionSpec) -> Path:
@@ -125,7 +142,8 @@ def check_spec(spec: SessionSpec) -> Path:
     SessionError
         Unknown condition, missing or superfluous gains, a gains file made for another subject,
         lockstep without the simulated participant, contradictory graph options, the
-        in-process transport with realtime, a display or a robot driver.
+        in-process transport with realtime, a display or a robot driver, a window without a
+        screen, a gamepad pilot without a gamepad.
     """
     if spec.condition not in contract.CONDITIONS:
         raise SessionError(
@@ -151,6 +169,10 @@ def check_spec(spec: SessionSpec) -> Path:
         raise SessionError(
             '--transport inprocess runs no display and no robot driver (they need DDS)'
         )
+    if spec.pilot_input == 'gamepad' and gamepad_count() == 0:
+        raise SessionError('--input gamepad: no gamepad connected')
+    if spec.display in ('windowed', 'fullscreen') and (problem := screen_problem()):
+        raise SessionError(f'--display {spec.display}: {problem}')
     if spec.discovery not in (None, 'inherit', *DISCOVERY_RANGES):
         raise SessionError(f'discovery: expected one of {sorted(DISCOVERY_RANGES)} or inherit')
     path = subject_path(spec)
