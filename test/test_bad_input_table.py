@@ -130,6 +130,7 @@ def write_inputs(root: Path) -> None:
     """Write every input of the table into ``root``."""
     from hvroc_ros.core.automation import AutomationGains
     from hvroc_ros.io.gains_file import save_gains
+    from hvroc_ros.io.session_layout import open_session
     from hvroc_ros.io.subject_file import load_subject, subject_hash
     from test.replay.bags import write_session_bag
 
@@ -169,6 +170,8 @@ def write_inputs(root: Path) -> None:
     (root / 'not_a_bag').mkdir()
     (root / 'a_file').write_text('x')
     (root / 'model.png').mkdir()  # the default figure of identify --out model.yaml
+    open_session(root / 'piloted', 'P07', 1, condition='human', order='human',
+                 extra={'pilot': True})  # a participant who has a pilot session
 
 
 GOOD_SHAPES = ((99, 1, 5), (99, 5, 2), (99, 1, 5))
@@ -329,6 +332,11 @@ def cases() -> list[Case]:
         '--robot-driver', '--input', 'keyboard')
     add('session --input --display headless', '--input|--display windowed', *pilot,
         '--input', 'mouse', '--display', 'headless')
+    add('study --input with --sim-human', '--input|--sim-human', *STUDY, '--input', 'mouse')
+    add('study --input gamepad without a gamepad', '--input gamepad|no gamepad', *STUDY[:3],
+        '--out', '{d}/data', '--input', 'gamepad')
+    add('study of a piloted participant, not a pilot', 'P07|pilot|--allow-pilot-mix', 'study',
+        '--participant', 'P07', '--sim-human', '--out', '{d}/piloted')
     return table
 
 

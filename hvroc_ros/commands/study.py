@@ -44,6 +44,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--display', choices=DISPLAY_MODES, default=None,
                         help='start the falling-block display in every block')
     add_option(parser, 'transport')
+    add_option(parser, 'pilot_input')
+    parser.add_argument('--allow-pilot-mix', action='store_true',
+                        help='let a pilot study add blocks to a participant with non-pilot '
+                        'sessions, or the other way round (refused otherwise)')
     parser.add_argument('--repair-checkpoint', action='store_true',
                         help='rebuild study.json from the files on disk (the sessions\' '
                         'sidecars and bags, model/, the answers, report/), keeping the old one '

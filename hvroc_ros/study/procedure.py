@@ -35,15 +35,18 @@ from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.group_stats import effect_gap
 from hvroc_ros.core.isoc import MIN_TRIALS
+from hvroc_ros.graph import default_display
 from hvroc_ros.io.bag_repair import free_name
 from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.io.hvroc_config import MAX_SEED
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.session_layout import (
+    SIDECAR,
     STUDY_STATE,
     LayoutError,
     StudyPaths,
+    participant_dir,
     read_session,
     run_paths,
     sha256_file,
@@ -51,7 +54,7 @@ from hvroc_ros.io.session_layout import (
 )
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.run.runner import run_session
-from hvroc_ros.run.spec import SessionSpec
+from hvroc_ros.run.spec import SessionSpec, check_spec
 from hvroc_ros.study.answers import answers_filename, read_answers, write_answers
 from hvroc_ros.study.forms import administer
 from hvroc_ros.study.report import write_report
@@ -79,6 +82,8 @@ SETTING_USERS: dict[str, tuple[str, ...]] = {
     'subject': _BLOCKS,
     'display': _BLOCKS,
     'transport': _BLOCKS,
+    'pilot_input': _BLOCKS,
+    'allow_pilot_mix': (),  # only checked before a block starts
 }
 
 
@@ -109,6 +114,12 @@ class StudySpec:
     transport : str
         ``dds`` or ``inprocess`` (simulated participant only, no display), see
         :class:`hvroc_ros.run.spec.SessionSpec`.
+    pilot_input : str, optional
+        A pilot study: a person drives every block with this device at the screen (realtime,
+        no robot; :class:`hvroc_ros.run.spec.SessionSpec`); the report says PILOT.
+    allow_pilot_mix : bool
+        Let this study add blocks to a participant whose sessions are pilot when it is not, or
+        the other way round (refused otherwise, so pilot data never joins real data unasked).
     """
 
     participant: str
@@ -120,6 +131,13 @@ class StudySpec:
     subject: Path | None = None
     display: str | None = None
     transport: str = 'dds'
+    pilot_input: str | None = None
+    allow_pilot_mix: bool = False
+
+    @property
+    def block_display(self) -> str | None:
+        """The display every block starts (a pilot gets a window unless told otherwise)."""
+        return default_display(self.display, self.pilot_input)
 
 
 def simulated_subject_file(spec: StudySpec) -> Path:
@@ -157,6 +175,15 @@ def check_study_spec(spec: StudySpec) -> None:
             '--transport inprocess needs --sim-human and runs no display (a person and a '
             'screen need the DDS graph)'
         )
+    if spec.pilot_input is not None:
+        # The blocks' own check (graph options, a screen, a gamepad), before any block starts.
+        check_spec(SessionSpec(
+            participant=spec.participant, condition='human', out=Path(spec.out),
+            subject=spec.subject, sim_human=spec.sim_human, lockstep=False,
+            display=spec.block_display, pilot_input=spec.pilot_input,
+        ))
+    if not spec.allow_pilot_mix:
+        _refuse_pilot_mix(spec)
     subject = load_subject(simulated_subject_file(spec)).subject
     last_session = HUMAN_SESSION + len(ASSISTED)
     if spec.seed + last_session > MAX_SEED:
@@ -176,6 +203,23 @@ def check_study_spec(spec: StudySpec) -> None:
         raise StudyError(
             f'--trials {params["trials"]}: the human-only block would have {reaches} reaches '
             f'{start:+.2f} -> {target:+.2f} m; the identification needs at least {MIN_TRIALS}'
+        )
+
+
+def _refuse_pilot_mix(spec: StudySpec) -> None:
+    """Raise StudyError if the participant has sessions of the other kind (pilot or not)."""
+    pilot = spec.pilot_input is not None
+    other = sorted(
+        sidecar.parent.name
+        for sidecar in participant_dir(spec.out, spec.participant).glob(f'ses-*/{SIDECAR}')
+        if bool(read_session(sidecar.parent).get('pilot')) != pilot
+    )
+    if other:
+        kind = 'non-pilot' if pilot else 'pilot'
+        raise StudyError(
+            f'{spec.participant} already has {kind} sessions ({", ".join(other)}) and this '
+            f'study is {"a pilot" if pilot else "not a pilot"}: use another participant code, '
+            'or --allow-pilot-mix'
         )
 
 
@@ -408,8 +452,9 @@ class Study:
             trials=trials,
             seed=self.spec.seed + session,
             lockstep=self.spec.sim_human,
-            display=self.spec.display,
+            display=self.spec.block_display,
             transport=self.spec.transport,
+            pilot_input=self.spec.pilot_input,
         ))
         self.say(result.summary)
         if not result.ok:
@@ -492,6 +537,7 @@ class Study:
             reproducibility=reproducibility,
             effects=effects,
             timing={name: self._telemetry(name) for name in _BLOCKS},
+            pilot_input=self.spec.pilot_input,
         )
         return {'report': str(path), 'metrics': str(self.paths.metrics)}
 

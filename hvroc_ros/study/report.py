@@ -286,6 +286,7 @@ def render_report(
     generated: str | None = None,
     effects: Mapping[str, Mapping[str, Any]] | None = None,
     timing: Mapping[str, Mapping[str, Any]] | None = None,
+    pilot_input: str | None = None,
 ) -> str:
     """Return the report as an HTML string (see :func:`write_report` for the arguments)."""
     ordered = [k for k in FIGURE_CAPTIONS if k in figures] + [
@@ -296,10 +297,17 @@ def render_report(
     )
     when = generated or dt.datetime.now(dt.UTC).isoformat(timespec='seconds')
     title = f'HVROC study report: participant {participant}'
+    pilot = ''
+    if pilot_input:
+        title = f'PILOT {title}'
+        pilot = (
+            f'<p class="sim">PILOT: a person drove the simulated mass with the {_e(pilot_input)} '
+            'at the screen, without a robot. These are not study data.</p>'
+        )
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f'<title>{_e(title)}</title><style>{_CSS}</style></head><body>'
-        f'<h1>{_e(title)}</h1><p class="note">Generated {_e(when)}.</p>'
+        f'<h1>{_e(title)}</h1>{pilot}<p class="note">Generated {_e(when)}.</p>'
         f'<h2>Figures</h2>{figures_html}'
         f'<h2>Objective metrics per condition</h2>{_metrics_html(metrics)}'
         f'{_effects_html(effects or {})}'
@@ -320,6 +328,7 @@ def write_report(
     reproducibility: Mapping[str, Any],
     effects: Mapping[str, Mapping[str, Any]] | None = None,
     timing: Mapping[str, Mapping[str, Any]] | None = None,
+    pilot_input: str | None = None,
 ) -> Path:
     """Write one self-contained HTML report for a participant and return its path.
 
@@ -348,6 +357,8 @@ def write_report(
         recorded peak-variance ratios (simulated participants, whose true model is known).
     timing : mapping of block to mapping, optional
         Each block's telemetry (:func:`hvroc_ros.run.summary.telemetry`, from ``session.json``).
+    pilot_input : str, optional
+        A pilot study's input device: the title and a banner say PILOT, not study data.
 
     Returns
     -------
@@ -368,6 +379,7 @@ def write_report(
         reproducibility=reproducibility,
         effects=effects,
         timing=timing,
+        pilot_input=pilot_input,
     )
     folder = Path(out_dir)
     try:

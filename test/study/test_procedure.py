@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from hvroc_ros.io.session_layout import open_session
 from hvroc_ros.study.procedure import STATE_FILE, Study, StudyError, StudySpec
 
 
@@ -39,3 +40,13 @@ def test_other_settings_are_refused_and_the_checkpoint_kept(tmp_path):
     with pytest.raises(StudyError, match='was started with other settings'):
         _open(tmp_path, seed=4)
     assert (study.root / STATE_FILE).read_bytes() == before
+
+
+def test_a_study_refuses_to_mix_pilot_and_real_sessions_unless_allowed(tmp_path):
+    open_session(tmp_path, 'P07', 1, condition='human', order='human', extra={'pilot': True})
+    with pytest.raises(StudyError, match=r'P07 already has pilot sessions \(ses-01\).*'
+                       '--allow-pilot-mix'):
+        _open(tmp_path)
+    assert not (tmp_path / 'sub-P07' / STATE_FILE).exists()
+    study, _ = _open(tmp_path, allow_pilot_mix=True)
+    assert (study.root / STATE_FILE).exists()

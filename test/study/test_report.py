@@ -88,7 +88,7 @@ def _questionnaires():
     return {'high': given, 'low': simulated}, simulated
 
 
-def _write(tmp_path, figures, participant='P07'):
+def _write(tmp_path, figures, participant='P07', **more):
     questionnaires, simulated = _questionnaires()
     path = write_report(
         tmp_path / 'report',
@@ -97,6 +97,7 @@ def _write(tmp_path, figures, participant='P07'):
         metrics=METRICS,
         questionnaires=questionnaires,
         reproducibility=REPRODUCIBILITY,
+        **more,
     )
     return path, path.read_text(encoding='utf-8'), simulated
 
@@ -114,6 +115,14 @@ def test_report_is_one_self_contained_file(tmp_path, figures):
     )
     assert '<style>' in text
     assert '<title>HVROC study report: participant P07</title>' in text
+
+
+def test_a_pilot_report_says_pilot_in_its_title_and_a_banner(tmp_path, figures):
+    _, text, _ = _write(tmp_path, figures, pilot_input='mouse')
+    assert '<title>PILOT HVROC study report: participant P07</title>' in text
+    assert 'PILOT: a person drove the simulated mass with the mouse' in text
+    _, plain, _ = _write(tmp_path, figures)
+    assert 'PILOT' not in plain
 
 
 def test_figures_embedded_byte_for_byte_in_paper_order(tmp_path, figures):
