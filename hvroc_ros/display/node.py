@@ -52,9 +52,10 @@ from hvroc_ros.display.scene import (
     build_scene,
     prune_blocks,
 )
-from hvroc_ros.io.files import private_dir
+from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import EVENTS_QOS, qos_profile, run_node, wrench_message
+from hvroc_ros.session.timing import DurationRecorder, LoopTimer
 
 NODE_NAME = 'display'
 SCENE_PARAMETERS = (
@@ -72,6 +73,7 @@ PARAMETERS = (
     Param('vsync', 'Wait for the vertical blank on flip (windowed/fullscreen only)'),
     Param('png_dir', 'Directory for PNG frame dumps (empty: no dumps)'),
     Param('png_every', 'Dump every k-th frame as PNG (0: none) [frames]', 0, 1_000_000),
+    Param('report_file', 'JSON flip-timing report written when the node stops (empty: none)'),
     Param('dt', 'Sample time of the pilot input, the study rate [s]', 1e-4, 1.0),
     Param('initial_position', 'Handle position before the first state [m]', -10.0, 10.0),
     Param('pilot_input', 'Pilot input device (none: no force published)',
@@ -115,6 +117,11 @@ class DisplayNode(Node):
             private_dir(self._png_dir)
 
         self._pacer = FramePacer(params['rate_hz'])
+        self._report_file = params['report_file']
+        # Flip times against their deadlines (a frame a period late is a late frame, as a
+        # deadline miss of the sim's loop) and the age of the state each flip showed.
+        self._flips = LoopTimer(round(self._pacer.period_s * 1e9))
+        self._data_age = DurationRecorder()
         kind = None if params['pilot_input'] == 'none' else params['pilot_input']
         self._renderer = Renderer(
             self._config,
@@ -205,10 +212,14 @@ class DisplayNode(Node):
             pilot=self._pilot is not None,
         )
         self._renderer.draw(scene)
+        deadline_s = self._pacer.deadline_s
         self._renderer.flip()
         flip_s = time.monotonic()
         stamp = self.get_clock().now().to_msg()
         timing = self._pacer.frame_done(flip_s=flip_s, data_stamp_s=self._state_received_s)
+        self._flips.record(round(flip_s * 1e9), round(deadline_s * 1e9))
+        if not math.isnan(timing.data_age_s):
+            self._data_age.record(round(timing.data_age_s * 1e9))
         self._flip_pub.publish(Header(stamp=stamp, frame_id=str(timing.frame)))
         if self._png_dir is not None and timing.frame % self._png_every == 0:
             self._renderer.save_png(self._png_dir / f'frame_{timing.frame:06d}.png')
@@ -229,6 +240,8 @@ class DisplayNode(Node):
                 self.render_frame()
         finally:
             self.log_summary()
+            if self._report_file:
+                write_json(self._report_file, self.flip_report(), indent=2)
 
     @property
     def stop_requested(self) -> bool:
@@ -242,6 +255,25 @@ class DisplayNode(Node):
     def summary(self) -> dict[str, float]:
         """Frame statistics so far (see :meth:`FramePacer.summary`) plus ignored events."""
         return self._pacer.summary() | {'ignored_events': self._ignored_events}
+
+    def flip_report(self) -> dict[str, Any]:
+        """Return the flip timing for the run report (``session.json`` telemetry ``display``).
+
+        ``frames`` and the measured ``rate_hz``; ``flips``: the intervals between flips and each
+        flip's lateness after its frame deadline (median / p99 / max [ms]) with ``misses``, the
+        late frames (a period or more late); ``data_age``: at each flip, the age of the newest
+        state drawn (count, median / p99 / max [ms]); ``stale`` frames (data older than a
+        period), ``ignored_events``.
+        """
+        summary = self.summary()
+        return {
+            'frames': summary['frames'],
+            'rate_hz': summary['rate_hz'] if math.isfinite(summary['rate_hz']) else None,
+            'flips': self._flips.stats().as_dict(),
+            'data_age': self._data_age.stats('ms'),
+            'stale': summary['stale'],
+            'ignored_events': summary['ignored_events'],
+        }
 
     def log_summary(self) -> None:
         """Log the frame statistics: frames, rate, data age, stale frames, ignored events."""

@@ -456,6 +456,11 @@ class FramePacer:
         """Make ``now_s`` the deadline of frame 0."""
         self._deadline = now_s
 
+    @property
+    def deadline_s(self) -> float:
+        """Deadline of the next frame [s] (NaN before :meth:`start`)."""
+        return self._deadline
+
     def wait_time(self, now_s: float) -> float:
         """Return how long to wait before drawing the next frame [s] (0 if due or late)."""
         if math.isnan(self._deadline):

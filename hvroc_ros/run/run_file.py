@@ -16,9 +16,19 @@ from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.run.spec import SessionSpec, model_path
 
 
+def node_report_path(report: Path, node: str) -> Path:
+    """Return where another node writes its report, next to the sim's (``run-NN_<node>.json``)."""
+    return report.with_name(report.name.replace('_report.json', f'_{node}.json'))
+
+
 def bridge_report_path(report: Path) -> Path:
     """Return where the bridge writes its report, next to the sim's."""
-    return report.with_name(report.name.replace('_report.json', '_bridge.json'))
+    return node_report_path(report, 'bridge')
+
+
+def display_report_path(report: Path) -> Path:
+    """Return where the display writes its flip timing, next to the sim's report."""
+    return node_report_path(report, 'display')
 
 
 def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Path) -> dict:
@@ -80,7 +90,11 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'min_subscribers': waits('sim_human', force),
         }
     if 'display' in names:
-        params['/**/display'] = {'mode': spec.display, 'pilot_input': spec.pilot_input or 'none'}
+        params['/**/display'] = {
+            'mode': spec.display,
+            'pilot_input': spec.pilot_input or 'none',
+            'report_file': str(display_report_path(report)),
+        }
     if 'iiwa_sim' in names:
         params['/**/iiwa_sim'] = {
             'min_subscribers': waits('iiwa_sim', contract.JOINT_STATES)

@@ -31,7 +31,7 @@ from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, u
 from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
-from hvroc_ros.run.run_file import write_run_parameters
+from hvroc_ros.run.run_file import display_report_path, write_run_parameters
 from hvroc_ros.run.spec import (
     DISCOVERY_ENV,
     DISCOVERY_RANGES,
@@ -155,6 +155,11 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
     return failure
 
 
+def _read_report(path: Path) -> dict:
+    """Return a node's JSON report, or {} if the node wrote none (killed, or not started)."""
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
 def run_session(spec: SessionSpec) -> SessionResult:
     """Run one session: start the graph, wait for the sim to finish, stop, summarise.
 
@@ -197,7 +202,7 @@ def _run(
         pilot=spec.pilot, pilot_input=spec.pilot_input,
     )
     failure = _supervise(spec, processes, mode)
-    report = json.loads(report_file.read_text()) if report_file.exists() else {}
+    report = _read_report(report_file)
     failure = report.get('refused', failure)
     label = f'{session_dir.parent.name}/{session_dir.name}/run-{run:02d}'
     pace = 'lockstep' if spec.lockstep else 'realtime'
@@ -215,7 +220,7 @@ def _run(
         message_count=summary.message_count,
         errors=summary.errors,
         summary=summary.line,
-        telemetry=telemetry(report),
+        telemetry=telemetry(report, _read_report(display_report_path(report_file))),
     )
     codes = {name: proc.returncode for name, proc in processes.procs.items()}
     return SessionResult(

@@ -94,13 +94,15 @@ def summarise(
 TELEMETRY_KEYS = ('steps_per_s', 'timing', 'baseline', 'inputs', 'timing_warning')
 
 
-def telemetry(report: dict) -> dict:
+def telemetry(report: dict, display: dict | None = None) -> dict:
     """Return the timing part of the sim's report, for ``session.json`` and the study report.
 
     Realtime: the loop's period and lateness (p50, p99, max [ms]) and deadline misses, the bare
     timing loop measured in the same process before the first step (``baseline``), the age of
     each input at each step and a warning when the loop missed more than 1 % of its deadlines
     or its p99 period exceeded 1.5 dt. Lockstep: each input's round trip from the state's
-    publication to its answer.
+    publication to its answer. With a display, its flip timing (``display``:
+    :meth:`hvroc_ros.display.node.DisplayNode.flip_report`).
     """
-    return {key: report[key] for key in TELEMETRY_KEYS if report.get(key) is not None}
+    figures = {key: report[key] for key in TELEMETRY_KEYS if report.get(key) is not None}
+    return figures | ({'display': display} if display else {})

@@ -249,6 +249,16 @@ def _effects_html(effects: Mapping[str, Mapping[str, Any]]) -> str:
     )
 
 
+def _display_timing(display: Mapping[str, Any] | None) -> str:
+    """One cell of the display's flip timing (:meth:`DisplayNode.flip_report`), or ''."""
+    if not display:
+        return ''
+    age = display['data_age']
+    return (f'{display["frames"]} frames at {format_number(display["rate_hz"], digits=4)} Hz, '
+            f'{display["flips"]["misses"]} late; {age["median_ms"]:.1f} / {age["p99_ms"]:.1f} / '
+            f'{age["max_ms"]:.1f} ms')
+
+
 def _timing_html(timing: Mapping[str, Mapping[str, Any]]) -> str:
     if not timing:
         return ''
@@ -268,11 +278,12 @@ def _timing_html(timing: Mapping[str, Mapping[str, Any]]) -> str:
         rows.append(
             f'<tr><th>{_e(block)}</th><td>{format_number(rate, digits=4)}</td>'
             f'<td>{_e(period)}</td><td>{_e(bare)}</td><td>{_e(inputs)}</td>'
+            f'<td>{_e(_display_timing(t.get("display")))}</td>'
             f'<td>{_e(t.get("timing_warning") or "")}</td></tr>'
         )
     head = ('<tr><th>block</th><th>steps/s</th><th>period median / p99 / max</th>'
             '<th>bare loop (same process)</th><th>inputs: median / p99</th>'
-            '<th>warning</th></tr>')
+            '<th>display flips; data age median / p99 / max</th><th>warning</th></tr>')
     return f'<h2>Timing</h2><table id="timing">{head}{"".join(rows)}</table>'
 
 

@@ -213,3 +213,34 @@ def test_the_recorded_force_follows_the_scripted_pointer_through_the_coupling(pi
           f'force range {force.min():.1f} .. {force.max():.1f} N')
     assert correlation > 0.9
     assert np.ptp(p) > 0.15  # the handle really travelled between the targets
+
+
+def test_the_run_report_holds_the_flip_timing_the_bag_confirms(pilot):
+    run = json.loads((pilot['session_dir'] / 'session.json').read_text())['runs'][0]
+    display = run['telemetry']['display']
+    recorded = [
+        (int(msg.frame_id), msg.stamp.sec + msg.stamp.nanosec * 1e-9)
+        for _, _, msg in read_messages(pilot['bag'], [contract.DISPLAY_FLIP.name])
+    ]
+    frame_ids, flips = (list(column) for column in zip(*recorded, strict=True))
+    print(f"display: {display['frames']} frames at {display['rate_hz']:.1f} Hz, "
+          f"{display['flips']['misses']} late, flip interval median / p99 / max "
+          f"{display['flips']['period_median_ms']:.1f} / {display['flips']['period_p99_ms']:.1f}"
+          f" / {display['flips']['period_max_ms']:.1f} ms; data age at a flip median / p99 / max"
+          f" {display['data_age']['median_ms']:.1f} / {display['data_age']['p99_ms']:.1f} / "
+          f"{display['data_age']['max_ms']:.1f} ms over {display['data_age']['count']} flips")
+    # The display is not waited for: its first flips may go out before the recorder has matched
+    # its publisher. From then on every flip is in the bag, to the last frame (the recorder
+    # stops after the display).
+    assert display['frames'] == display['flips']['steps']
+    assert frame_ids == list(range(display['frames'] - len(flips), display['frames']))
+    assert len(flips) > 0.8 * display['frames']
+    assert display['flips']['period_ms'] == pytest.approx(1e3 / DISPLAY['rate_hz'])
+    assert display['flips']['period_median_ms'] == pytest.approx(
+        1e3 * np.median(np.diff(flips)), rel=0.2
+    )
+    assert display['rate_hz'] == pytest.approx((len(flips) - 1) / (flips[-1] - flips[0]),
+                                               rel=0.05)
+    assert 0 < display['data_age']['count'] <= display['frames']
+    assert display['data_age']['median_ms'] <= display['data_age']['p99_ms'] <= (
+        display['data_age']['max_ms'])

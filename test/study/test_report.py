@@ -125,6 +125,14 @@ def test_a_pilot_report_says_pilot_in_its_title_and_a_banner(tmp_path, figures):
     assert 'PILOT' not in plain
 
 
+def test_the_timing_table_shows_the_display_flips(tmp_path, figures):
+    display = {'frames': 460, 'rate_hz': 50.02, 'flips': {'misses': 83},
+               'data_age': {'count': 382, 'median_ms': 15.94, 'p99_ms': 701.7, 'max_ms': 771.5}}
+    _, text, _ = _write(tmp_path, figures, timing={'human_block': {'display': display}})
+    assert '<th>display flips; data age median / p99 / max</th>' in text
+    assert '460 frames at 50.02 Hz, 83 late; 15.9 / 701.7 / 771.5 ms' in text
+
+
 def test_figures_embedded_byte_for_byte_in_paper_order(tmp_path, figures):
     _, text, _ = _write(tmp_path, figures)
     embedded = [base64.b64decode(b) for b in re.findall(r'data:image/png;base64,([^"]+)"', text)]
