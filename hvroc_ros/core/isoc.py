@@ -248,6 +248,10 @@ class _TrajectoryLikelihood:
     def __init__(self, model: _Model, data: TrialMoments) -> None:
         self.model = model
         valid = data.var.reshape(-1) > 0
+        # The model starts each reach from its known start state, so its first sample has no
+        # variance; a recorded spread there (a person's force at the start, which a simulated
+        # participant relaxes) would make S singular, and says nothing about the parameters.
+        valid[: data.var.shape[-1]] = False
         self.valid = valid
         self.scale = np.sqrt(data.var.reshape(-1)[valid])
         self.trials = data.trials.reshape(data.n_trials, -1)[:, valid] / self.scale

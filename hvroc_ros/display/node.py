@@ -19,6 +19,12 @@ Topics (names and QoS from :mod:`hvroc_ros.contract`)
     handle's p and v are the newest state's (``initial_position`` and 0 before the first), and
     the force is published from the start so that the sim's first step already has an input.
 
+Before the first state the display shows the block's instructions (``instructions_file``, by
+``condition``; :func:`~hvroc_ros.display.scene.instructions_for`). With a pilot the display
+subscribes to ``/hvroc/state`` only once a key is pressed: the sim waits for that subscription
+(the node table waits for a pilot's display), so the block starts when the person is ready.
+Without a pilot the display subscribes at once and the instructions pass by themselves.
+
 Parameters are declared from :data:`PARAMETERS` with their defaults in the ``/**/display`` block
 of ``config/session.yaml``, as for every node. The node runs its own loop
 (:meth:`DisplayNode.run`): it services ROS callbacks with ``spin_once`` until the next frame
@@ -50,9 +56,12 @@ from hvroc_ros.display.scene import (
     SceneConfig,
     block_from_event,
     build_scene,
+    instructions_for,
+    instructions_scene,
     prune_blocks,
 )
 from hvroc_ros.io.files import private_dir, write_json
+from hvroc_ros.io.node_config import read_instructions
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import EVENTS_QOS, qos_profile, run_node, wrench_message
 from hvroc_ros.session.timing import DurationRecorder, LoopTimer
@@ -74,6 +83,8 @@ PARAMETERS = (
     Param('png_dir', 'Directory for PNG frame dumps (empty: no dumps)'),
     Param('png_every', 'Dump every k-th frame as PNG (0: none) [frames]', 0, 1_000_000),
     Param('report_file', 'JSON flip-timing report written when the node stops (empty: none)'),
+    Param('condition', 'Condition of the block (its instructions)', choices=contract.CONDITIONS),
+    Param('instructions_file', 'Instructions YAML (empty: config/instructions.yaml)'),
     Param('dt', 'Sample time of the pilot input, the study rate [s]', 1e-4, 1.0),
     Param('initial_position', 'Handle position before the first state [m]', -10.0, 10.0),
     Param('pilot_input', 'Pilot input device (none: no force published)',
@@ -137,10 +148,12 @@ class DisplayNode(Node):
         self._warned: set[str] = set()
         self._ignored_events = 0
         self._stop = False
-
-        self.create_subscription(
-            JointState, contract.STATE.name, self._on_state, qos_profile(contract.DRAW_QOS)
+        self._instructions = instructions_for(
+            read_instructions(params['instructions_file'] or None), params['condition']
         )
+        self._state_sub = None
+        if kind is None:
+            self._subscribe_state()
         self.create_subscription(String, contract.EVENTS.name, self._on_event, EVENTS_QOS)
         self._flip_pub = self.create_publisher(
             Header, contract.DISPLAY_FLIP.name, qos_profile(contract.DISPLAY_FLIP.qos)
@@ -158,6 +171,11 @@ class DisplayNode(Node):
             )
             self._input_period_s = params['dt']
             self.create_timer(self._input_period_s, self._publish_force)
+
+    def _subscribe_state(self) -> None:
+        self._state_sub = self.create_subscription(
+            JointState, contract.STATE.name, self._on_state, qos_profile(contract.DRAW_QOS)
+        )
 
     def _warn_once(self, key: str, message: str) -> None:
         if key not in self._warned:
@@ -207,10 +225,13 @@ class DisplayNode(Node):
         now_s = self._now_s()
         kept = prune_blocks(self._config, list(self._blocks.values()), now_s)
         self._blocks = {b.trial: b for b in kept}
-        scene = build_scene(
-            self._config, cursor_m=self._cursor_m, blocks=kept, now_s=now_s,
-            pilot=self._pilot is not None,
-        )
+        pilot = self._pilot is not None
+        if self._cursor_m is None:  # the block has not started: its instructions
+            scene = instructions_scene(self._config, self._instructions, now_s=now_s, pilot=pilot)
+        else:
+            scene = build_scene(
+                self._config, cursor_m=self._cursor_m, blocks=kept, now_s=now_s, pilot=pilot
+            )
         self._renderer.draw(scene)
         deadline_s = self._pacer.deadline_s
         self._renderer.flip()
@@ -226,6 +247,9 @@ class DisplayNode(Node):
         if self._renderer.quit_requested():
             self.get_logger().info('display window closed')
             self._stop = True
+        if self._state_sub is None and self._renderer.key_pressed:
+            self.get_logger().info('key pressed on the instructions screen: starting the block')
+            self._subscribe_state()
 
     def run(self, executor: Executor) -> None:
         """Render until the context shuts down or a stop is requested; log the summary."""

@@ -182,6 +182,7 @@ class Renderer:
             # The mouse pilot pulls the handle towards the pointer, so must see it.
             pygame.mouse.set_visible(pilot_input == 'mouse')
         self.pilot_input = pilot_input
+        self.key_pressed = False
         self._gamepad = None
         if pilot_input == 'gamepad':
             pygame.joystick.init()
@@ -214,14 +215,16 @@ class Renderer:
         self._pygame.display.flip()
 
     def quit_requested(self) -> bool:
-        """Process window events; true if the window was closed or Escape pressed."""
+        """Process window events; true if the window was closed or Escape pressed.
+
+        Any other key sets :attr:`key_pressed` (the instructions screen waits for one).
+        """
         pygame = self._pygame
         requested = False
         for event in pygame.event.get():
-            if event.type == pygame.QUIT or (
-                event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE
-            ):
-                requested = True
+            escape = event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE
+            requested = requested or event.type == pygame.QUIT or escape
+            self.key_pressed = self.key_pressed or (event.type == pygame.KEYDOWN and not escape)
         return requested
 
     def save_png(self, path: str | os.PathLike) -> Path:

@@ -270,6 +270,12 @@ class Scene:
         return tuple(p for p in self.primitives if p.role == role)
 
 
+def pilot_mark(config: SceneConfig) -> TextShape:
+    """Return the :data:`PILOT_MARK` text, top left, twice a block's height."""
+    size = config.block_height_px
+    return TextShape('pilot', size, size, PILOT_MARK, 2 * size, config.palette.pilot)
+
+
 def world_to_px_x(config: SceneConfig, x_m: float) -> float:
     """Return the screen column of a world position: ``width_px / 2 + x_m * px_per_m``."""
     return config.width_px / 2 + x_m * config.px_per_m
@@ -362,8 +368,60 @@ def build_scene(
             CircleShape('cursor', x, axis_y, config.cursor_radius_px, palette.cursor)
         )
     if pilot:
-        size = 2 * config.block_height_px
-        primitives.append(TextShape('pilot', size / 2, size / 2, PILOT_MARK, size, palette.pilot))
+        primitives.append(pilot_mark(config))
+    return Scene(now_s=now_s, background=palette.background, primitives=tuple(primitives))
+
+
+@dataclass(frozen=True)
+class Instructions:
+    """A block's instructions screen (the text of ``config/instructions.yaml``)."""
+
+    title: str
+    lines: tuple[str, ...]
+    start: str
+
+
+def instructions_for(document: Mapping[str, Any], condition: str) -> Instructions:
+    """Return the instructions of a condition from the parsed instructions file.
+
+    ``human`` has its own text; ``high`` and ``low`` share ``assisted`` (a participant is not
+    told which assistance runs).
+
+    Raises
+    ------
+    SceneError
+        If the file lacks the condition's title or lines, or the start prompt.
+    """
+    key = 'human' if condition == 'human' else 'assisted'
+    entry = document.get(key)
+    start = document.get('start')
+    if not isinstance(entry, Mapping) or not isinstance(start, str):
+        raise SceneError(f'instructions: expected a mapping {key!r} and a text start')
+    title, lines = entry.get('title'), entry.get('lines')
+    if not isinstance(title, str) or not isinstance(lines, list) or not all(
+        isinstance(line, str) for line in lines
+    ):
+        raise SceneError(f'instructions: {key} needs a text title and a list of text lines')
+    return Instructions(title=title, lines=tuple(lines), start=start)
+
+
+def instructions_scene(
+    config: SceneConfig, instructions: Instructions, *, now_s: float, pilot: bool = False
+) -> Scene:
+    """Return the instructions screen: title, lines and the start prompt, centred vertically."""
+    palette = config.palette
+    size = config.block_height_px
+    left = config.width_px / 10
+    rows = [(instructions.title, 2 * size), *((line, size) for line in instructions.lines),
+            ('', size), (instructions.start, size)]
+    y = (config.height_px - sum(1.5 * height for _, height in rows)) / 2
+    primitives: list[Primitive] = []
+    for text, height in rows:
+        if text:
+            primitives.append(TextShape('instructions', left, y, text, height, palette.axis))
+        y += 1.5 * height
+    if pilot:
+        primitives.append(pilot_mark(config))
     return Scene(now_s=now_s, background=palette.background, primitives=tuple(primitives))
 
 

@@ -32,3 +32,25 @@ def node_defaults(node_name: str, path: str | None = None) -> dict[str, Any]:
         block = document.get(key) or {}
         values.update(block.get('ros__parameters') or {})
     return values
+
+
+INSTRUCTIONS = 'instructions.yaml'
+
+
+def read_instructions(path: str | None = None) -> dict[str, Any]:
+    """Return the display's instructions file (default: the shipped ``config/instructions.yaml``).
+
+    Raises
+    ------
+    ParameterError
+        If the file is missing, not UTF-8, not YAML or not a mapping.
+    """
+    source = str(path or config_file(INSTRUCTIONS))
+    try:
+        with open(source, encoding='utf-8') as stream:
+            document = yaml.safe_load(stream)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        raise ParameterError(f'{source}: cannot read the instructions ({error})') from None
+    if not isinstance(document, dict):
+        raise ParameterError(f'{source}: top level must be a mapping')
+    return document

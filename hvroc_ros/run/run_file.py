@@ -15,6 +15,8 @@ from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.run.spec import SessionSpec, model_path
 
+PILOT_STARTUP_TIMEOUT_S = 600.0  # a person reads the instructions before pressing a key
+
 
 def node_report_path(report: Path, node: str) -> Path:
     """Return where another node writes its report, next to the sim's (``run-NN_<node>.json``)."""
@@ -53,7 +55,10 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'damping': plant.damping,
             'tau2': plant.tau2,
             'lockstep': spec.lockstep,
-            'reset_at_trial_start': spec.sim_human,
+            # The model's reaches start at rest. A pilot's mass is put there too (the pointer
+            # holds it within a centimetre or so): with v and f at rest a pointer-driven reach
+            # is a valid human-only trial (the model's first sample has no variance either).
+            'reset_at_trial_start': spec.sim_human or spec.pilot,
             'noise_p': float(sigma[0]),
             'noise_v': float(sigma[1]),
             'min_subscribers': waits(graph.SIM, contract.STATE),
@@ -82,6 +87,8 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     }
     if spec.trials is not None:
         params['/**/task_scheduler']['trials'] = spec.trials
+    if spec.pilot:  # the sim waits for the pilot's key press on the instructions screen
+        params['/**/mass_damper_sim']['startup_timeout'] = PILOT_STARTUP_TIMEOUT_S
     if 'sim_human' in names:
         force = graph.node('sim_human').publishes(mode)[0]
         params['/**/sim_human'] = {

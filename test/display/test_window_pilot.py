@@ -1,31 +1,41 @@
 """A pilot session in a real X server: the window, the pointer, the force it makes (issue 14).
 
 One module-scoped session: Xvfb (the Debian package; the module skips, saying so, only where
-Xvfb or xdotool cannot be had), ``hvroc session --input mouse`` (so ``--display windowed``) as a
-subprocess on that screen, and this process moving the pointer inside the window along a scripted
-path with xdotool while it takes screenshots with ImageMagick's ``import``. The bag is read back
-and the recorded human force is compared with the force the documented coupling
-``F = k (x_pointer - p) - b v`` predicts from the scripted path (k, b from config/session.yaml)
-and the recorded handle state: computed here, not by the node's code.
+Xvfb, xdotool or ImageMagick cannot be had), ``hvroc session --input mouse`` (so ``--display
+windowed``) as a subprocess on that screen, and this process as the pilot: it hears the trial
+announcements (an observer on ``/hvroc/task/events``, as a person sees the block fall) and moves
+the pointer with xdotool along a scripted path, a minimum-jerk reach to each announced target
+from its due time, with seeded per-trial jitter in duration and end point (a person's reaches
+vary, and identification needs variance), while it takes screenshots with ImageMagick's
+``import``. The bag is read back and the recorded human force is compared with the force the
+documented coupling ``F = k (x_pointer - p) - b v`` predicts from the commanded pointer
+positions (k, b from config/session.yaml) and the recorded handle state: computed here, not by
+the node's code. The same bag then goes through ``hvroc identify``.
 """
 
 import json
-import math
 import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import rclpy
+import yaml
 from PIL import Image
+from rclpy.executors import SingleThreadedExecutor
+from std_msgs.msg import String
 
 from hvroc_ros import contract
 from hvroc_ros.display.scene import Palette
 from hvroc_ros.io.bag_reader import load_metadata, read_messages
 from hvroc_ros.io.node_config import node_defaults
+from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.nodes._ros import EVENTS_QOS
 from hvroc_ros.session.analysis import load_recording
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -36,10 +46,13 @@ DISPLAY = node_defaults('display')
 STIFFNESS, DAMPING = DISPLAY['mouse_stiffness'], DISPLAY['mouse_damping']
 WIDTH_PX, SPAN_M = DISPLAY['width_px'], DISPLAY['span_m']
 CAPTION = 'hvroc participant display'
-TRIALS = 4  # 1 s start delay + 4 x (1 s reach + 0.5 s hold): about 7 s of stepping
+TRIALS = 10  # 5 analysed reaches -0.12 -> +0.12 m, the fewest identification takes; 16 s
 MOVE_PERIOD_S = 0.05  # one xdotool move every 50 ms
-REACH_S, HOLD_S = 0.9, 0.6  # the scripted pointer: a smooth reach, then a rest, alternating
-SHOT_EVERY_S = 0.6  # a screenshot of the window this often while the session runs
+REACH_S = (0.7, 0.9)  # s, the scripted reach's duration, drawn per trial
+END_JITTER_M = 0.01  # m, standard deviation of the scripted end point
+IDENTIFY_HORIZON = 30  # samples of each reach fitted: identification in under a minute
+SHOT_EVERY_S = 1.3  # a screenshot of the window this often while the session runs
+SHOT_FROM_S = 1.0  # the first, once the window has drawn its first frames
 AUTOMATION_START_MISS = 'automation input: missing; using 0 N until it recovers'
 
 
@@ -71,12 +84,45 @@ def x_display():
     server.wait(timeout=10)
 
 
-def pointer_m(t_s: float) -> float:
-    """The scripted pointer position [m] at ``t_s`` after the path's start (minimum jerk)."""
-    phase, cycle = math.modf(t_s / (REACH_S + HOLD_S))
-    start, end = (-0.12, 0.12) if int(cycle) % 2 == 0 else (0.12, -0.12)
-    s = min(phase * (REACH_S + HOLD_S) / REACH_S, 1.0)
-    return start + (end - start) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+class Pilot:
+    """The scripted pilot: hears the announcements, says where the pointer is at a wall time."""
+
+    def __init__(self, seed: int = 14) -> None:
+        self._rng = np.random.default_rng(seed)
+        self._reaches: list[tuple[int, float, float, float]] = []  # due ns, from, to, duration
+        self._lock = threading.Lock()
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('pilot_script', context=self.context)
+        self.node.create_subscription(String, contract.EVENTS.name, self._on_event, EVENTS_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def _on_event(self, msg: String) -> None:
+        event = contract.decode_event(msg.data)
+        if event['phase'] != 'announce':
+            return
+        with self._lock:
+            start = self._reaches[-1][2] if self._reaches else event['start']
+            end = event['target'] + self._rng.normal(0.0, END_JITTER_M)
+            self._reaches.append((event['due_ns'], start, end, self._rng.uniform(*REACH_S)))
+
+    def pointer_m(self, now_ns: int) -> float:
+        """Where the pilot holds the pointer [m]: minimum jerk to the latest due target."""
+        with self._lock:
+            due = [reach for reach in self._reaches if reach[0] <= now_ns]
+            if not due:
+                return self._reaches[0][1] if self._reaches else -0.12
+            due_ns, start, end, duration = due[-1]
+        s = min((now_ns - due_ns) / 1e9 / duration, 1.0)
+        return start + (end - start) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
 
 
 def _column(x_m: float) -> int:
@@ -111,18 +157,25 @@ def pilot(x_display, tmp_path_factory):
     out = tmp_path_factory.mktemp('pilot')
     env = dict(os.environ, DISPLAY=x_display, PYTHONPATH=str(REPO))
     env.pop('SDL_VIDEODRIVER', None)  # other tests' headless setting must not hide the window
+    script = Pilot()
     session = subprocess.Popen(
         [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P90',
          '--condition', 'human', '--input', 'mouse', '--trials', str(TRIALS), '--out',
          str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )
     window = _find_window(env, session)
+    time.sleep(SHOT_FROM_S)  # the first frames drawn: the block's instructions
+    instructions = out / 'instructions.png'
+    subprocess.run(['import', '-window', window, str(instructions)], env=env, check=True)
+    # XTEST key press with the pointer in the window (no window manager: focus follows it).
+    _xdotool(env, 'mousemove', '--window', window, str(_column(-0.12)), '300', 'key', 'space')
+    key_ns = time.time_ns()
     moves, shots = [], []  # (wall time [ns] after the move, x [m]); screenshot paths
     started = time.monotonic()
-    next_shot = 0.0
+    next_shot = SHOT_FROM_S
     while session.poll() is None:
         elapsed = time.monotonic() - started
-        x_m = pointer_m(elapsed)
+        x_m = script.pointer_m(time.time_ns())
         moved = subprocess.run(
             ['xdotool', 'mousemove', '--window', window, str(_column(x_m)), '300'], env=env,
             capture_output=True,
@@ -137,11 +190,13 @@ def pilot(x_display, tmp_path_factory):
             next_shot += SHOT_EVERY_S
         time.sleep(max(MOVE_PERIOD_S - (time.monotonic() - started - elapsed), 0.0))
     stdout, stderr = session.communicate()
+    script.close()
     assert session.returncode in (0, 1), stderr[-3000:]  # 1: a node logged errors (below)
     session_dir = out / 'sub-P90' / 'ses-01'
     return {
         'summary': stdout.strip(), 'code': session.returncode, 'session_dir': session_dir,
         'bag': session_dir / 'run-01', 'moves': np.array(moves), 'shots': shots,
+        'instructions': instructions, 'key_ns': key_ns,
     }
 
 
@@ -190,6 +245,20 @@ def test_the_screenshots_show_the_falling_block_the_targets_the_handle_and_the_p
             return abs(np.nonzero(_mask(shot, palette.cursor))[1].mean() - WIDTH_PX / 2)
 
         shutil.copyfile(min(mid_reach, key=off_centre), README_IMAGES / 'pilot_mid_reach.png')
+
+
+def test_the_block_waits_on_its_instructions_screen_for_a_key(pilot):
+    palette = Palette()
+    shot = pilot['instructions']
+    assert _pixels(shot, palette.axis) > 500  # the instructions' text (the axis colour)
+    assert _pixels(shot, palette.pilot) > 50  # the pilot mark is on this screen too
+    assert _pixels(shot, palette.target) == _pixels(shot, palette.cursor) == 0  # no task yet
+    text = yaml.safe_load((REPO / 'config' / 'instructions.yaml').read_text(encoding='utf-8'))
+    assert text['start']  # the screen's prompt, a key to press, comes from the file
+    first_state_ns = min(load_recording(pilot['bag']).states)
+    assert first_state_ns > pilot['key_ns'] - 50_000_000  # stepping began with the key press
+    if os.environ.get('HVROC_UPDATE_SCREENSHOTS'):
+        shutil.copyfile(shot, README_IMAGES / 'instructions.png')
 
 
 def test_the_recorded_force_follows_the_scripted_pointer_through_the_coupling(pilot):
@@ -244,3 +313,17 @@ def test_the_run_report_holds_the_flip_timing_the_bag_confirms(pilot):
     assert 0 < display['data_age']['count'] <= display['frames']
     assert display['data_age']['median_ms'] <= display['data_age']['p99_ms'] <= (
         display['data_age']['max_ms'])
+
+
+def test_the_pilot_bag_goes_through_identify_and_gives_a_subject_file(pilot, tmp_path):
+    subject = tmp_path / 'pilot_subject.yaml'
+    done = subprocess.run(
+        [sys.executable, '-m', 'hvroc_ros.cli', 'identify', str(pilot['bag']), '--horizon',
+         str(IDENTIFY_HORIZON), '--out', str(subject)], capture_output=True, text=True,
+        env=dict(os.environ, PYTHONPATH=str(REPO)), timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    print(done.stdout.strip().splitlines()[-1])
+    loaded = load_subject(subject)
+    assert loaded.subject.horizon == IDENTIFY_HORIZON
+    assert 'identifying from 5 human-only trials' in done.stdout
