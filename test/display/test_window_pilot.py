@@ -53,7 +53,10 @@ END_JITTER_M = 0.01  # m, standard deviation of the scripted end point
 IDENTIFY_HORIZON = 30  # samples of each reach fitted: identification in under a minute
 SHOT_EVERY_S = 1.3  # a screenshot of the window this often while the session runs
 SHOT_FROM_S = 1.0  # the first, once the window has drawn its first frames
-AUTOMATION_START_MISS = 'automation input: missing; using 0 N until it recovers'
+KNOWN_ERRORS = (
+    'automation input: missing; using 0 N until it recovers',
+    'human force: stale; using 0 N until it recovers',
+)
 
 
 def _tools() -> dict[str, str]:
@@ -201,11 +204,12 @@ def pilot(x_display, tmp_path_factory):
 
 
 def test_the_session_is_recorded_as_a_pilot_everywhere(pilot):
-    # Known, not the pilot's: a realtime sim's first step can come before the automation's
-    # answer to the first state on a loaded machine; that one start-up miss is logged as an
-    # error (README, issue 14). Any other error fails.
+    # Two known errors, both of a loaded machine (README, issue 14), are let be: a realtime
+    # sim's first step before the automation's answer to the first state, and the pilot's force
+    # going stale (older than input_timeout, 0.1 s) while the display's one thread, which also
+    # draws, stalls (screenshots grab the X server). Any other error fails.
     errors = load_recording(pilot['bag']).errors
-    assert set(errors) <= {('mass_damper_sim', AUTOMATION_START_MISS)}, errors
+    assert set(errors) <= {('mass_damper_sim', message) for message in KNOWN_ERRORS}, errors
     assert (' PILOT (mouse): ok, ' in pilot['summary']) == (not errors), pilot['summary']
     assert pilot['code'] == (1 if errors else 0)
     assert f'{TRIALS}/{TRIALS} trials recorded' in pilot['summary']
@@ -228,13 +232,14 @@ def _pixels(path: Path, colour: tuple[int, int, int]) -> int:
 
 def test_the_screenshots_show_the_falling_block_the_targets_the_handle_and_the_pilot_mark(pilot):
     palette = Palette()
-    assert len(pilot['shots']) >= 8
     counts = [
         {role: _pixels(shot, getattr(palette, role)) for role in
          ('target', 'cursor', 'pilot', 'block')}
         for shot in pilot['shots']
     ]
-    assert all(c['target'] > 50 and c['pilot'] > 50 for c in counts), counts  # every frame
+    assert all(c['pilot'] > 50 for c in counts), counts  # on every screen
+    task = [c for c in counts if c['cursor'] > 50]  # the block running (not its instructions)
+    assert len(task) >= 8 and all(c['target'] > 50 for c in task), counts
     mid_reach = [
         shot for shot, c in zip(pilot['shots'], counts, strict=True)
         if c['cursor'] > 50 and c['block'] > 300  # the handle drawn, a block still falling
