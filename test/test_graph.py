@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from hvroc_ros import contract, graph
+from hvroc_ros.driver_profiles import load_profile
 
 ROOT = Path(__file__).resolve().parents[1]
 MODES = [
@@ -78,10 +79,13 @@ def test_derived_counts_equal_the_former_hand_counts(key, display):
 
 
 def test_contradictory_options_are_refused():
+    driver = load_profile('kuka_drivers')
     with pytest.raises(graph.GraphError, match='--no-robot contradicts --robot-driver'):
-        graph.mode_from_options(sim_human=False, no_robot=True, robot_driver=True)
+        graph.mode_from_options(sim_human=False, no_robot=True, robot_driver=driver)
     with pytest.raises(graph.GraphError, match='drop --sim-human or --robot-driver'):
-        graph.mode_from_options(sim_human=True, robot_driver=True)
+        graph.mode_from_options(sim_human=True, robot_driver=driver)
+    with pytest.raises(graph.GraphError, match='--emulate-driver needs --robot-driver'):
+        graph.mode_from_options(sim_human=True, emulate_driver=True)
     with pytest.raises(graph.GraphError, match='display'):
         graph.mode_from_options(sim_human=True, display='3d')
     # Without the simulated participant --no-robot changes nothing: there is no simulated arm.
@@ -166,8 +170,8 @@ def test_a_pilot_display_publishes_the_force_and_the_sim_waits_for_it():
 
 @pytest.mark.parametrize('options, names', [
     ({'sim_human': True, 'pilot_input': 'mouse', 'display': 'windowed'}, '--sim-human'),
-    ({'sim_human': False, 'robot_driver': True, 'pilot_input': 'mouse', 'display': 'windowed'},
-     '--robot-driver'),
+    ({'sim_human': False, 'robot_driver': load_profile('kuka_drivers'), 'pilot_input': 'mouse',
+      'display': 'windowed'}, '--robot-driver'),
     ({'sim_human': False, 'pilot_input': 'mouse', 'display': 'headless'}, '--display windowed'),
     ({'sim_human': False, 'pilot_input': 'pen', 'display': 'windowed'}, 'input'),
 ])
@@ -239,8 +243,10 @@ def test_hvroc_graph_json_lists_nodes_and_edges():
 @pytest.mark.parametrize(
     'argv, words',
     [
-        (['--no-robot', '--robot-driver'], '--no-robot contradicts --robot-driver'),
-        (['--sim-human', '--robot-driver'], 'drop --sim-human or --robot-driver'),
+        (['--no-robot', '--robot-driver', 'kuka_drivers'],
+         '--no-robot contradicts --robot-driver'),
+        (['--sim-human', '--robot-driver', 'kuka_drivers'], 'drop --sim-human or --robot-driver'),
+        (['--robot-driver', 'kuka'], "unknown robot driver profile 'kuka'"),
         (['--display', 'holo'], '--display'),
     ],
 )

@@ -20,6 +20,7 @@ otherwise (``discovery``, or ``$HVROC_DISCOVERY_RANGE``), on a DDS domain of the
 import json
 import os
 import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +32,7 @@ from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, u
 from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
-from hvroc_ros.run.run_file import display_report_path, write_run_parameters
+from hvroc_ros.run.run_file import display_report_path, driver_record, write_run_parameters
 from hvroc_ros.run.spec import (
     DISCOVERY_ENV,
     DISCOVERY_RANGES,
@@ -114,13 +115,32 @@ def _start(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> Non
         processes.start(node)
 
 
+def last_error(log: Path) -> str:
+    """Return the text of the last error a node logged (rclpy's ``[ERROR] [t] [node]: text``)."""
+    if not log.exists():
+        return ''
+    errors = [line for line in log.read_text(errors='replace').splitlines() if '[ERROR]' in line]
+    return errors[-1].partition(']: ')[2].strip() if errors else ''
+
+
+def _early_exit(processes: NodeProcesses, early: dict[str, int]) -> str:
+    """Say which nodes ended before the sim, with their exit codes and last logged errors."""
+    parts = []
+    for name, code in early.items():
+        error = last_error(processes.log_dir / f'{name}.log')
+        parts.append(f'{name} exited early ({code})' + (f': {error}' if error else ''))
+    return '; '.join(parts)
+
+
 def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> str:
     """Start the graph, wait for the sim to end, stop everything; return why it failed, or ''."""
     interrupted: list[int] = []
+    # Only the main thread may take signals; a session run from a worker thread (a Dask task of
+    # hvroc cohort) is stopped with its worker process, whose exit stops the node processes.
     previous = {
         sig: signal.signal(sig, lambda s, _: interrupted.append(s))
         for sig in (signal.SIGINT, signal.SIGTERM)
-    }
+    } if threading.current_thread() is threading.main_thread() else {}
     failure = ''
     sim, recorder = process_names(spec)
     try:
@@ -129,7 +149,7 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
         while sim not in processes.exited():
             early = processes.exited()
             if early:
-                failure = f'{", ".join(early)} exited early ({early})'
+                failure = _early_exit(processes, early)
                 break
             if interrupted:
                 failure = 'interrupted'
@@ -195,11 +215,13 @@ def _run(
     run, bag = allocate_run(session_dir)
     paths = run_paths(session_dir, run)
     report_file = paths.report
-    write_run_parameters(spec, subject_path, paths.params, bag, report_file)
+    parameters = write_run_parameters(spec, subject_path, paths.params, bag, report_file)
     processes = NodeProcesses(paths.params, private_dir(paths.logs), env)
+    driver = driver_record(spec, parameters)
     update_run(
         session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport,
         pilot=spec.pilot, pilot_input=spec.pilot_input,
+        **({'robot_driver': driver} if driver else {}),
     )
     failure = _supervise(spec, processes, mode)
     report = _read_report(report_file)

@@ -34,7 +34,7 @@ from hvroc_ros.analysis.summary import write_session_analysis
 from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.group_stats import effect_gap
-from hvroc_ros.core.isoc import MIN_TRIALS
+from hvroc_ros.core.isoc import MIN_TRIALS, IdentificationSettings
 from hvroc_ros.graph import default_display
 from hvroc_ros.io.bag_repair import free_name
 from hvroc_ros.io.files import private_dir, write_json
@@ -82,6 +82,11 @@ SETTING_USERS: dict[str, tuple[str, ...]] = {
     'subject': _BLOCKS,
     'display': _BLOCKS,
     'transport': _BLOCKS,
+    'identification': ('identification',),
+    'synthesis': ('synthesis_high', 'synthesis_low'),
+    'robot_driver': _BLOCKS,
+    'emulate_driver': _BLOCKS,
+    'driver_profiles': _BLOCKS,
     'pilot_input': _BLOCKS,
     'allow_pilot_mix': (),  # only checked before a block starts
 }
@@ -114,6 +119,13 @@ class StudySpec:
     transport : str
         ``dds`` or ``inprocess`` (simulated participant only, no display), see
         :class:`hvroc_ros.run.spec.SessionSpec`.
+    identification : IdentificationSettings, optional
+        The fit's upper level (default: ``hvroc identify``'s; a virtual cohort's are cheaper).
+    synthesis : dict, optional
+        Overrides of config/hvroc.yaml for both variants (a virtual cohort's smaller search).
+    robot_driver, emulate_driver, driver_profiles
+        Every block through this robot driver profile (or its emulator, whose blocks run in
+        realtime), as :class:`hvroc_ros.run.spec.SessionSpec` takes them.
     pilot_input : str, optional
         A pilot study: a person drives every block with this device at the screen (realtime,
         no robot; :class:`hvroc_ros.run.spec.SessionSpec`); the report says PILOT.
@@ -131,13 +143,39 @@ class StudySpec:
     subject: Path | None = None
     display: str | None = None
     transport: str = 'dds'
+    identification: IdentificationSettings | None = None
+    synthesis: dict[str, Any] | None = None
+    robot_driver: str | None = None
+    emulate_driver: bool = False
+    driver_profiles: Path | None = None
     pilot_input: str | None = None
     allow_pilot_mix: bool = False
 
     @property
-    def block_display(self) -> str | None:
-        """The display every block starts (a pilot gets a window unless told otherwise)."""
-        return default_display(self.display, self.pilot_input)
+    def lockstep(self) -> bool:
+        """Whether the blocks run lockstep: simulated, and not against an emulated driver."""
+        return self.sim_human and not self.emulate_driver
+
+    def block_spec(self, condition: str, **values: Any) -> SessionSpec:
+        """Return the session spec of one block (``values``: what differs per block).
+
+        A pilot's blocks get a window unless ``display`` says which.
+        """
+        return SessionSpec(
+            participant=self.participant,
+            condition=condition,
+            out=Path(self.out),
+            subject=self.subject,
+            sim_human=self.sim_human,
+            lockstep=self.lockstep,
+            display=default_display(self.display, self.pilot_input),
+            transport=self.transport,
+            robot_driver=self.robot_driver,
+            emulate_driver=self.emulate_driver,
+            driver_profiles=self.driver_profiles,
+            pilot_input=self.pilot_input,
+            **values,
+        )
 
 
 def simulated_subject_file(spec: StudySpec) -> Path:
@@ -146,8 +184,8 @@ def simulated_subject_file(spec: StudySpec) -> Path:
 
 
 def synthesis_overrides(spec: StudySpec) -> dict[str, Any]:
-    """Return the synthesis settings the study changes (the optimiser's seed)."""
-    return {'seed': spec.seed + 1}
+    """Return the synthesis settings the study changes (the spec's, and the optimiser's seed)."""
+    return {**(spec.synthesis or {}), 'seed': spec.seed + 1}
 
 
 def condition_order(participant: str) -> tuple[str, str]:
@@ -175,13 +213,9 @@ def check_study_spec(spec: StudySpec) -> None:
             '--transport inprocess needs --sim-human and runs no display (a person and a '
             'screen need the DDS graph)'
         )
-    if spec.pilot_input is not None:
-        # The blocks' own check (graph options, a screen, a gamepad), before any block starts.
-        check_spec(SessionSpec(
-            participant=spec.participant, condition='human', out=Path(spec.out),
-            subject=spec.subject, sim_human=spec.sim_human, lockstep=False,
-            display=spec.block_display, pilot_input=spec.pilot_input,
-        ))
+    if spec.robot_driver is not None or spec.emulate_driver or spec.pilot_input is not None:
+        # The blocks' own check (driver options, graph options, a screen, a gamepad).
+        check_spec(spec.block_spec('human'))
     if not spec.allow_pilot_mix:
         _refuse_pilot_mix(spec)
     subject = load_subject(simulated_subject_file(spec)).subject
@@ -274,7 +308,9 @@ class Study:
     def _settings(self) -> dict[str, Any]:
         settings = asdict(self.spec)
         settings['out'] = str(self.spec.out)
-        settings['subject'] = None if self.spec.subject is None else str(self.spec.subject)
+        for name in ('subject', 'driver_profiles'):
+            value = getattr(self.spec, name)
+            settings[name] = None if value is None else str(value)
         return settings
 
     def _open(self) -> dict[str, Any]:
@@ -439,22 +475,14 @@ class Study:
     def _block(self, session: int, condition: str, gains: Path | None) -> dict[str, Any]:
         trials = self.spec.human_trials if condition == 'human' else self.spec.assisted_trials
         model = None if gains is None else self.paths.identified_subject
-        result = run_session(SessionSpec(
-            participant=self.spec.participant,
-            condition=condition,
-            out=Path(self.spec.out),
+        result = run_session(self.spec.block_spec(
+            condition,
             session=session,
             order='-'.join(['human', *self.state['order']]),
             gains=gains,
-            subject=self.spec.subject,
             model=model,
-            sim_human=self.spec.sim_human,
             trials=trials,
             seed=self.spec.seed + session,
-            lockstep=self.spec.sim_human,
-            display=self.spec.block_display,
-            transport=self.spec.transport,
-            pilot_input=self.spec.pilot_input,
         ))
         self.say(result.summary)
         if not result.ok:
@@ -465,7 +493,7 @@ class Study:
         out, figure = self.paths.identified_subject, self.paths.identified_figure
         private_dir(self.paths.model_dir)
         identify_from_bags([Path(self.state['steps']['human_block']['bag'])], out,
-                           plot=figure, report=self.say)
+                           plot=figure, report=self.say, settings=self.spec.identification)
         return {'subject': str(out), 'figure': str(figure)}
 
     def _synthesize(self, variability: str) -> dict[str, Any]:
