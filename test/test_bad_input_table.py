@@ -130,6 +130,7 @@ def write_inputs(root: Path) -> None:
     """Write every input of the table into ``root``."""
     from hvroc_ros.core.automation import AutomationGains
     from hvroc_ros.io.gains_file import save_gains
+    from hvroc_ros.io.session_layout import open_session
     from hvroc_ros.io.subject_file import load_subject, subject_hash
     from test.replay.bags import write_session_bag
 
@@ -170,6 +171,8 @@ def write_inputs(root: Path) -> None:
     (root / 'a_file').write_text('x')
     (root / 'model.png').mkdir()  # the default figure of identify --out model.yaml
     (root / 'drivers.yaml').write_text(DRIVER_PROFILES)
+    open_session(root / 'piloted', 'P07', 1, condition='human', order='human',
+                 extra={'pilot': True})  # a participant who has a pilot session
 
 
 DRIVER_PROFILES = '''
@@ -348,6 +351,27 @@ def cases() -> list[Case]:
         '--transport', 'inprocess', '--display', 'headless')
     add('study --transport inprocess without --sim-human', '--transport inprocess', 'study',
         '--participant', 'P07', '--out', '{d}/data', '--transport', 'inprocess')
+    # A pilot (issue 14): the table's drivers run without a screen (no DISPLAY) and, as on the CI
+    # machine, without a gamepad.
+    pilot = ('session', '--participant', 'P01', '--out', '{d}/data', '--condition', 'human')
+    add('session --input with --sim-human', '--input|--sim-human', *pilot, '--sim-human',
+        '--input', 'mouse')
+    add('session --display windowed without a screen', '--display windowed|no display', *pilot,
+        '--display', 'windowed')
+    add('session --input mouse without a screen', '--display windowed|no display', *pilot,
+        '--input', 'mouse')
+    add('session --input gamepad without a gamepad', '--input gamepad|no gamepad', *pilot,
+        '--input', 'gamepad')
+    add('session --input bogus', '--input', *pilot, '--input', 'pen')
+    add('session --input with --robot-driver', '--input|--robot-driver', *pilot,
+        '--robot-driver', 'kuka_drivers', '--input', 'keyboard')
+    add('session --input --display headless', '--input|--display windowed', *pilot,
+        '--input', 'mouse', '--display', 'headless')
+    add('study --input with --sim-human', '--input|--sim-human', *STUDY, '--input', 'mouse')
+    add('study --input gamepad without a gamepad', '--input gamepad|no gamepad', *STUDY[:3],
+        '--out', '{d}/data', '--input', 'gamepad')
+    add('study of a piloted participant, not a pilot', 'P07|pilot|--allow-pilot-mix', 'study',
+        '--participant', 'P07', '--sim-human', '--out', '{d}/piloted')
     return table
 
 
@@ -443,6 +467,8 @@ def results(tmp_path_factory) -> dict[str, tuple[Case, Result, Path]]:
         jobs.append((argv, str(logs / f'{index}.out'), str(logs / f'{index}.err')))
     chunks = [jobs[i::DRIVERS] for i in range(DRIVERS)]
     env = dict(os.environ, PYTHONPATH=str(REPO))
+    for screen in ('DISPLAY', 'WAYLAND_DISPLAY'):  # the no-screen cases must find none
+        env.pop(screen, None)
 
     def drive(chunk: list) -> list[int]:
         done = subprocess.run(

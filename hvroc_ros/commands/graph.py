@@ -3,10 +3,10 @@
 import argparse
 import json
 
-from hvroc_ros.commands._args import add_driver_options, add_subcommand
+from hvroc_ros.commands._args import add_driver_options, add_option, add_subcommand
 from hvroc_ros.commands._run import command
 from hvroc_ros.driver_profiles import load_profile
-from hvroc_ros.graph import DISPLAY_MODES, describe, mode_from_options
+from hvroc_ros.graph import DISPLAY_MODES, default_display, describe, mode_from_options
 
 HELP = 'print the node graph a session with these options starts'
 DESCRIPTION = (
@@ -24,6 +24,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help='with --sim-human: the direct path, without the simulated iiwa')
     add_driver_options(parser)
     parser.add_argument('--display', choices=DISPLAY_MODES, help='with the display')
+    add_option(parser, 'pilot_input')
     parser.add_argument('--json', action='store_true', help='print the graph as JSON')
 
 
@@ -44,7 +45,9 @@ def run(args: argparse.Namespace) -> int:
     )
     mode = mode_from_options(
         sim_human=args.sim_human, no_robot=args.no_robot, robot_driver=driver,
-        emulate_driver=args.emulate_driver, display=args.display,
+        emulate_driver=args.emulate_driver,
+        display=default_display(args.display, args.pilot_input),
+        pilot_input=args.pilot_input,
     )
     graph = describe(mode)
     print(json.dumps(graph, indent=2) if args.json else _text(graph))

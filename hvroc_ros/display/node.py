@@ -12,6 +12,18 @@ Topics (names and QoS from :mod:`hvroc_ros.contract`)
 ``/hvroc/display/flip`` (published after every flip, ``contract.FLIP_QOS``)
     ``stamp`` = ROS time right after ``flip()`` returned, ``frame_id`` = frame number (from 0),
     so display pacing and latency can be computed from the bag.
+``/hvroc/human/wrench`` (published every ``dt`` in a pilot session, ``pilot_input`` not ``none``)
+    The pilot's force on the handle, stamped with the ROS time of the reading: the window owns
+    the pointer, keys and gamepad events, so the display is the input node too. The mappings
+    (mouse spring-damper, gamepad axis, key ramp) are :mod:`hvroc_ros.display.pilot_input`; the
+    handle's p and v are the newest state's (``initial_position`` and 0 before the first), and
+    the force is published from the start so that the sim's first step already has an input.
+
+Before the first state the display shows the block's instructions (``instructions_file``, by
+``condition``; :func:`~hvroc_ros.display.scene.instructions_for`). With a pilot the display
+subscribes to ``/hvroc/state`` only once a key is pressed: the sim waits for that subscription
+(the node table waits for a pilot's display), so the block starts when the person is ready.
+Without a pilot the display subscribes at once and the instructions pass by themselves.
 
 Parameters are declared from :data:`PARAMETERS` with their defaults in the ``/**/display`` block
 of ``config/session.yaml``, as for every node. The node runs its own loop
@@ -29,12 +41,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import Executor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros import contract
+from hvroc_ros.display.pilot_input import INPUTS, PilotInput
 from hvroc_ros.display.render import MODES, Renderer
 from hvroc_ros.display.scene import (
     Block,
@@ -42,11 +56,15 @@ from hvroc_ros.display.scene import (
     SceneConfig,
     block_from_event,
     build_scene,
+    instructions_for,
+    instructions_scene,
     prune_blocks,
 )
-from hvroc_ros.io.files import private_dir
+from hvroc_ros.io.files import private_dir, write_json
+from hvroc_ros.io.node_config import read_instructions
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
-from hvroc_ros.nodes._ros import EVENTS_QOS, qos_profile, run_node
+from hvroc_ros.nodes._ros import EVENTS_QOS, qos_profile, run_node, wrench_message
+from hvroc_ros.session.timing import DurationRecorder, LoopTimer
 
 NODE_NAME = 'display'
 SCENE_PARAMETERS = (
@@ -64,6 +82,21 @@ PARAMETERS = (
     Param('vsync', 'Wait for the vertical blank on flip (windowed/fullscreen only)'),
     Param('png_dir', 'Directory for PNG frame dumps (empty: no dumps)'),
     Param('png_every', 'Dump every k-th frame as PNG (0: none) [frames]', 0, 1_000_000),
+    Param('report_file', 'JSON flip-timing report written when the node stops (empty: none)'),
+    Param('condition', 'Condition of the block (its instructions)', choices=contract.CONDITIONS),
+    Param('instructions_file', 'Instructions YAML (empty: config/instructions.yaml)'),
+    Param('dt', 'Sample time of the pilot input, the study rate [s]', 1e-4, 1.0),
+    Param('initial_position', 'Handle position before the first state [m]', -10.0, 10.0),
+    Param('pilot_input', 'Pilot input device (none: no force published)',
+          choices=('none', *INPUTS)),
+    *(Param(name, description, low, high) for name, description, low, high in (
+        ('mouse_stiffness', 'Mouse coupling stiffness k, pointer to handle [N/m]', 1.0, 1e5),
+        ('mouse_damping', 'Mouse coupling damping b on the handle velocity [N s/m]', 0.0, 1e4),
+        ('gamepad_force', 'Force at full gamepad axis deflection [N]', 1.0, 1e4),
+        ('gamepad_deadzone', 'Gamepad axis dead zone (|axis| below: 0 N) [-]', 0.0, 0.9),
+        ('key_force', 'Force with an arrow key held [N]', 1.0, 1e4),
+        ('key_ramp_s', 'Arrow key force ramp time, 0 to key_force [s]', 0.001, 10.0),
+    )),
 )
 
 
@@ -95,25 +128,53 @@ class DisplayNode(Node):
             private_dir(self._png_dir)
 
         self._pacer = FramePacer(params['rate_hz'])
+        self._report_file = params['report_file']
+        # Flip times against their deadlines (a frame a period late is a late frame, as a
+        # deadline miss of the sim's loop) and the age of the state each flip showed.
+        self._flips = LoopTimer(round(self._pacer.period_s * 1e9))
+        self._data_age = DurationRecorder()
+        kind = None if params['pilot_input'] == 'none' else params['pilot_input']
         self._renderer = Renderer(
             self._config,
             mode=params['mode'],
             vsync=params['vsync'],
             caption='hvroc participant display',
+            pilot_input=kind,
         )
         self._blocks: dict[int, Block] = {}
         self._cursor_m: float | None = None
+        self._handle = (params['initial_position'], 0.0)  # p [m], v [m/s] the pilot pushes
         self._state_received_s: float | None = None  # time.monotonic() of the newest state
         self._warned: set[str] = set()
         self._ignored_events = 0
         self._stop = False
-
-        self.create_subscription(
-            JointState, contract.STATE.name, self._on_state, qos_profile(contract.DRAW_QOS)
+        self._instructions = instructions_for(
+            read_instructions(params['instructions_file'] or None), params['condition']
         )
+        self._state_sub = None
+        if kind is None:
+            self._subscribe_state()
         self.create_subscription(String, contract.EVENTS.name, self._on_event, EVENTS_QOS)
         self._flip_pub = self.create_publisher(
             Header, contract.DISPLAY_FLIP.name, qos_profile(contract.DISPLAY_FLIP.qos)
+        )
+        self._pilot = None if kind is None else PilotInput(
+            kind, **{name: params[name] for name in (
+                'mouse_stiffness', 'mouse_damping', 'gamepad_force', 'gamepad_deadzone',
+                'key_force', 'key_ramp_s',
+            )}, width_px=self._config.width_px, span_m=self._config.span_m,
+        )
+        if self._pilot is not None:
+            self._force = 0.0
+            self._wrench_pub = self.create_publisher(
+                WrenchStamped, contract.HUMAN_WRENCH.name, qos_profile(contract.HUMAN_WRENCH.qos)
+            )
+            self._input_period_s = params['dt']
+            self.create_timer(self._input_period_s, self._publish_force)
+
+    def _subscribe_state(self) -> None:
+        self._state_sub = self.create_subscription(
+            JointState, contract.STATE.name, self._on_state, qos_profile(contract.DRAW_QOS)
         )
 
     def _warn_once(self, key: str, message: str) -> None:
@@ -129,6 +190,16 @@ class DisplayNode(Node):
             return
         self._cursor_m = float(msg.position[0])
         self._state_received_s = time.monotonic()
+        if msg.velocity and math.isfinite(msg.velocity[0]):
+            self._handle = (self._cursor_m, float(msg.velocity[0]))
+
+    def _publish_force(self) -> None:
+        """Read the pilot's input, map it to a force and publish it (the timer, every dt)."""
+        assert self._pilot is not None
+        self._force = self._pilot.force(
+            self._renderer.read_input(), self._force, *self._handle, self._input_period_s
+        )
+        self._wrench_pub.publish(wrench_message(self.get_clock().now().nanoseconds, self._force))
 
     def _on_event(self, msg: String) -> None:
         try:
@@ -154,18 +225,31 @@ class DisplayNode(Node):
         now_s = self._now_s()
         kept = prune_blocks(self._config, list(self._blocks.values()), now_s)
         self._blocks = {b.trial: b for b in kept}
-        scene = build_scene(self._config, cursor_m=self._cursor_m, blocks=kept, now_s=now_s)
+        pilot = self._pilot is not None
+        if self._cursor_m is None:  # the block has not started: its instructions
+            scene = instructions_scene(self._config, self._instructions, now_s=now_s, pilot=pilot)
+        else:
+            scene = build_scene(
+                self._config, cursor_m=self._cursor_m, blocks=kept, now_s=now_s, pilot=pilot
+            )
         self._renderer.draw(scene)
+        deadline_s = self._pacer.deadline_s
         self._renderer.flip()
         flip_s = time.monotonic()
         stamp = self.get_clock().now().to_msg()
         timing = self._pacer.frame_done(flip_s=flip_s, data_stamp_s=self._state_received_s)
+        self._flips.record(round(flip_s * 1e9), round(deadline_s * 1e9))
+        if not math.isnan(timing.data_age_s):
+            self._data_age.record(round(timing.data_age_s * 1e9))
         self._flip_pub.publish(Header(stamp=stamp, frame_id=str(timing.frame)))
         if self._png_dir is not None and timing.frame % self._png_every == 0:
             self._renderer.save_png(self._png_dir / f'frame_{timing.frame:06d}.png')
         if self._renderer.quit_requested():
             self.get_logger().info('display window closed')
             self._stop = True
+        if self._state_sub is None and self._renderer.key_pressed:
+            self.get_logger().info('key pressed on the instructions screen: starting the block')
+            self._subscribe_state()
 
     def run(self, executor: Executor) -> None:
         """Render until the context shuts down or a stop is requested; log the summary."""
@@ -180,6 +264,8 @@ class DisplayNode(Node):
                 self.render_frame()
         finally:
             self.log_summary()
+            if self._report_file:
+                write_json(self._report_file, self.flip_report(), indent=2)
 
     @property
     def stop_requested(self) -> bool:
@@ -193,6 +279,25 @@ class DisplayNode(Node):
     def summary(self) -> dict[str, float]:
         """Frame statistics so far (see :meth:`FramePacer.summary`) plus ignored events."""
         return self._pacer.summary() | {'ignored_events': self._ignored_events}
+
+    def flip_report(self) -> dict[str, Any]:
+        """Return the flip timing for the run report (``session.json`` telemetry ``display``).
+
+        ``frames`` and the measured ``rate_hz``; ``flips``: the intervals between flips and each
+        flip's lateness after its frame deadline (median / p99 / max [ms]) with ``misses``, the
+        late frames (a period or more late); ``data_age``: at each flip, the age of the newest
+        state drawn (count, median / p99 / max [ms]); ``stale`` frames (data older than a
+        period), ``ignored_events``.
+        """
+        summary = self.summary()
+        return {
+            'frames': summary['frames'],
+            'rate_hz': summary['rate_hz'] if math.isfinite(summary['rate_hz']) else None,
+            'flips': self._flips.stats().as_dict(),
+            'data_age': self._data_age.stats('ms'),
+            'stale': summary['stale'],
+            'ignored_events': summary['ignored_events'],
+        }
 
     def log_summary(self) -> None:
         """Log the frame statistics: frames, rate, data age, stale frames, ignored events."""

@@ -45,6 +45,7 @@ class Palette:
     block: Colour = (255, 170, 0)
     landed: Colour = (150, 100, 30)
     cursor: Colour = (255, 40, 40)
+    pilot: Colour = (255, 0, 200)
 
 
 def _check_positive(value: float, name: str, *, integer: bool = False) -> None:
@@ -239,7 +240,21 @@ class LineShape:
     colour: Colour
 
 
-Primitive = RectShape | CircleShape | LineShape
+@dataclass(frozen=True)
+class TextShape:
+    """One line of text whose top-left corner is ``(x, y)`` [px], ``size_px`` high."""
+
+    role: str
+    x: float
+    y: float
+    text: str
+    size_px: int
+    colour: Colour
+
+
+Primitive = RectShape | CircleShape | LineShape | TextShape
+
+PILOT_MARK = 'PILOT'  # shown on every frame of a pilot session: never mistaken for real data
 
 
 @dataclass(frozen=True)
@@ -251,8 +266,14 @@ class Scene:
     primitives: tuple[Primitive, ...]
 
     def by_role(self, role: str) -> tuple[Primitive, ...]:
-        """Return the primitives of one role: axis, target, block, landed or cursor."""
+        """Return the primitives of one role: axis, target, block, landed, cursor or pilot."""
         return tuple(p for p in self.primitives if p.role == role)
+
+
+def pilot_mark(config: SceneConfig) -> TextShape:
+    """Return the :data:`PILOT_MARK` text, top left, twice a block's height."""
+    size = config.block_height_px
+    return TextShape('pilot', size, size, PILOT_MARK, 2 * size, config.palette.pilot)
 
 
 def world_to_px_x(config: SceneConfig, x_m: float) -> float:
@@ -296,7 +317,12 @@ def block_shape(config: SceneConfig, block: Block, now_s: float) -> RectShape:
 
 
 def build_scene(
-    config: SceneConfig, *, cursor_m: float | None, blocks: Sequence[Block], now_s: float
+    config: SceneConfig,
+    *,
+    cursor_m: float | None,
+    blocks: Sequence[Block],
+    now_s: float,
+    pilot: bool = False,
 ) -> Scene:
     """Return the primitives of one frame.
 
@@ -311,11 +337,14 @@ def build_scene(
         Announced blocks; those not visible at ``now_s`` are skipped.
     now_s : float
         Current time [s], on the same clock as the blocks' due times.
+    pilot : bool
+        Mark the frame as a pilot session's (:data:`PILOT_MARK`, top left).
 
     Returns
     -------
     Scene
-        Axis, target markers, blocks (earliest due drawn last, i.e. on top), then the cursor.
+        Axis, target markers, blocks (earliest due drawn last, i.e. on top), the cursor, then
+        the pilot mark.
     """
     palette = config.palette
     axis_y = config.axis_y_px
@@ -338,6 +367,61 @@ def build_scene(
         primitives.append(
             CircleShape('cursor', x, axis_y, config.cursor_radius_px, palette.cursor)
         )
+    if pilot:
+        primitives.append(pilot_mark(config))
+    return Scene(now_s=now_s, background=palette.background, primitives=tuple(primitives))
+
+
+@dataclass(frozen=True)
+class Instructions:
+    """A block's instructions screen (the text of ``config/instructions.yaml``)."""
+
+    title: str
+    lines: tuple[str, ...]
+    start: str
+
+
+def instructions_for(document: Mapping[str, Any], condition: str) -> Instructions:
+    """Return the instructions of a condition from the parsed instructions file.
+
+    ``human`` has its own text; ``high`` and ``low`` share ``assisted`` (a participant is not
+    told which assistance runs).
+
+    Raises
+    ------
+    SceneError
+        If the file lacks the condition's title or lines, or the start prompt.
+    """
+    key = 'human' if condition == 'human' else 'assisted'
+    entry = document.get(key)
+    start = document.get('start')
+    if not isinstance(entry, Mapping) or not isinstance(start, str):
+        raise SceneError(f'instructions: expected a mapping {key!r} and a text start')
+    title, lines = entry.get('title'), entry.get('lines')
+    if not isinstance(title, str) or not isinstance(lines, list) or not all(
+        isinstance(line, str) for line in lines
+    ):
+        raise SceneError(f'instructions: {key} needs a text title and a list of text lines')
+    return Instructions(title=title, lines=tuple(lines), start=start)
+
+
+def instructions_scene(
+    config: SceneConfig, instructions: Instructions, *, now_s: float, pilot: bool = False
+) -> Scene:
+    """Return the instructions screen: title, lines and the start prompt, centred vertically."""
+    palette = config.palette
+    size = config.block_height_px
+    left = config.width_px / 10
+    rows = [(instructions.title, 2 * size), *((line, size) for line in instructions.lines),
+            ('', size), (instructions.start, size)]
+    y = (config.height_px - sum(1.5 * height for _, height in rows)) / 2
+    primitives: list[Primitive] = []
+    for text, height in rows:
+        if text:
+            primitives.append(TextShape('instructions', left, y, text, height, palette.axis))
+        y += 1.5 * height
+    if pilot:
+        primitives.append(pilot_mark(config))
     return Scene(now_s=now_s, background=palette.background, primitives=tuple(primitives))
 
 
@@ -429,6 +513,11 @@ class FramePacer:
     def start(self, now_s: float) -> None:
         """Make ``now_s`` the deadline of frame 0."""
         self._deadline = now_s
+
+    @property
+    def deadline_s(self) -> float:
+        """Deadline of the next frame [s] (NaN before :meth:`start`)."""
+        return self._deadline
 
     def wait_time(self, now_s: float) -> float:
         """Return how long to wait before drawing the next frame [s] (0 if due or late)."""

@@ -17,10 +17,22 @@ from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, model_path
 
+PILOT_STARTUP_TIMEOUT_S = 600.0  # a person reads the instructions before pressing a key
+
+
+def node_report_path(report: Path, node: str) -> Path:
+    """Return where another node writes its report, next to the sim's (``run-NN_<node>.json``)."""
+    return report.with_name(report.name.replace('_report.json', f'_{node}.json'))
+
 
 def bridge_report_path(report: Path) -> Path:
     """Return where the bridge writes its report, next to the sim's."""
-    return report.with_name(report.name.replace('_report.json', '_bridge.json'))
+    return node_report_path(report, 'bridge')
+
+
+def display_report_path(report: Path) -> Path:
+    """Return where the display writes its flip timing, next to the sim's report."""
+    return node_report_path(report, 'display')
 
 
 def driver_parameters(profile: DriverProfile) -> dict[str, Any]:
@@ -58,7 +70,10 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'damping': plant.damping,
             'tau2': plant.tau2,
             'lockstep': spec.lockstep,
-            'reset_at_trial_start': spec.sim_human,
+            # The model's reaches start at rest. A pilot's mass is put there too (the pointer
+            # holds it within a centimetre or so): with v and f at rest a pointer-driven reach
+            # is a valid human-only trial (the model's first sample has no variance either).
+            'reset_at_trial_start': spec.sim_human or spec.pilot,
             'noise_p': float(sigma[0]),
             'noise_v': float(sigma[1]),
             'min_subscribers': waits(graph.SIM, contract.STATE),
@@ -77,7 +92,9 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'bag_path': str(bag),
             'custom_data': f'participant={spec.participant};condition={spec.condition};'
             f'session={spec.session};seed={spec.seed};'
-            f'mode={"lockstep" if spec.lockstep else "realtime"}',
+            f'mode={"lockstep" if spec.lockstep else "realtime"};'
+            f'pilot={str(spec.pilot).lower()}'
+            + (f';pilot_input={spec.pilot_input}' if spec.pilot else ''),
             'extra_topics': list(
                 dict.fromkeys([*node_defaults(graph.RECORDER)['extra_topics'], *extra])
             ),
@@ -85,6 +102,8 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     }
     if spec.trials is not None:
         params['/**/task_scheduler']['trials'] = spec.trials
+    if spec.pilot:  # the sim waits for the pilot's key press on the instructions screen
+        params['/**/mass_damper_sim']['startup_timeout'] = PILOT_STARTUP_TIMEOUT_S
     if 'sim_human' in names:
         force = graph.node('sim_human').publishes(mode)[0]
         params['/**/sim_human'] = {
@@ -93,7 +112,11 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'min_subscribers': waits('sim_human', force),
         }
     if 'display' in names:
-        params['/**/display'] = {'mode': spec.display}
+        params['/**/display'] = {
+            'mode': spec.display,
+            'pilot_input': spec.pilot_input or 'none',
+            'report_file': str(display_report_path(report)),
+        }
     if 'iiwa_sim' in names:
         params['/**/iiwa_sim'] = {
             'min_subscribers': waits('iiwa_sim', contract.JOINT_STATES)

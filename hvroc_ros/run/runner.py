@@ -32,7 +32,7 @@ from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, u
 from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
-from hvroc_ros.run.run_file import driver_record, write_run_parameters
+from hvroc_ros.run.run_file import display_report_path, driver_record, write_run_parameters
 from hvroc_ros.run.spec import (
     DISCOVERY_ENV,
     DISCOVERY_RANGES,
@@ -79,7 +79,8 @@ def node_environment(spec: SessionSpec) -> dict[str, str]:
     """Return the nodes' environment: discovery range, unbuffered output."""
     env = dict(os.environ)
     choice = (
-        spec.discovery or env.get(DISCOVERY_ENV) or ('localhost' if spec.sim_human else 'inherit')
+        spec.discovery or env.get(DISCOVERY_ENV)
+        or ('localhost' if spec.on_this_machine else 'inherit')
     )
     if choice != 'inherit':
         if choice not in DISCOVERY_RANGES:
@@ -90,7 +91,7 @@ def node_environment(spec: SessionSpec) -> dict[str, str]:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGES[choice]
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
-    env.update(dds_environment(spec.sim_human, env))
+    env.update(dds_environment(spec.on_this_machine, env))
     return env
 
 
@@ -174,6 +175,11 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
     return failure
 
 
+def _read_report(path: Path) -> dict:
+    """Return a node's JSON report, or {} if the node wrote none (killed, or not started)."""
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
 def run_session(spec: SessionSpec) -> SessionResult:
     """Run one session: start the graph, wait for the sim to finish, stop, summarise.
 
@@ -189,7 +195,7 @@ def run_session(spec: SessionSpec) -> SessionResult:
         # another graph, so no domain of its own is needed.
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
         return _run(spec, subject_path, env, env.get('ROS_DOMAIN_ID', '0'))
-    with session_domain(spec.mode, env, choose=spec.sim_human) as domain:
+    with session_domain(spec.mode, env, choose=spec.on_this_machine) as domain:
         return _run(spec, subject_path, env, domain)
 
 
@@ -204,7 +210,7 @@ def _run(
         condition=spec.condition,
         order=spec.order or spec.condition,
         gains_path=spec.gains,
-        extra={'simulated_participant': spec.sim_human},
+        extra={'simulated_participant': spec.sim_human, 'pilot': spec.pilot},
     )
     run, bag = allocate_run(session_dir)
     paths = run_paths(session_dir, run)
@@ -214,15 +220,17 @@ def _run(
     driver = driver_record(spec, parameters)
     update_run(
         session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport,
+        pilot=spec.pilot, pilot_input=spec.pilot_input,
         **({'robot_driver': driver} if driver else {}),
     )
     failure = _supervise(spec, processes, mode)
-    report = json.loads(report_file.read_text()) if report_file.exists() else {}
+    report = _read_report(report_file)
     failure = report.get('refused', failure)
     label = f'{session_dir.parent.name}/{session_dir.name}/run-{run:02d}'
     pace = 'lockstep' if spec.lockstep else 'realtime'
     transport = ' in-process' if spec.transport == 'inprocess' else ''
-    head = f'hvroc session: {label} {spec.condition} {pace}{transport}'
+    pilot = f' PILOT ({spec.pilot_input})' if spec.pilot else ''
+    head = f'hvroc session: {label} {spec.condition} {pace}{transport}{pilot}'
     # A killed recorder leaves an unclosed bag: repair it here, so the summary and the next
     # reader see what it holds.
     killed = processes.procs[process_names(spec)[1]].returncode != 0
@@ -234,7 +242,7 @@ def _run(
         message_count=summary.message_count,
         errors=summary.errors,
         summary=summary.line,
-        telemetry=telemetry(report),
+        telemetry=telemetry(report, _read_report(display_report_path(report_file))),
     )
     codes = {name: proc.returncode for name, proc in processes.procs.items()}
     return SessionResult(

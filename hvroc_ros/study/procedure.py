@@ -35,15 +35,18 @@ from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.group_stats import effect_gap
 from hvroc_ros.core.isoc import MIN_TRIALS, IdentificationSettings
+from hvroc_ros.graph import default_display
 from hvroc_ros.io.bag_repair import free_name
 from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.io.hvroc_config import MAX_SEED
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.session_layout import (
+    SIDECAR,
     STUDY_STATE,
     LayoutError,
     StudyPaths,
+    participant_dir,
     read_session,
     run_paths,
     sha256_file,
@@ -84,6 +87,8 @@ SETTING_USERS: dict[str, tuple[str, ...]] = {
     'robot_driver': _BLOCKS,
     'emulate_driver': _BLOCKS,
     'driver_profiles': _BLOCKS,
+    'pilot_input': _BLOCKS,
+    'allow_pilot_mix': (),  # only checked before a block starts
 }
 
 
@@ -121,6 +126,12 @@ class StudySpec:
     robot_driver, emulate_driver, driver_profiles
         Every block through this robot driver profile (or its emulator, whose blocks run in
         realtime), as :class:`hvroc_ros.run.spec.SessionSpec` takes them.
+    pilot_input : str, optional
+        A pilot study: a person drives every block with this device at the screen (realtime,
+        no robot; :class:`hvroc_ros.run.spec.SessionSpec`); the report says PILOT.
+    allow_pilot_mix : bool
+        Let this study add blocks to a participant whose sessions are pilot when it is not, or
+        the other way round (refused otherwise, so pilot data never joins real data unasked).
     """
 
     participant: str
@@ -137,6 +148,8 @@ class StudySpec:
     robot_driver: str | None = None
     emulate_driver: bool = False
     driver_profiles: Path | None = None
+    pilot_input: str | None = None
+    allow_pilot_mix: bool = False
 
     @property
     def lockstep(self) -> bool:
@@ -144,7 +157,10 @@ class StudySpec:
         return self.sim_human and not self.emulate_driver
 
     def block_spec(self, condition: str, **values: Any) -> SessionSpec:
-        """Return the session spec of one block (``values``: what differs per block)."""
+        """Return the session spec of one block (``values``: what differs per block).
+
+        A pilot's blocks get a window unless ``display`` says which.
+        """
         return SessionSpec(
             participant=self.participant,
             condition=condition,
@@ -152,11 +168,12 @@ class StudySpec:
             subject=self.subject,
             sim_human=self.sim_human,
             lockstep=self.lockstep,
-            display=self.display,
+            display=default_display(self.display, self.pilot_input),
             transport=self.transport,
             robot_driver=self.robot_driver,
             emulate_driver=self.emulate_driver,
             driver_profiles=self.driver_profiles,
+            pilot_input=self.pilot_input,
             **values,
         )
 
@@ -196,8 +213,11 @@ def check_study_spec(spec: StudySpec) -> None:
             '--transport inprocess needs --sim-human and runs no display (a person and a '
             'screen need the DDS graph)'
         )
-    if spec.robot_driver is not None or spec.emulate_driver:
-        check_spec(spec.block_spec('human'))  # the driver options as a block takes them
+    if spec.robot_driver is not None or spec.emulate_driver or spec.pilot_input is not None:
+        # The blocks' own check (driver options, graph options, a screen, a gamepad).
+        check_spec(spec.block_spec('human'))
+    if not spec.allow_pilot_mix:
+        _refuse_pilot_mix(spec)
     subject = load_subject(simulated_subject_file(spec)).subject
     last_session = HUMAN_SESSION + len(ASSISTED)
     if spec.seed + last_session > MAX_SEED:
@@ -217,6 +237,23 @@ def check_study_spec(spec: StudySpec) -> None:
         raise StudyError(
             f'--trials {params["trials"]}: the human-only block would have {reaches} reaches '
             f'{start:+.2f} -> {target:+.2f} m; the identification needs at least {MIN_TRIALS}'
+        )
+
+
+def _refuse_pilot_mix(spec: StudySpec) -> None:
+    """Raise StudyError if the participant has sessions of the other kind (pilot or not)."""
+    pilot = spec.pilot_input is not None
+    other = sorted(
+        sidecar.parent.name
+        for sidecar in participant_dir(spec.out, spec.participant).glob(f'ses-*/{SIDECAR}')
+        if bool(read_session(sidecar.parent).get('pilot')) != pilot
+    )
+    if other:
+        kind = 'non-pilot' if pilot else 'pilot'
+        raise StudyError(
+            f'{spec.participant} already has {kind} sessions ({", ".join(other)}) and this '
+            f'study is {"a pilot" if pilot else "not a pilot"}: use another participant code, '
+            'or --allow-pilot-mix'
         )
 
 
@@ -528,6 +565,7 @@ class Study:
             reproducibility=reproducibility,
             effects=effects,
             timing={name: self._telemetry(name) for name in _BLOCKS},
+            pilot_input=self.spec.pilot_input,
         )
         return {'report': str(path), 'metrics': str(self.paths.metrics)}
 

@@ -249,6 +249,16 @@ def _effects_html(effects: Mapping[str, Mapping[str, Any]]) -> str:
     )
 
 
+def _display_timing(display: Mapping[str, Any] | None) -> str:
+    """One cell of the display's flip timing (:meth:`DisplayNode.flip_report`), or ''."""
+    if not display:
+        return ''
+    age = display['data_age']
+    return (f'{display["frames"]} frames at {format_number(display["rate_hz"], digits=4)} Hz, '
+            f'{display["flips"]["misses"]} late; {age["median_ms"]:.1f} / {age["p99_ms"]:.1f} / '
+            f'{age["max_ms"]:.1f} ms')
+
+
 def _timing_html(timing: Mapping[str, Mapping[str, Any]]) -> str:
     if not timing:
         return ''
@@ -268,11 +278,12 @@ def _timing_html(timing: Mapping[str, Mapping[str, Any]]) -> str:
         rows.append(
             f'<tr><th>{_e(block)}</th><td>{format_number(rate, digits=4)}</td>'
             f'<td>{_e(period)}</td><td>{_e(bare)}</td><td>{_e(inputs)}</td>'
+            f'<td>{_e(_display_timing(t.get("display")))}</td>'
             f'<td>{_e(t.get("timing_warning") or "")}</td></tr>'
         )
     head = ('<tr><th>block</th><th>steps/s</th><th>period median / p99 / max</th>'
             '<th>bare loop (same process)</th><th>inputs: median / p99</th>'
-            '<th>warning</th></tr>')
+            '<th>display flips; data age median / p99 / max</th><th>warning</th></tr>')
     return f'<h2>Timing</h2><table id="timing">{head}{"".join(rows)}</table>'
 
 
@@ -286,6 +297,7 @@ def render_report(
     generated: str | None = None,
     effects: Mapping[str, Mapping[str, Any]] | None = None,
     timing: Mapping[str, Mapping[str, Any]] | None = None,
+    pilot_input: str | None = None,
 ) -> str:
     """Return the report as an HTML string (see :func:`write_report` for the arguments)."""
     ordered = [k for k in FIGURE_CAPTIONS if k in figures] + [
@@ -296,10 +308,17 @@ def render_report(
     )
     when = generated or dt.datetime.now(dt.UTC).isoformat(timespec='seconds')
     title = f'HVROC study report: participant {participant}'
+    pilot = ''
+    if pilot_input:
+        title = f'PILOT {title}'
+        pilot = (
+            f'<p class="sim">PILOT: a person drove the simulated mass with the {_e(pilot_input)} '
+            'at the screen, without a robot. These are not study data.</p>'
+        )
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f'<title>{_e(title)}</title><style>{_CSS}</style></head><body>'
-        f'<h1>{_e(title)}</h1><p class="note">Generated {_e(when)}.</p>'
+        f'<h1>{_e(title)}</h1>{pilot}<p class="note">Generated {_e(when)}.</p>'
         f'<h2>Figures</h2>{figures_html}'
         f'<h2>Objective metrics per condition</h2>{_metrics_html(metrics)}'
         f'{_effects_html(effects or {})}'
@@ -320,6 +339,7 @@ def write_report(
     reproducibility: Mapping[str, Any],
     effects: Mapping[str, Mapping[str, Any]] | None = None,
     timing: Mapping[str, Mapping[str, Any]] | None = None,
+    pilot_input: str | None = None,
 ) -> Path:
     """Write one self-contained HTML report for a participant and return its path.
 
@@ -348,6 +368,8 @@ def write_report(
         recorded peak-variance ratios (simulated participants, whose true model is known).
     timing : mapping of block to mapping, optional
         Each block's telemetry (:func:`hvroc_ros.run.summary.telemetry`, from ``session.json``).
+    pilot_input : str, optional
+        A pilot study's input device: the title and a banner say PILOT, not study data.
 
     Returns
     -------
@@ -368,6 +390,7 @@ def write_report(
         reproducibility=reproducibility,
         effects=effects,
         timing=timing,
+        pilot_input=pilot_input,
     )
     folder = Path(out_dir)
     try:
