@@ -58,6 +58,7 @@
     min_command_subscribers: 2    # iiwa_sim, recorder
     startup_timeout: 60.0         # s
     report_file: ''               # JSON report at shutdown; empty: none
+    diagnostics_period: 0.1       # s, the wrench estimate's quality on /diagnostics (0: never)
 
 # The driver emulator (hvroc session --robot-driver PROFILE --emulate-driver): a driver that
 # behaves like a real one, on its own timer. The run file sets the profile's keys (topics,

@@ -31,11 +31,11 @@
     # Safety envelope (hvroc_ros.session.safety): clamps and logs, never disconnects. The paper's
     # simulated participant pushes up to about 250 N on the 50 kg mass, so 300 N, not less.
     max_human_force: 300.0        # N, largest |f_H| on the mass
-    max_automation_force: 300.0   # N, largest |f_A| (the automation's share) on the mass
+    max_automation_force: 2000.0  # N, largest |f_A| on the mass (hvroc_automation's force_limit of 500 N on u_A gives at most 2000 N; lower it for a person)
     max_speed: 1.5                # m/s, no force pushes the mass faster (the bridge's max_axis_speed)
     workspace_limit: 0.3          # m, no force pushes the mass beyond |p| (the bridge's axis_limit)
     watchdog_ramp: 0.1            # s, realtime: a stale or non-finite input fades to 0 N over this
-    log_throttle: 1.0             # s, a repeated safety message is logged at most once per period
+    safety_log_throttle: 1.0      # s, a repeated safety message is logged at most once per period
 
 /**/sim_human:
   ros__parameters:

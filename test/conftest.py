@@ -34,6 +34,7 @@ SERIAL = (
     'test/display/test_window_pilot.py',
     'test/robot_nodes/test_driver_sessions.py',
     'test/session/test_display_in_session.py',
+    'test/session/test_timing.py',
     'test/session/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
     'test/nodes/test_bad_input.py',
     'test/io/test_bag.py',

@@ -75,6 +75,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
@@ -94,9 +95,14 @@ from hvroc_ros.nodes._ros import (
 from hvroc_ros.robot.bridge import Bridge, BridgeForce, BridgeSettings, Command, JointOrder
 from hvroc_ros.robot.model import start_configuration
 from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis, unit_direction
+from hvroc_ros.robot.wrench import WrenchQuality
 from hvroc_ros.session.timing import DurationRecorder
 
 NODE_NAME = 'iiwa_admittance_bridge'
+# ROS's diagnostics topic (diagnostic_aggregator, rqt_robot_monitor read it); the recorder
+# records it as one of its extra topics.
+DIAGNOSTICS_TOPIC = '/diagnostics'
+DIAGNOSTICS_DEPTH = 10
 DRIVER_MISSING_EXIT = 3  # the driver's topics never appeared
 CALLBACK_CAPACITY = 200_000  # callback durations kept for the report (later ones counted)
 COMMAND_ON = ('joint_states', 'state')
@@ -161,6 +167,11 @@ PARAMETERS = (
         'report_file',
         'Write a JSON report (tracking error, refusals, cycle times) here at '
         'shutdown; empty: none',
+    ),
+    Param(
+        'diagnostics_period',
+        'Publish the wrench estimate\'s quality on /diagnostics this often [s] (0: never)',
+        0.0, 60.0,
     ),
 )
 
@@ -232,6 +243,12 @@ class IiwaAdmittanceBridge(RobotNode):
         )
         self.wrench_pub = self._stream_publisher(WrenchStamped, 'human_wrench_topic')
         self.command_pub = self._arm_publisher(Float64MultiArray, 'command_topic')
+        self.quality = WrenchQuality(prm['sigma_min_threshold'])
+        if prm['diagnostics_period'] > 0:
+            self.diagnostics_pub = self.create_publisher(
+                DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_DEPTH
+            )
+            self.create_timer(prm['diagnostics_period'], self._publish_diagnostics)
         self.state_sub = None
         self.joint_states_sub = None
 
@@ -413,6 +430,7 @@ class IiwaAdmittanceBridge(RobotNode):
             problem = f'{source} stamped {stamp_ns} ns unusable ({error})'
         else:
             force, estimate = result.force, result.estimate
+            self.quality.observe(estimate)
         self.wrench_pub.publish(wrench_message(stamp_ns, force))
         self.forces += 1
         if self.newest_state_ns is not None and stamp_ns > self.newest_state_ns:
@@ -429,6 +447,33 @@ class IiwaAdmittanceBridge(RobotNode):
             )
         if self.separate_input:
             self._timed('input', wall_ns, cpu_ns)
+
+    def _publish_diagnostics(self) -> None:
+        """Say how good the newest wrench estimate's pose is (ROS diagnostics, one status)."""
+        quality, prm = self.quality, self.params
+        near = quality.estimates > 0 and quality.is_near_singular(quality.sigma_min)
+        if self._refusing:
+            level, message = DiagnosticStatus.ERROR, 'near a singularity: estimates refused'
+        elif near:
+            level, message = DiagnosticStatus.WARN, 'near a singularity'
+        else:
+            level, message = DiagnosticStatus.OK, 'wrench estimate well conditioned'
+        values = {
+            'sigma_min': quality.sigma_min, 'condition_number': quality.condition,
+            'near_singular': near, 'sigma_min_threshold': prm['sigma_min_threshold'],
+            'force_dead_band': prm['force_dead_band'], 'torque_dead_band': prm['torque_dead_band'],
+            'filter': 'none (the driver\'s, if any, comes before)', 'input': prm['input_kind'],
+            'estimates': quality.estimates, 'refused': quality.refused,
+            'near_singular_estimates': quality.near_singular,
+        }
+        status = DiagnosticStatus(
+            level=level, name=f'{NODE_NAME}: wrench estimate', message=message,
+            hardware_id=self.robot.name,
+            values=[KeyValue(key=key, value=str(value)) for key, value in values.items()],
+        )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_pub.publish(array)
 
     # -- report ------------------------------------------------------------------------------
 
@@ -451,6 +496,7 @@ class IiwaAdmittanceBridge(RobotNode):
             'stale_targets': self.stale_targets,
             'command_on': self.params['command_on'],
             'tracking': bridge.stats.summary(),
+            'wrench_quality': self.quality.summary(),
             **{
                 f'{name}_callback': {'wall': wall.stats('us'), 'cpu': cpu.stats('us')}
                 for name, (wall, cpu) in self.times.items()

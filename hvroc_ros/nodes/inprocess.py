@@ -204,6 +204,11 @@ class BusLogger:
         return logged
 
 
+def _qos(qos_profile: Any) -> QoSProfile:
+    """Return a profile as rclpy's ``Node`` takes it: a QoSProfile, or a history depth."""
+    return QoSProfile(depth=qos_profile) if isinstance(qos_profile, int) else qos_profile
+
+
 class BusEndpoints:
     """Mixin before a node class: its endpoints and logs go to ``bus`` instead of DDS."""
 
@@ -211,7 +216,7 @@ class BusEndpoints:
 
     def create_publisher(self, msg_type: type, topic: str, qos_profile: Any, **_: Any) -> Any:
         """Return a bus publisher (``Node.create_publisher``)."""
-        publisher = BusPublisher(self.bus, self.get_name(), topic, msg_type, qos_profile)
+        publisher = BusPublisher(self.bus, self.get_name(), topic, msg_type, _qos(qos_profile))
         self.bus.add(publisher)
         return publisher
 
@@ -227,7 +232,7 @@ class BusEndpoints:
     ) -> Any:
         """Return a bus subscription (``Node.create_subscription``)."""
         subscription = BusSubscription(
-            self.bus, self.get_name(), topic, msg_type, qos_profile, callback, raw
+            self.bus, self.get_name(), topic, msg_type, _qos(qos_profile), callback, raw
         )
         self.bus.add(subscription)
         return subscription

@@ -139,7 +139,7 @@ PARAMETERS = (
         'Safety envelope, realtime: a lost input fades to 0 N over this time [s] (0: a step)',
         0.0, 10.0,
     ),
-    Param('log_throttle', 'A repeated safety message is logged at most once per period [s]',
+    Param('safety_log_throttle', 'A repeated safety message is logged at most once per period [s]',
           0.0, 600.0),
     GRAPH_NODES,
 )
@@ -298,7 +298,7 @@ class MassDamperSim(Node):
             self.get_logger().warning(
                 f'safety: {intervention.limit} {intervention.value:.4g} held to '
                 f'{intervention.bound:.4g} at {intervention.stamp_ns} ns',
-                throttle_duration_sec=self.params['log_throttle'],
+                throttle_duration_sec=self.params['safety_log_throttle'],
             )
 
     def _wait_for_graph(self, executor: Executor) -> bool:

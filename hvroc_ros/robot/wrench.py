@@ -46,6 +46,8 @@ class WrenchEstimate:
     residual : float
         Norm of the torque not explained by any flange wrench, ||J^T F_raw - tau|| [Nm]: model
         error, noise, or contact elsewhere on the arm. NaN when ``valid`` is False.
+    condition : float
+        Condition number of J, largest / smallest singular value (inf when sigma_min is 0).
     """
 
     wrench: np.ndarray
@@ -54,6 +56,7 @@ class WrenchEstimate:
     reason: str
     sigma_min: float
     residual: float
+    condition: float = float('nan')
 
 
 def _shrink(wrench: np.ndarray, threshold: np.ndarray) -> np.ndarray:
@@ -121,6 +124,7 @@ def estimate_wrench(
     jacobian = flange_jacobian(robot, data, q)
     u, singular_values, vt = np.linalg.svd(jacobian, full_matrices=False)
     smallest = sigma_min(robot, singular_values)
+    condition = float(singular_values.max() / smallest) if smallest > 0 else float('inf')
     if smallest <= threshold:
         zeros = np.zeros(WRENCH_SIZE)
         return WrenchEstimate(
@@ -133,6 +137,7 @@ def estimate_wrench(
             ),
             sigma_min=smallest,
             residual=float('nan'),
+            condition=condition,
         )
     raw = u @ ((vt @ tau_ext) / singular_values)
     residual = float(np.linalg.norm(jacobian.T @ raw - tau_ext))
@@ -143,6 +148,7 @@ def estimate_wrench(
         reason='',
         sigma_min=smallest,
         residual=residual,
+        condition=condition,
     )
 
 
@@ -236,3 +242,48 @@ def damped_flange_wrench(
         raise ParameterError(f'damping: must be finite and >= 0, got {damping!r}')
     u, singular_values, vt = np.linalg.svd(flange_jacobian(robot, data, q), full_matrices=False)
     return u @ (singular_values / (singular_values**2 + damping**2) * (vt @ tau_ext))
+
+
+# A pose whose sigma_min is below this many times the refusal threshold is flagged near-singular.
+NEAR_SINGULAR_FACTOR = 2.0
+
+
+@dataclass
+class WrenchQuality:
+    """What the wrench estimates were like: the newest pose's figures and counts since start.
+
+    Parameters
+    ----------
+    sigma_min_threshold : float
+        The estimator's refusal threshold (near-singular below ``NEAR_SINGULAR_FACTOR`` times it).
+    """
+
+    sigma_min_threshold: float
+    estimates: int = 0
+    refused: int = 0
+    near_singular: int = 0
+    sigma_min: float = float('nan')
+    condition: float = float('nan')
+    lowest_sigma_min: float = float('inf')
+    highest_condition: float = 0.0
+
+    def observe(self, estimate: WrenchEstimate) -> None:
+        """Count one estimate."""
+        self.estimates += 1
+        self.refused += not estimate.valid
+        self.near_singular += self.is_near_singular(estimate.sigma_min)
+        self.sigma_min, self.condition = estimate.sigma_min, estimate.condition
+        self.lowest_sigma_min = min(self.lowest_sigma_min, estimate.sigma_min)
+        self.highest_condition = max(self.highest_condition, estimate.condition)
+
+    def is_near_singular(self, value: float) -> bool:
+        """Return whether a sigma_min is within ``NEAR_SINGULAR_FACTOR`` of the threshold."""
+        return value < NEAR_SINGULAR_FACTOR * self.sigma_min_threshold
+
+    def summary(self) -> dict[str, float | int]:
+        """Return the counts and the extremes (JSON)."""
+        seen = self.estimates > 0
+        return {'estimates': self.estimates, 'refused': self.refused,
+                'near_singular': self.near_singular,
+                'lowest_sigma_min': self.lowest_sigma_min if seen else None,
+                'highest_condition': self.highest_condition if seen else None}

@@ -40,7 +40,7 @@ class SafetyLimits:
     """
 
     human_force: float = 300.0
-    automation_force: float = 300.0
+    automation_force: float = 2000.0
     speed: float = 1.5
     workspace: float = 0.3
     ramp_time: float = 0.1

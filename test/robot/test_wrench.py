@@ -7,7 +7,9 @@ from hvroc_ros.core.exceptions import DimensionError, ParameterError
 from hvroc_ros.robot.model import flange_jacobian, load_iiwa14
 from hvroc_ros.robot.wrench import (
     DEFAULT_SIGMA_MIN,
+    NEAR_SINGULAR_FACTOR,
     REASON_SINGULAR,
+    WrenchQuality,
     apply_dead_band,
     estimate_wrench,
     joint_torques_from_wrench,
@@ -211,3 +213,20 @@ def test_bad_input_to_forward_map_and_threshold_is_rejected(robot, data):
         estimate_wrench(robot, data, q, np.zeros(7), sigma_min_threshold=-1.0)
     with pytest.raises(ValueError):  # DimensionError and ParameterError are ValueErrors
         estimate_wrench(robot, data, q[:3], np.zeros(7))
+
+
+def test_wrench_quality_counts_refused_and_near_singular_estimates(robot, data):
+    quality = WrenchQuality(DEFAULT_SIGMA_MIN)
+    start = np.radians(WELL_CONDITIONED_POSES_DEG[0])
+    singular_values = np.linalg.svd(flange_jacobian(robot, data, start), compute_uv=False)
+    good = estimate_wrench(robot, data, start, np.ones(7))
+    quality.observe(good)
+    assert good.condition == pytest.approx(singular_values.max() / singular_values.min())
+    assert (quality.sigma_min, quality.condition) == (good.sigma_min, good.condition)
+    near = estimate_wrench(robot, data, np.full(7, 1e-3), np.ones(7))  # sigma_min 1.3e-4
+    quality.observe(near)
+    assert near.sigma_min < NEAR_SINGULAR_FACTOR * DEFAULT_SIGMA_MIN
+    assert quality.summary() == {
+        'estimates': 2, 'refused': 1, 'near_singular': 1, 'lowest_sigma_min': near.sigma_min,
+        'highest_condition': near.condition}
+    assert WrenchQuality(DEFAULT_SIGMA_MIN).summary()['lowest_sigma_min'] is None

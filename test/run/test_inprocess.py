@@ -3,7 +3,8 @@
 The same seed through the DDS lockstep graph and through the in-process bus: every recorded
 topic holds the same decoded messages in the same order (read back by mcap_ros2, not our
 reader), with the same types, bag metadata and sidecars. ``/rosout`` differs by nature (wall
-clock stamps, one process's log) and is compared by its error count only.
+clock stamps, one process's log) and is compared by its error count only; ``/diagnostics`` (the
+bridge's wrench quality on a wall-clock timer) is checked against the recorded poses.
 """
 
 import json
@@ -11,13 +12,19 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pinocchio as pin
 import pytest
 import yaml
 from mcap_ros2.reader import read_ros2_messages
 
+from hvroc_ros.robot.model import find_urdf
+
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ROSOUT = '/rosout'
+DIAGNOSTICS = '/diagnostics'
+WALL_CLOCK = {ROSOUT, DIAGNOSTICS}
 
 
 def run_session(out: Path, *extra: str) -> subprocess.CompletedProcess:
@@ -52,7 +59,7 @@ def metadata(run_dir: Path) -> dict:
         'topics': sorted(
             (t['topic_metadata']['name'], t['topic_metadata']['type'], t['message_count'])
             for t in info['topics_with_message_count']
-            if t['topic_metadata']['name'] != ROSOUT
+            if t['topic_metadata']['name'] not in WALL_CLOCK
         ),
         'custom_data': {
             k: v for k, v in (info.get('custom_data') or {}).items() if 'path' not in k
@@ -75,14 +82,14 @@ def both_transports(request, tmp_path_factory):
 def test_the_bag_holds_the_same_messages(both_transports):
     chain, runs = both_transports
     dds, inprocess = (recorded(runs[t][0] / 'run-01') for t in ('dds', 'inprocess'))
-    assert sorted(dds) == sorted(inprocess)
+    assert sorted(set(dds) - WALL_CLOCK) == sorted(set(inprocess) - WALL_CLOCK)
     expected = {'/hvroc/state', '/hvroc/human/wrench', '/hvroc/automation/wrench',
                 '/hvroc/task/events', '/hvroc/task/target'}
     if chain == 'robot':
         expected |= {'/iiwa/joint_states', '/iiwa/ee_wrench_applied',
                      '/iiwa/forward_position_controller/commands'}
     assert expected <= set(dds)
-    for topic in sorted(set(dds) - {ROSOUT}):
+    for topic in sorted(set(dds) - WALL_CLOCK):
         assert dds[topic] == inprocess[topic], topic
     states = dds['/hvroc/state']
     assert len(states) > 900  # 6 trials of 1 s at 100 Hz and the holds in between
@@ -90,6 +97,32 @@ def test_the_bag_holds_the_same_messages(both_transports):
     for logs in (dds[ROSOUT], inprocess[ROSOUT]):
         assert [log['msg'] for log in logs if log['level'] >= 40] == []
     assert {log['name'] for log in inprocess[ROSOUT]} >= {'mass_damper_sim', 'recorder'}
+    if chain == 'robot':
+        check_wrench_quality(dds[DIAGNOSTICS], dds['/iiwa/joint_states'])
+
+
+def check_wrench_quality(diagnostics: list, joint_states: list) -> None:
+    """The bridge's /diagnostics against sigma_min of the flange Jacobian over the recorded poses.
+
+    Computed here with Pinocchio directly (the iiwa14 URDF, frame lbr_link_ee, LOCAL: the
+    singular values do not depend on the frame's orientation).
+    """
+    model = pin.buildModelFromUrdf(str(find_urdf()))
+    data, frame = model.createData(), model.getFrameId('lbr_link_ee')
+    sigma = []
+    for state in joint_states:
+        q = np.array(state['position'])
+        jacobian = pin.computeFrameJacobian(model, data, q, frame, pin.ReferenceFrame.LOCAL)
+        sigma.append(np.linalg.svd(jacobian, compute_uv=False).min())
+    statuses = [message['status'][0] for message in diagnostics]
+    assert len(statuses) >= 2  # 10 Hz over the session's few seconds
+    for status in statuses:
+        values = {pair['key']: pair['value'] for pair in status['values']}
+        assert status['name'] == 'iiwa_admittance_bridge: wrench estimate'
+        assert values['refused'] == '0' and values['near_singular'] == 'False'
+        assert float(values['sigma_min_threshold']) == 0.05
+        if int(values['estimates']):
+            assert min(sigma) - 1e-9 <= float(values['sigma_min']) <= max(sigma) + 1e-9
 
 
 def test_metadata_sidecars_and_session_file_match(both_transports):
