@@ -78,8 +78,10 @@ def test_nan_and_inf_forces_count_as_zero(ros, lockstep):
     if lockstep:  # exact: the answer to state k is the force of step k+1
         assert [effort[k + 1] for k in sorted(bad)] == [0.0] * 4
         assert effort[15] == FORCE and effort[9] == FORCE
-    else:  # zero-order hold: some step used a bad value as 0 N
-        assert 0.0 in [effort[k] for k in range(11, 16)]
+    else:  # zero-order hold: the safety envelope's watchdog fades the last good force
+        faded = [effort[k] for k in range(11, 17) if effort[k] != FORCE]
+        assert faded and all(0.0 <= f < FORCE for f in faded), faded
+        assert faded == sorted(faded, reverse=True), faded  # a ramp down, not a step
     assert sim.errors >= 1
     assert any('human force: not finite' in e for e in probe.errors('mass_damper_sim'))
     assert any('human force: recovered' in m for _, _, m in probe.logs)
