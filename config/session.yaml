@@ -28,6 +28,7 @@
     startup_timeout: 60.0         # s
     min_subscribers: 4            # subscribers of /hvroc/state; a session's run file counts them from the node table
     report_file: ''               # JSON run report; empty: none
+    status_file: ''               # JSON live status for the operator console, every 0.5 s; empty: none
     # Safety envelope (hvroc_ros.session.safety): clamps and logs, never disconnects. The paper's
     # simulated participant pushes up to about 250 N on the 50 kg mass, so 300 N, not less.
     max_human_force: 300.0        # N, largest |f_H| on the mass
@@ -64,6 +65,7 @@
     hold_time: 0.5                # s, a trial's last sample -> next start
     announce_lead: 0.5            # s, announcement (block starts falling) -> start
     progress_every: 5             # states between progress reports to a lockstep sim
+    status_file: ''               # JSON live status (messages, bytes) for the operator console; empty: none
     analysed_start: -0.12         # m
     analysed_target: 0.12         # m
     min_subscribers: 4            # subscribers of the events (run file: from the node table)

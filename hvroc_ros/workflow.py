@@ -46,6 +46,11 @@ def _bag_hashes(bags: list[Path]) -> dict[str, str]:
     }
 
 
+def identification_steps(settings: IdentificationSettings | None = None) -> int:
+    """Return the most steps identification reports (cost and noise per alternation, then one)."""
+    return 2 * (settings or IdentificationSettings()).max_outer + 1
+
+
 def identify_from_bags(
     bags: list[Path],
     out: Path,
@@ -56,6 +61,7 @@ def identify_from_bags(
     plot: Path | None = None,
     report: Callable[[str], None] = print,
     settings: IdentificationSettings | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> IdentificationResult:
     """Identify the LQS model from the human-only trials of ``bags`` and write it to ``out``.
 
@@ -63,6 +69,8 @@ def identify_from_bags(
     parameters, flat directions, bag hashes, trial count) and a data-vs-model figure (``plot``,
     default ``out`` with ``.png``). Nothing is written if any check or the fit fails.
     ``settings`` are the fit's upper level (default: :class:`IdentificationSettings`).
+    ``progress`` is told after each step how many of :func:`identification_steps` are done
+    (all of them after the last, also when the alternation stopped early).
 
     Raises
     ------
@@ -91,14 +99,20 @@ def identify_from_bags(
         + (f' ({trials.excluded} marked invalid left out)' if trials.excluded else '')
     )
 
-    def progress(entry: dict[str, Any]) -> None:
+    done, total = 0, identification_steps(settings)
+
+    def step_done(entry: dict[str, Any]) -> None:
+        nonlocal done
+        done = total if entry['step'] == 'trajectory' else done + 1
         report(
             f'  outer {entry["outer"]} {entry["step"]:5s} objective {entry["objective"]:.6g} '
             f'({entry["seconds"]:.1f} s)'
         )
+        if progress is not None:
+            progress(done)
 
     started = time.perf_counter()
-    result = identify(data, start, settings, progress=progress)
+    result = identify(data, start, settings, progress=step_done)
     elapsed = time.perf_counter() - started
     metadata = {
         'identification': {
@@ -137,6 +151,14 @@ def identify_from_bags(
     return result
 
 
+def synthesis_steps(
+    variability: str, *, config: Path | None = None, overrides: dict[str, Any] | None = None
+) -> int:
+    """Return the steps synthesis reports: each generation of the search, then the polish."""
+    settings = load_hvroc_settings(config or config_file('hvroc.yaml'), variability, overrides)
+    return settings.maxiter + 1
+
+
 def synthesize_to_file(
     subject_file: Path,
     variability: str,
@@ -144,8 +166,12 @@ def synthesize_to_file(
     *,
     config: Path | None = None,
     overrides: dict[str, Any] | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[HvrocResult, dict[str, Any]]:
     """Synthesise HVROC gains for a subject file and write the gains file ``out``.
+
+    ``progress`` is told after each generation and after the polish how many of
+    :func:`synthesis_steps` are done.
 
     Returns
     -------
@@ -158,7 +184,7 @@ def synthesize_to_file(
     settings = load_hvroc_settings(config or config_file('hvroc.yaml'), variability, overrides)
     started = time.perf_counter()
     model = solve_human(subject)
-    result = synthesize(model, settings)
+    result = synthesize(model, settings, progress=progress)
     elapsed = time.perf_counter() - started
     reach = model.problem.x0[P_REF]
     metadata = {

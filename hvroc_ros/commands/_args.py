@@ -238,6 +238,10 @@ COMMON: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
         '(realtime, no robot, no --sim-human; --display windowed unless given; the mapping '
         'constants are config/session.yaml\'s /**/display block); marked PILOT everywhere',
     }),
+    'quiet': (('--quiet',), {
+        'action': 'store_true',
+        'help': 'no live console and no progress lines; only the summary line(s)',
+    }),
     'subject': (('--subject',), {
         'type': existing_file, 'default': None, 'metavar': 'FILE',
         'help': "subject YAML (default: the paper's subject)",

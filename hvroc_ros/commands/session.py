@@ -22,6 +22,7 @@ from hvroc_ros.commands._args import (
 from hvroc_ros.commands._run import command, output_root, run_alone
 from hvroc_ros.contract import CONDITIONS
 from hvroc_ros.graph import DISPLAY_MODES, default_display
+from hvroc_ros.run.console import OperatorConsole, output_mode
 from hvroc_ros.run.runner import run_session as run_graph
 from hvroc_ros.run.spec import DISCOVERY_ENV, DISCOVERY_RANGES, SessionSpec
 
@@ -114,6 +115,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
     )
     add_option(parser, 'transport')
     add_option(parser, 'pilot_input')
+    add_option(parser, 'quiet')
     parser.add_argument(
         '--timeout',
         dest='timeout_s',
@@ -150,7 +152,9 @@ def run(args: argparse.Namespace) -> int:
     folder left behind).
     """
     with output_root(args.out):
-        result = run_graph(spec_from_args(args))
+        result = run_graph(
+            spec_from_args(args), OperatorConsole(output_mode(args.quiet, sys.stdout))
+        )
     print(result.summary)
     return 0 if result.ok else 1
 

@@ -20,6 +20,7 @@ from hvroc_ros.commands._args import (
 )
 from hvroc_ros.commands._run import command, output_root
 from hvroc_ros.graph import DISPLAY_MODES
+from hvroc_ros.run.console import OperatorConsole, output_mode
 from hvroc_ros.study.group import refresh_dataset_files
 from hvroc_ros.study.procedure import Study, StudySpec
 
@@ -47,6 +48,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     add_option(parser, 'transport')
     add_driver_options(parser)
     add_option(parser, 'pilot_input')
+    add_option(parser, 'quiet')
     parser.add_argument('--allow-pilot-mix', action='store_true',
                         help='let a pilot study add blocks to a participant with non-pilot '
                         'sessions, or the other way round (refused otherwise)')
@@ -66,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
             stdout=sys.stdout,
             report=partial(print, flush=True),
             repair_checkpoint=args.repair_checkpoint,
+            console=OperatorConsole(output_mode(args.quiet, sys.stdout)),
         )
         report = study.run()
         refresh_dataset_files(args.out)

@@ -12,6 +12,7 @@ sum_t E[u_H,t^2] of the human-alone model as the effort scale. The decision vari
 log10 of the automation's LQR weights [q_p, q_v, q_pN, q_vN] with r_A = 1.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -233,7 +234,9 @@ def ratios_with_gains(
     return objective.ratios(gains, objective.moments(gains))
 
 
-def synthesize(model: HumanModel, settings: HvrocSettings) -> HvrocResult:
+def synthesize(
+    model: HumanModel, settings: HvrocSettings, progress: Callable[[int], None] | None = None
+) -> HvrocResult:
     """Minimise J_HVROC over log10 weights: differential evolution, then a bounded local polish.
 
     Parameters
@@ -241,6 +244,8 @@ def synthesize(model: HumanModel, settings: HvrocSettings) -> HvrocResult:
     model : HumanModel
         The subject's solved human-alone model.
     settings : HvrocSettings
+    progress : callable, optional
+        Told the steps done (of ``settings.maxiter`` generations plus the polish) after each.
 
     Returns
     -------
@@ -249,6 +254,14 @@ def synthesize(model: HumanModel, settings: HvrocSettings) -> HvrocResult:
     """
     objective = _Objective(model, settings)
     bounds = [tuple(settings.bounds_log10)] * N_WEIGHTS
+    generations = 0
+
+    def generation_done(intermediate_result: scipy.optimize.OptimizeResult) -> None:
+        nonlocal generations
+        generations += 1
+        if progress is not None:
+            progress(generations)
+
     result = scipy.optimize.differential_evolution(
         objective,
         bounds,
@@ -259,10 +272,13 @@ def synthesize(model: HumanModel, settings: HvrocSettings) -> HvrocResult:
         tol=1e-8,
         workers=settings.workers,
         updating='deferred' if settings.workers != 1 else 'immediate',
+        callback=generation_done,
     )
     polished = scipy.optimize.minimize(
         objective, result.x, method='L-BFGS-B', bounds=bounds, options={'maxiter': 200}
     )
+    if progress is not None:
+        progress(settings.maxiter + 1)
     best = polished if polished.fun < result.fun else result
     gains = objective.gains(best.x)
     moments = objective.moments(gains)

@@ -41,6 +41,7 @@ from hvroc_ros import contract, graph
 from hvroc_ros.contract import dt_to_ns, encode_event
 from hvroc_ros.core.plant import PlantParameters, build_plant
 from hvroc_ros.io.files import write_json
+from hvroc_ros.io.status_file import StatusFile
 from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     AUTOMATION_WRENCH_TOPIC,
@@ -59,7 +60,7 @@ from hvroc_ros.nodes._ros import (
     stamp_to_ns,
     state_message,
 )
-from hvroc_ros.session.events import TrialClock, take_event
+from hvroc_ros.session.events import Location, TrialClock, take_event
 from hvroc_ros.session.guards import FollowerWindow, InputGuard, Reading
 from hvroc_ros.session.plant_side import SplitForcePlant
 from hvroc_ros.session.safety import Intervention, SafetyEnvelope, SafetyLimits
@@ -121,6 +122,11 @@ PARAMETERS = (
         'min_subscribers', 'Subscribers of /hvroc/state needed before the first step [-]', 0, 100
     ),
     Param('report_file', 'Write a JSON run report (steps, rates, timing) here; empty: none'),
+    Param(
+        'status_file',
+        'Replace this JSON live status (step, trial, rate, input delays, errors, safety) every '
+        '0.5 s for the operator console; empty: none',
+    ),
     Param('max_human_force', 'Safety envelope: largest |human force| on the mass [N]', 1.0, 1e4),
     Param(
         'max_automation_force',
@@ -185,6 +191,10 @@ class MassDamperSim(Node):
         self.delays = {name: DurationRecorder() for name in INPUTS}
         self.published_ns = 0
         self.baseline: dict | None = None
+        self.status = StatusFile(prm['status_file'])
+        self.current_trial: Location | None = None  # the newest trial stepped in
+        self._rate_mark = (time.monotonic_ns(), 0)  # (time, step) of the last status
+        self.started_ns = 0
         self.safety = SafetyEnvelope(
             SafetyLimits(prm['max_human_force'], prm['max_automation_force'], prm['max_speed'],
                          prm['workspace_limit'], prm['watchdog_ramp']),
@@ -253,6 +263,8 @@ class MassDamperSim(Node):
             elif report:
                 self._error(report)
         where = self.trial_clock.locate(self.stamp_ns)
+        if where is not None:
+            self.current_trial = where
         bad = [name for name, reading in readings.items() if not reading.ok]
         if where is not None and bad:
             self.invalid.mark(
@@ -270,6 +282,8 @@ class MassDamperSim(Node):
         plant.p, plant.v, bounded = self.safety.bound_state(self.stamp_ns, plant.p, plant.v)
         self._report_safety(bounded)
         self._publish()
+        if self.status.due():
+            self._write_status(finished=False)
 
     def _enveloped(self, readings: dict[str, Reading]) -> tuple[float, float]:
         """Return the human force and the automation command the safety envelope lets through.
@@ -300,6 +314,37 @@ class MassDamperSim(Node):
                 f'{intervention.bound:.4g} at {intervention.stamp_ns} ns',
                 throttle_duration_sec=self.params['log_throttle'],
             )
+
+    def _write_status(self, *, finished: bool) -> None:
+        """Write the live status: what the operator console shows of this run so far.
+
+        The rate is over the time since the previous status, so a stall shows at once (the
+        final one's over the whole run, as in the report); the realtime p99 period is over the
+        whole run.
+        """
+        now = time.monotonic_ns()
+        mark_ns, mark_step = (self.started_ns, 0) if finished else self._rate_mark
+        self._rate_mark = (now, self.step_index)
+        where = self.current_trial
+        realtime = not self.params['lockstep']
+        self.status.write({
+            'mode': 'realtime' if realtime else 'lockstep',
+            'steps': self.step_index,
+            'wall_s': (now - self.started_ns) / 1e9 if self.started_ns else 0.0,
+            'trial': where.trial.index if where else None,
+            'trial_sample': where.t if where else 0,
+            'trial_samples': where.trial.samples if where else 0,
+            'steps_per_s': (self.step_index - mark_step) / max((now - mark_ns) / 1e9, 1e-9),
+            'period_p99_ms': (
+                self.loop_timer.stats().period_p99_ms if realtime and self.loop_timer.steps
+                else None
+            ),
+            'input_kind': 'age' if realtime else 'round_trip',
+            'inputs_ms': {name: recorder.latest() for name, recorder in self.delays.items()},
+            'errors': self.errors,
+            'safety': sum(self.safety.summary()['episodes'].values()),
+            'finished': finished,
+        })
 
     def _wait_for_graph(self, executor: Executor) -> bool:
         publishers = [(self.state_pub, self.params['min_subscribers'])]
@@ -352,6 +397,8 @@ class MassDamperSim(Node):
             f'starting ({"lockstep" if lockstep else "realtime"}), epoch {self.epoch_ns} ns'
         )
         started = time.monotonic()
+        self.started_ns = time.monotonic_ns()
+        self._rate_mark = (self.started_ns, 0)
         self._publish()
         finished = self._run_lockstep(executor) if lockstep else self._run_realtime(executor)
         wall = time.monotonic() - started
@@ -481,6 +528,7 @@ class MassDamperSim(Node):
             f'({report["steps_per_s"]:.0f} steps/s), {self.errors} errors'
         )
         self._write_report(report)
+        self._write_status(finished=finished)
 
     def _write_report(self, report: dict) -> None:
         if self.params['report_file']:

@@ -26,6 +26,7 @@ from std_msgs.msg import Header
 
 from hvroc_ros.io.bag import BagError, BagWriter
 from hvroc_ros.io.qos import qos_from_rclpy, qos_to_rclpy, subscription_qos
+from hvroc_ros.io.status_file import StatusFile
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     CONTRACT_TYPES,
@@ -53,6 +54,11 @@ PARAMETERS = (
     Param('compression', 'MCAP chunk compression', choices=COMPRESSIONS),
     Param(
         'progress_every', 'Report progress to a lockstep sim every this many states [-]', 1, 100000
+    ),
+    Param(
+        'status_file',
+        'Replace this JSON live status (messages, bytes recorded) at most every 0.5 s for the '
+        'operator console; empty: none',
     ),
     Param(
         'discovery_period', 'Look for publishers of the extra topics this often [s]', 0.01, 60.0
@@ -110,6 +116,8 @@ class Recorder(Node):
         self._record_subs: list[Any] = []
         self.errors = 0
         self._states = 0
+        self.recorded_bytes = 0
+        self.status = StatusFile(self.params['status_file'])
         self.progress_pub = self.create_publisher(Header, PROGRESS_TOPIC, STREAM_QOS)
         for topic, msgtype in CONTRACT_TYPES.items():
             self._subscribe(topic, msgtype, record_qos(latched=topic in LATCHED_TOPICS))
@@ -151,8 +159,13 @@ class Recorder(Node):
                 self.writer.add_connection(topic, self.types[topic], offered_qos=offers)
                 self._registered.add(topic)
             self.writer.write(topic, received, data)
+            self.recorded_bytes += len(data)
             if topic == STATE_TOPIC:
                 self._report_progress(data)
+            # Written from the message callback, not a timer: the in-process transport runs
+            # the nodes' timers only when its bus is idle, which a lockstep run seldom is.
+            if self.status.due():
+                self._write_status(closed=False)
         except BagError as error:
             self.errors += 1
             self.get_logger().error(f'{topic}: not recorded: {error}', throttle_duration_sec=1.0)
@@ -162,10 +175,17 @@ class Recorder(Node):
         if self._states % self.params['progress_every'] == 0:
             self.progress_pub.publish(progress_message(cdr_header_stamp_ns(data), NODE_NAME))
 
+    def _write_status(self, *, closed: bool) -> None:
+        self.status.write({
+            'messages': self.writer.message_count, 'bytes': self.recorded_bytes,
+            'closed': closed,
+        })
+
     def destroy_node(self) -> None:
         """Finish the bag, then destroy the node."""
         try:
             self.writer.close()
+            self._write_status(closed=True)
             line = f'bag {self.params["bag_path"]}: {self.writer.message_count} messages'
             if rclpy.ok():
                 self.get_logger().info(line)

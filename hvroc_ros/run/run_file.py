@@ -35,6 +35,11 @@ def display_report_path(report: Path) -> Path:
     return node_report_path(report, 'display')
 
 
+def status_path(report: Path, node: str) -> Path:
+    """Return where ``node`` writes its live status for the operator console."""
+    return node_report_path(report, f'{node}_status')
+
+
 def driver_parameters(profile: DriverProfile) -> dict[str, Any]:
     """Return the robot nodes' parameters that a driver profile sets (bridge and emulator)."""
     return {
@@ -78,6 +83,7 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'noise_v': float(sigma[1]),
             'min_subscribers': waits(graph.SIM, contract.STATE),
             'report_file': str(report),
+            'status_file': str(status_path(report, graph.SIM)),
         },
         '/**/hvroc_automation': {
             'subject_file': str(model_path(spec)),
@@ -90,6 +96,7 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
         },
         '/**/recorder': {
             'bag_path': str(bag),
+            'status_file': str(status_path(report, graph.RECORDER)),
             'custom_data': f'participant={spec.participant};condition={spec.condition};'
             f'session={spec.session};seed={spec.seed};'
             f'mode={"lockstep" if spec.lockstep else "realtime"};'

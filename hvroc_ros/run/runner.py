@@ -22,13 +22,16 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from hvroc_ros import graph
 from hvroc_ros.io.bag_repair import repair_if_needed
 from hvroc_ros.io.files import private_dir
+from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, update_run
+from hvroc_ros.run.console import OperatorConsole, RunLabel
 from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
@@ -132,8 +135,14 @@ def _early_exit(processes: NodeProcesses, early: dict[str, int]) -> str:
     return '; '.join(parts)
 
 
-def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> str:
-    """Start the graph, wait for the sim to end, stop everything; return why it failed, or ''."""
+def _supervise(
+    spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode,
+    poll: Callable[[], None] = lambda: None,
+) -> str:
+    """Start the graph, wait for the sim to end, stop everything; return why it failed, or ''.
+
+    ``poll`` is called on every turn of the wait (the operator console's status reading).
+    """
     interrupted: list[int] = []
     # Only the main thread may take signals; a session run from a worker thread (a Dask task of
     # hvroc cohort) is stopped with its worker process, whose exit stops the node processes.
@@ -157,6 +166,7 @@ def _supervise(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) ->
             if spec.timeout_s is not None and time.monotonic() - started > spec.timeout_s:
                 failure = f'timeout after {spec.timeout_s} s'
                 break
+            poll()
             time.sleep(POLL_S)
         if not failure and processes.procs[sim].returncode != 0:
             failure = 'the sim did not finish (see its log)'
@@ -180,8 +190,11 @@ def _read_report(path: Path) -> dict:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
-def run_session(spec: SessionSpec) -> SessionResult:
+def run_session(spec: SessionSpec, console: OperatorConsole | None = None) -> SessionResult:
     """Run one session: start the graph, wait for the sim to finish, stop, summarise.
+
+    ``console`` shows the run live while it goes (:mod:`hvroc_ros.run.console`); the summary
+    line is the caller's to print.
 
     Raises
     ------
@@ -194,13 +207,14 @@ def run_session(spec: SessionSpec) -> SessionResult:
         # No message crosses DDS; without discovery the process neither hears nor disturbs
         # another graph, so no domain of its own is needed.
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
-        return _run(spec, subject_path, env, env.get('ROS_DOMAIN_ID', '0'))
+        return _run(spec, subject_path, env, env.get('ROS_DOMAIN_ID', '0'), console)
     with session_domain(spec.mode, env, choose=spec.on_this_machine) as domain:
-        return _run(spec, subject_path, env, domain)
+        return _run(spec, subject_path, env, domain, console)
 
 
 def _run(
-    spec: SessionSpec, subject_path: Path, env: dict[str, str], domain: str
+    spec: SessionSpec, subject_path: Path, env: dict[str, str], domain: str,
+    console: OperatorConsole | None,
 ) -> SessionResult:
     mode = spec.mode
     session_dir = open_session(
@@ -223,12 +237,21 @@ def _run(
         pilot=spec.pilot, pilot_input=spec.pilot_input,
         **({'robot_driver': driver} if driver else {}),
     )
-    failure = _supervise(spec, processes, mode)
-    report = _read_report(report_file)
-    failure = report.get('refused', failure)
     label = f'{session_dir.parent.name}/{session_dir.name}/run-{run:02d}'
     pace = 'lockstep' if spec.lockstep else 'realtime'
     transport = ' in-process' if spec.transport == 'inprocess' else ''
+    watch = console.watch(RunLabel(
+        spec.participant, f'{session_dir.name}/run-{run:02d}', spec.condition, pace + transport,
+        parameters['/**/task_scheduler']['ros__parameters'].get(
+            'trials', node_defaults('task_scheduler')['trials']),
+    ), report_file) if console else None
+    try:
+        failure = _supervise(spec, processes, mode, watch.poll if watch else lambda: None)
+    finally:
+        if watch:
+            watch.close()
+    report = _read_report(report_file)
+    failure = report.get('refused', failure)
     pilot = f' PILOT ({spec.pilot_input})' if spec.pilot else ''
     head = f'hvroc session: {label} {spec.condition} {pace}{transport}{pilot}'
     # A killed recorder leaves an unclosed bag: repair it here, so the summary and the next

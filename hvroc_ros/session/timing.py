@@ -92,6 +92,12 @@ class DurationRecorder:
             self._ns[self.count] = duration_ns
         self.count += 1
 
+    def latest(self, unit: str = 'ms') -> float | None:
+        """Return the newest kept duration in ``unit``, or None before the first."""
+        if self.count == 0 or self.count > self._ns.shape[0]:
+            return None
+        return float(self._ns[self.count - 1] / NS_PER_UNIT[unit])
+
     def stats(self, unit: str = 'ms') -> dict[str, float]:
         """Return ``count`` and median, p99 and max in ``unit`` (us or ms), zeros if empty."""
         kept = self._ns[: min(self.count, self._ns.shape[0])] / NS_PER_UNIT[unit]

@@ -53,6 +53,7 @@ from hvroc_ros.io.session_layout import (
     validate_pseudonym,
 )
 from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.run.console import OperatorConsole
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionSpec, check_spec
 from hvroc_ros.study.answers import answers_filename, read_answers, write_answers
@@ -61,8 +62,10 @@ from hvroc_ros.study.report import write_report
 from hvroc_ros.study.simulated_answers import simulate_condition
 from hvroc_ros.workflow import (
     PAPER_TRANSITION,
+    identification_steps,
     identify_from_bags,
     predicted_peak_ratios,
+    synthesis_steps,
     synthesize_to_file,
 )
 
@@ -297,10 +300,12 @@ class Study:
         stdout: TextIO | None = None,
         report: Callable[[str], None] = print,
         repair_checkpoint: bool = False,
+        console: OperatorConsole | None = None,
     ) -> None:
         check_study_spec(spec)
         self.spec = spec
         self.stdin, self.stdout, self.say = stdin, stdout, report
+        self.console = console or OperatorConsole('quiet')
         self.paths = StudyPaths(Path(spec.out), spec.participant)
         self.root = self.paths.participant_dir
         self.state = self._repair() if repair_checkpoint else self._open()
@@ -483,7 +488,7 @@ class Study:
             model=model,
             trials=trials,
             seed=self.spec.seed + session,
-        ))
+        ), self.console)
         self.say(result.summary)
         if not result.ok:
             raise StudyError(f'the {condition} block did not finish: {result.summary}')
@@ -492,16 +497,22 @@ class Study:
     def _identify(self) -> dict[str, Any]:
         out, figure = self.paths.identified_subject, self.paths.identified_figure
         private_dir(self.paths.model_dir)
-        identify_from_bags([Path(self.state['steps']['human_block']['bag'])], out,
-                           plot=figure, report=self.say, settings=self.spec.identification)
+        settings = self.spec.identification or IdentificationSettings()
+        with self.console.task('identification', identification_steps(settings)) as advance:
+            identify_from_bags([Path(self.state['steps']['human_block']['bag'])], out,
+                               plot=figure, report=self.say, settings=settings,
+                               progress=advance)
         return {'subject': str(out), 'figure': str(figure)}
 
     def _synthesize(self, variability: str) -> dict[str, Any]:
         out = self.paths.gains(variability)
         subject = Path(self.state['steps']['identification']['subject'])
-        result, _ = synthesize_to_file(
-            subject, variability, out, overrides=synthesis_overrides(self.spec)
-        )
+        overrides = synthesis_overrides(self.spec)
+        steps = synthesis_steps(variability, overrides=overrides)
+        with self.console.task(f'synthesis {variability}', steps) as advance:
+            result, _ = synthesize_to_file(
+                subject, variability, out, overrides=overrides, progress=advance
+            )
         ratios = result.ratios
         self.say(f'{variability}: peak-variance ratio {ratios.peak_var:.3f}, end-variance ratio '
                  f'{ratios.end_var:.3f} (model); wrote {out}')
