@@ -65,7 +65,6 @@
     hold_time: 0.5                # s, a trial's last sample -> next start
     announce_lead: 0.5            # s, announcement (block starts falling) -> start
     progress_every: 5             # states between progress reports to a lockstep sim
-    status_file: ''               # JSON live status (messages, bytes) for the operator console; empty: none
     analysed_start: -0.12         # m
     analysed_target: 0.12         # m
     min_subscribers: 4            # subscribers of the events (run file: from the node table)
@@ -81,6 +80,7 @@
     compression: zstd             # zstd | lz4 | none
     discovery_period: 0.5         # s
     progress_every: 5             # states between progress reports to a lockstep sim
+    status_file: ''               # JSON live status (messages, bytes) for the operator console; empty: none
 
 /**/display:
   ros__parameters:

@@ -28,6 +28,7 @@ from test.shared_study import finished_study  # noqa: E402, F401 (a fixture for 
 SERIAL = (
     'test/run/test_domain.py',
     'test/run/test_stalls.py',
+    'test/run/test_console.py',
     'test/run/test_kills.py',
     'test/replay/',
     'test/display/test_node.py',

@@ -47,7 +47,6 @@ from rich.progress import (
     TaskProgressColumn,
     TextColumn,
     TimeElapsedColumn,
-    TimeRemainingColumn,
 )
 from rich.table import Table
 
@@ -187,11 +186,11 @@ class SessionWatch:
             TextColumn('trial {task.fields[begun]} of {task.total:.0f}'),
             BarColumn(bar_width=None),
             TaskProgressColumn(),
-            TextColumn('ETA'),
-            TimeRemainingColumn(),
+            # The ETA from the sim's own figures: rich's estimate wants many small updates.
+            TextColumn('ETA {task.fields[eta]}'),
             expand=True,
         )
-        self._task = self._progress.add_task('trials', total=label.trials, begun=0)
+        self._task = self._progress.add_task('trials', total=label.trials, begun=0, eta='-')
         self._live: Live | None = None
         if console.mode == 'live':
             self._live = Live(
@@ -203,7 +202,8 @@ class SessionWatch:
     def _render(self) -> Panel:
         figures, label = self.figures, self.label
         self._progress.update(
-            self._task, completed=figures.fraction * label.trials, begun=figures.trials_begun
+            self._task, completed=figures.fraction * label.trials, begun=figures.trials_begun,
+            eta=_eta(figures),
         )
         table = Table.grid(padding=(0, 2))
         table.add_column(style='bold')
