@@ -336,7 +336,7 @@ class MassDamperSim(Node):
             'trial_samples': where.trial.samples if where else 0,
             'steps_per_s': (self.step_index - mark_step) / max((now - mark_ns) / 1e9, 1e-9),
             'period_p99_ms': (
-                self.loop_timer.stats().period_p99_ms if realtime and self.loop_timer.steps
+                self.loop_timer.stats().period_p99_ms if realtime and self.loop_timer.steps > 1
                 else None
             ),
             'input_kind': 'age' if realtime else 'round_trip',
