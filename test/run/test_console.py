@@ -135,22 +135,25 @@ def test_the_live_panel_moves_and_ends_at_the_bags_totals(tmux, tmp_path):
 def test_a_pipe_gets_plain_lines_at_most_every_few_seconds(tmp_path):
     """Realtime over DDS, stdout a pipe: plain lines PLAIN_PERIOD_S apart, then the summary."""
     out = tmp_path / 'data'
+    started = time.monotonic()
     process = subprocess.Popen(
         session_args(out, 3, '--realtime'), stdout=subprocess.PIPE, text=True
     )
     lines = []
     for line in process.stdout:
         lines.append((time.monotonic(), line.rstrip('\n')))
-    assert process.wait(timeout=120) == 0
+    assert process.wait(timeout=120) == 0, lines
     *plain, (_, summary) = lines
     match = SUMMARY.match(summary)
-    assert match, summary
+    assert match, lines
     assert all(text.startswith('hvroc session: P01 ses-01/run-01 human realtime: trial ')
                for _, text in plain)
     assert len(plain) >= 2, 'an intermediate line and the final one (the session runs > 5 s)'
-    # The final plain line comes when the run ends; the ones before it are PLAIN_PERIOD_S apart.
+    # The final plain line comes when the run ends; the ones before it are PLAIN_PERIOD_S apart
+    # (as this process reads them: a late read of one line shortens the next gap, hence 0.6).
     gaps = [b - a for (a, _), (b, _) in itertools.pairwise(plain[:-1])]
-    assert all(gap > 0.9 * PLAIN_PERIOD_S for gap in gaps), gaps
+    assert all(gap > 0.6 * PLAIN_PERIOD_S for gap in gaps), gaps
+    assert len(plain) <= (lines[-1][0] - started) / PLAIN_PERIOD_S + 2
     last = plain[-1][1]
     recorded, _ = mcap_totals(Path(match[5]))
     assert 'trial 3 of 3 (100%' in last and f'recorder {recorded:,} messages' in last
