@@ -194,6 +194,7 @@ class MassDamperSim(Node):
         self.status = StatusFile(prm['status_file'])
         self.current_trial: Location | None = None  # the newest trial stepped in
         self._rate_mark = (time.monotonic_ns(), 0)  # (time, step) of the last status
+        self._p99_mark = 0  # loop timer steps at the last status
         self.started_ns = 0
         self.safety = SafetyEnvelope(
             SafetyLimits(prm['max_human_force'], prm['max_automation_force'], prm['max_speed'],
@@ -318,13 +319,14 @@ class MassDamperSim(Node):
     def _write_status(self, *, finished: bool) -> None:
         """Write the live status: what the operator console shows of this run so far.
 
-        The rate is over the time since the previous status, so a stall shows at once (the
-        final one's over the whole run, as in the report); the realtime p99 period is over the
-        whole run.
+        The rate and the realtime p99 period are over the steps since the previous status, so
+        a stall shows at once and a long run costs no more per status than a short one; the
+        final status's are over the whole run, as in the report.
         """
         now = time.monotonic_ns()
         mark_ns, mark_step = (self.started_ns, 0) if finished else self._rate_mark
         self._rate_mark = (now, self.step_index)
+        timer_steps, self._p99_mark = self._p99_mark, self.loop_timer.steps
         where = self.current_trial
         realtime = not self.params['lockstep']
         self.status.write({
@@ -336,7 +338,7 @@ class MassDamperSim(Node):
             'trial_samples': where.trial.samples if where else 0,
             'steps_per_s': (self.step_index - mark_step) / max((now - mark_ns) / 1e9, 1e-9),
             'period_p99_ms': (
-                self.loop_timer.stats().period_p99_ms if realtime and self.loop_timer.steps > 1
+                self.loop_timer.period_p99_ms(0 if finished else timer_steps) if realtime
                 else None
             ),
             'input_kind': 'age' if realtime else 'round_trip',

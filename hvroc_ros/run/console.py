@@ -5,14 +5,15 @@ executor thread: a realtime sim must not share an interpreter with a spinning ex
 in-process transport's one process is a node process too). So the nodes say how far they are in
 small status files next to the run report, replaced atomically every 0.5 s
 (:mod:`hvroc_ros.io.status_file`): the sim its step, trial, rate, realtime p99 period, input age
-or round trip, errors and safety episodes (``run-NN_mass_damper_sim_status.json``), the recorder
-its message count and bytes (``run-NN_recorder_status.json``). The runner's supervision loop
-calls :meth:`SessionWatch.poll` every ``POLL_S``; a poll reads the two files at most every
-``READ_PERIOD_S``. That is the simplest design that works for both transports (the in-process
-transport runs the same node classes, so they write the same files), needs no parsing of logs
-and no reading of a bag being written, and costs the realtime loop one clock read per step and
-one small file write every 0.5 s. The recorder writes its final status after it closed the bag,
-so the last figures shown are the bag's.
+or round trip and safety episodes (``run-NN_mass_damper_sim_status.json``), the recorder its
+message count and bytes (``run-NN_recorder_status.json``). The errors are counted in the nodes'
+log files (``run-NN_logs/``): every node's, as the summary counts them, not only the sim's. The
+runner's supervision loop calls :meth:`SessionWatch.poll` every ``POLL_S``; a poll reads the
+files at most every ``READ_PERIOD_S``. That is the simplest design that works for both
+transports (the in-process transport runs the same node classes, so they write the same files),
+needs no reading of a bag being written, and costs the realtime loop one clock read per step
+and one small file write every 0.5 s. The recorder writes its final status after it closed the
+bag, so the last figures shown are the bag's.
 
 How it is shown (:func:`output_mode`):
 
@@ -108,8 +109,19 @@ class RunFigures:
         return self.wall_s * (1 - self.fraction) / self.fraction
 
 
-def read_figures(report: Path, trials: int) -> RunFigures:
-    """Read the sim's and the recorder's status files of the run whose report is ``report``."""
+def logged_errors(logs: Path) -> int:
+    """Count the errors the run's nodes logged so far (rclpy's ``[ERROR]`` lines in their logs).
+
+    Every node's, as the summary counts them, not only the sim's; the logs are small (a node
+    logs its parameters and then what goes wrong), so reading them whole is cheap.
+    """
+    return sum(
+        log.read_text(errors='replace').count('[ERROR]') for log in sorted(logs.glob('*.log'))
+    )
+
+
+def read_figures(report: Path, logs: Path, trials: int) -> RunFigures:
+    """Read the status files of the run whose report is ``report``, and count its logged errors."""
     sim = read_status(status_path(report, graph.SIM))
     recorder = read_status(status_path(report, graph.RECORDER))
     trial = sim.get('trial')
@@ -126,7 +138,7 @@ def read_figures(report: Path, trials: int) -> RunFigures:
         period_p99_ms=sim.get('period_p99_ms'),
         input_kind=sim.get('input_kind', ''),
         inputs_ms=sim.get('inputs_ms', {}),
-        errors=sim.get('errors', 0),
+        errors=logged_errors(logs),
         safety=sim.get('safety', 0),
         messages=recorder.get('messages', 0),
         recorded_bytes=recorder.get('bytes', 0),
@@ -177,11 +189,13 @@ def plain_line(label: RunLabel, figures: RunFigures) -> str:
 class SessionWatch:
     """The console's view of one run; :meth:`poll` often, :meth:`close` once."""
 
-    def __init__(self, console: 'OperatorConsole', label: RunLabel, report: Path) -> None:
-        self.console, self.label, self.report = console, label, report
+    def __init__(
+        self, console: 'OperatorConsole', label: RunLabel, report: Path, logs: Path
+    ) -> None:
+        self.console, self.label, self.report, self.logs = console, label, report, logs
         self._next_read = 0.0
         self._next_line = time.monotonic() + PLAIN_PERIOD_S
-        self.figures = read_figures(report, label.trials)
+        self.figures = read_figures(report, logs, label.trials)
         self._progress = Progress(
             TextColumn('trial {task.fields[begun]} of {task.total:.0f}'),
             BarColumn(bar_width=None),
@@ -225,7 +239,7 @@ class SessionWatch:
         if self.console.mode == 'quiet' or now < self._next_read:
             return
         self._next_read = now + READ_PERIOD_S
-        self.figures = read_figures(self.report, self.label.trials)
+        self.figures = read_figures(self.report, self.logs, self.label.trials)
         if self._live is not None:
             self._live.update(self._render())
         elif now >= self._next_line:
@@ -236,7 +250,7 @@ class SessionWatch:
         """Show the final figures (the nodes have exited: the recorder's are the bag's)."""
         if self.console.mode == 'quiet':
             return
-        self.figures = read_figures(self.report, self.label.trials)
+        self.figures = read_figures(self.report, self.logs, self.label.trials)
         if self._live is not None:
             self._live.update(self._render(), refresh=True)
             self._live.stop()
@@ -266,9 +280,9 @@ class OperatorConsole:
         """Print one plain line, at once (a pipe's reader sees it while the run goes on)."""
         print(line, file=self.stream, flush=True)
 
-    def watch(self, label: RunLabel, report: Path) -> SessionWatch:
-        """Start showing the run whose sim writes its report to ``report``."""
-        return SessionWatch(self, label, report)
+    def watch(self, label: RunLabel, report: Path, logs: Path) -> SessionWatch:
+        """Start showing the run whose sim writes its report to ``report``, logs in ``logs``."""
+        return SessionWatch(self, label, report, logs)
 
     @contextmanager
     def task(self, description: str, total: int) -> Iterator[Callable[[int], None]]:

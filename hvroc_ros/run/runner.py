@@ -244,7 +244,7 @@ def _run(
         spec.participant, f'{session_dir.name}/run-{run:02d}', spec.condition, pace + transport,
         parameters['/**/task_scheduler']['ros__parameters'].get(
             'trials', node_defaults('task_scheduler')['trials']),
-    ), report_file) if console else None
+    ), report_file, paths.logs) if console else None
     try:
         failure = _supervise(spec, processes, mode, watch.poll if watch else lambda: None)
     finally:

@@ -66,6 +66,18 @@ class LoopTimer:
             self._deadlines[self.steps] = deadline_ns
         self.steps += 1
 
+    def period_p99_ms(self, since_step: int = 0) -> float | None:
+        """Return the p99 period [ms] of the steps from ``since_step`` on, None before two.
+
+        For a live figure: only the new periods are sorted, so a call costs the loop little
+        however long the run is.
+        """
+        kept = min(self.steps, self._starts.shape[0])
+        starts = self._starts[max(since_step - 1, 0):kept]  # the step before: its first period
+        if starts.size < 2:
+            return None
+        return float(np.percentile(np.diff(starts), 99) / 1e6)
+
     def stats(self) -> LoopStats:
         """Return the statistics of the steps recorded so far."""
         n = min(self.steps, self._starts.shape[0])

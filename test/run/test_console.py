@@ -35,8 +35,12 @@ from hvroc_ros.workflow import (
 PANE = (120, 40)  # columns, rows of the tmux window: the panel is drawn for this width
 TRIALS = 100  # in-process lockstep: 15,000 steps, a few seconds, so several panel updates
 SUMMARY = re.compile(
-    r'^hvroc session: sub-P01/ses-01/run-01 human (lockstep in-process|realtime): ok, '
-    r'(\d+)/(\d+) trials recorded .* ([\d,]+) messages in (\S+), 0 errors logged$'
+    r'^hvroc session: sub-P01/ses-01/run-01 human (lockstep in-process|realtime): '
+    r'(ok|finished with errors), '
+    r'(\d+)/(\d+) trials recorded .* ([\d,]+) messages in (\S+), (\d+) errors logged'
+    # A loaded machine's realtime loop may miss deadlines or let an input go stale; not the
+    # console's concern, but its error count must then be the summary's.
+    r'( \(.*\))?(, timing warning: .*)?$'
 )
 TRIAL = re.compile(r'trial (\d+) of (\d+)')
 RECORDER = re.compile(r'recorder\s+([\d,]+) messages')
@@ -118,11 +122,11 @@ def test_the_live_panel_moves_and_ends_at_the_bags_totals(tmux, tmp_path):
     assert counts == sorted(counts) and len(set(counts)) >= 3, 'the message count moves'
     summary = next(line for line in final.splitlines() if SUMMARY.match(line))
     match = SUMMARY.match(summary)
-    assert (match[2], match[3]) == (str(TRIALS), str(TRIALS))
-    bag = Path(match[5])
+    assert match.group(1, 2, 3, 4) == ('lockstep in-process', 'ok', str(TRIALS), str(TRIALS))
+    bag = Path(match[6])
     recorded, recorded_bytes = mcap_totals(bag)
     assert counts[-1] == recorded == bag_info(bag).message_count
-    assert int(match[4].replace(',', '')) == recorded
+    assert int(match[5].replace(',', '')) == recorded and match[7] == '0'
     assert recorder_status(out) == {'messages': recorded, 'bytes': recorded_bytes,
                                     'closed': True}
     panel = final[: final.index(summary)]
@@ -142,10 +146,10 @@ def test_a_pipe_gets_plain_lines_at_most_every_few_seconds(tmp_path):
     lines = []
     for line in process.stdout:
         lines.append((time.monotonic(), line.rstrip('\n')))
-    assert process.wait(timeout=120) == 0, lines
     *plain, (_, summary) = lines
     match = SUMMARY.match(summary)
     assert match, lines
+    assert process.wait(timeout=120) == (0 if match[2] == 'ok' else 1), lines
     assert all(text.startswith('hvroc session: P01 ses-01/run-01 human realtime: trial ')
                for _, text in plain)
     assert len(plain) >= 2, 'an intermediate line and the final one (the session runs > 5 s)'
@@ -155,9 +159,11 @@ def test_a_pipe_gets_plain_lines_at_most_every_few_seconds(tmp_path):
     assert all(gap > 0.6 * PLAIN_PERIOD_S for gap in gaps), gaps
     assert len(plain) <= (lines[-1][0] - started) / PLAIN_PERIOD_S + 2
     last = plain[-1][1]
-    recorded, _ = mcap_totals(Path(match[5]))
+    recorded, _ = mcap_totals(Path(match[6]))
     assert 'trial 3 of 3 (100%' in last and f'recorder {recorded:,} messages' in last
-    assert 'p99 period' in last and 'input age human' in last, last
+    assert 'input age human' in last and f', {match[7]} errors, ' in last, (last, summary)
+    report = json.loads(run_paths(out / 'sub-P01' / 'ses-01', 1).report.read_text())
+    assert f'p99 period {report["timing"]["period_p99_ms"]:.2f} ms' in last, 'the whole run\'s'
 
 
 def test_quiet_prints_only_the_summary_and_the_progress_reaches_the_end(tmp_path):
@@ -168,8 +174,8 @@ def test_quiet_prints_only_the_summary_and_the_progress_reaches_the_end(tmp_path
     )
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
-    assert len(lines) == 1 and SUMMARY.match(lines[0]), lines
-    bag = Path(SUMMARY.match(lines[0])[5])
+    assert len(lines) == 1 and SUMMARY.match(lines[0])[2] == 'ok', lines
+    bag = Path(SUMMARY.match(lines[0])[6])
 
     # Identification's progress: a real (short) fit of this bag, on a plain console.
     stream = io.StringIO()
