@@ -10,7 +10,9 @@ a short drain), escalating to SIGTERM / SIGKILL by pid only.
 
 Output: the study layout of :mod:`hvroc_ros.io.session_layout`, ``OUT/sub-<ID>/ses-<NN>/`` with
 ``session.json``, the bag ``run-<NN>/`` and, next to it, ``run-<NN>_params.yaml`` (the run file),
-``run-<NN>_report.json`` (the sim's report) and ``run-<NN>_logs/<node>.log``.
+``run-<NN>_report.json`` (the sim's report), ``run-<NN>_logs/<node>.log`` and the sim's and the
+recorder's live status files (``run-<NN>_<node>_status.json``), which the operator console
+(:mod:`hvroc_ros.run.console`) reads while the run goes on.
 
 Discovery: simulated sessions run with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless told
 otherwise (``discovery``, or ``$HVROC_DISCOVERY_RANGE``), on a DDS domain of their own unless
