@@ -28,6 +28,7 @@
     startup_timeout: 60.0         # s
     min_subscribers: 4            # subscribers of /hvroc/state; a session's run file counts them from the node table
     report_file: ''               # JSON run report; empty: none
+    status_file: ''               # JSON live status for the operator console, every 0.5 s; empty: none
     # Safety envelope (hvroc_ros.session.safety): clamps and logs, never disconnects. The paper's
     # simulated participant pushes up to about 250 N on the 50 kg mass, so 300 N, not less.
     max_human_force: 300.0        # N, largest |f_H| on the mass
@@ -79,6 +80,7 @@
     compression: zstd             # zstd | lz4 | none
     discovery_period: 0.5         # s
     progress_every: 5             # states between progress reports to a lockstep sim
+    status_file: ''               # JSON live status (messages, bytes) for the operator console; empty: none
 
 /**/display:
   ros__parameters:

@@ -66,6 +66,18 @@ class LoopTimer:
             self._deadlines[self.steps] = deadline_ns
         self.steps += 1
 
+    def period_p99_ms(self, since_step: int = 0) -> float | None:
+        """Return the p99 period [ms] of the steps from ``since_step`` on, None before two.
+
+        For a live figure: only the new periods are sorted, so a call costs the loop little
+        however long the run is.
+        """
+        kept = min(self.steps, self._starts.shape[0])
+        starts = self._starts[max(since_step - 1, 0):kept]  # the step before: its first period
+        if starts.size < 2:
+            return None
+        return float(np.percentile(np.diff(starts), 99) / 1e6)
+
     def stats(self) -> LoopStats:
         """Return the statistics of the steps recorded so far."""
         n = min(self.steps, self._starts.shape[0])
@@ -91,6 +103,12 @@ class DurationRecorder:
         if self.count < self._ns.shape[0]:
             self._ns[self.count] = duration_ns
         self.count += 1
+
+    def latest(self, unit: str = 'ms') -> float | None:
+        """Return the newest kept duration in ``unit``, or None before the first."""
+        if self.count == 0 or self.count > self._ns.shape[0]:
+            return None
+        return float(self._ns[self.count - 1] / NS_PER_UNIT[unit])
 
     def stats(self, unit: str = 'ms') -> dict[str, float]:
         """Return ``count`` and median, p99 and max in ``unit`` (us or ms), zeros if empty."""
