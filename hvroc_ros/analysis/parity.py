@@ -32,8 +32,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 from hvroc_ros import contract
+from hvroc_ros.analysis.segment import segment
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.bag import read_messages
 from hvroc_ros.session.events import trial_from_event
@@ -302,4 +304,49 @@ def bag_parity(bag: str | Path) -> dict:
         'bag': str(bag),
         'session': window_parity(applied, published, start, stop),
         'trials': trials,
+    }
+
+
+def variance_parity(bag: str | Path, ideal: str | Path) -> dict:
+    """Compare the driver path's reaches with the ideal chain's: what it does to the science.
+
+    ``ideal`` is a session of the same participant, seed and trials through the ideal chain
+    (``iiwa_sim``: tau = J^T F exactly, no delay, no filter). Both bags' human-only reaches of the
+    analysed transition, as ``hvroc analyze`` cuts them (p re-referenced to each reach's start).
+
+    Returns
+    -------
+    dict
+        ``ideal`` (its path), ``trials`` and ``ideal_trials`` (reaches), ``peak_var_ratio``
+        (peak position variance, driver path / ideal), ``peak_var_ratio_interval`` (the 95 %
+        interval of that ratio for two independent samples of these sizes with equal variance,
+        from the F distribution: a point-wise approximation for the peak), ``within_sampling``
+        (the ratio inside it), ``var_relative_rms`` (RMS over the samples where the ideal
+        variance is > 0 of the relative difference of the variance profiles) and ``mean_rms_m``
+        (RMS of the difference of the mean profiles [m]).
+    """
+    sets = [
+        segment([path], condition='human', transition=contract.ANALYSED_TRANSITION_M)[0]
+        for path in (bag, ideal)
+    ]
+    driver, reference = (trial_set.data[:, :, 0] for trial_set in sets)
+    if driver.shape[1] != reference.shape[1] or min(len(driver), len(reference)) < 2:
+        raise ParityError(
+            f'{bag} and {ideal}: need at least 2 reaches each on one grid, got '
+            f'{driver.shape} and {reference.shape} (reaches, samples)'
+        )
+    var, var_ideal = driver.var(axis=0, ddof=1), reference.var(axis=0, ddof=1)
+    ratio = float(var.max() / var_ideal.max())
+    low, high = stats.f.ppf([0.025, 0.975], len(driver) - 1, len(reference) - 1)
+    positive = var_ideal > 0
+    relative = (var[positive] - var_ideal[positive]) / var_ideal[positive]
+    return {
+        'ideal': str(ideal),
+        'trials': len(driver),
+        'ideal_trials': len(reference),
+        'peak_var_ratio': ratio,
+        'peak_var_ratio_interval': [float(low), float(high)],
+        'within_sampling': bool(low <= ratio <= high),
+        'var_relative_rms': float(np.sqrt(np.mean(relative**2))),
+        'mean_rms_m': float(np.sqrt(np.mean((driver.mean(axis=0) - reference.mean(axis=0))**2))),
     }

@@ -42,6 +42,13 @@ def kuka(tmp_path_factory):
 
 
 @pytest.fixture(scope='module')
+def ideal(tmp_path_factory):
+    """The kuka session's participant, seed and trials through the ideal chain (iiwa_sim)."""
+    return run_session(SessionSpec('P01', 'human', tmp_path_factory.mktemp('ideal'),
+                                   trials=TRIALS, seed=3, lockstep=False, timeout_s=240))
+
+
+@pytest.fixture(scope='module')
 def lbr(tmp_path_factory):
     return driver_session(tmp_path_factory.mktemp('lbr'), 'lbr_wrench', trials=4)
 
@@ -169,3 +176,45 @@ def test_a_driver_that_never_appears_is_named(tmp_path):
     assert 'robot driver not found' in result.summary
     assert '/joint_states' in result.summary
     assert '/external_torque_broadcaster/joint_states' in result.summary
+
+
+def analysed_positions(bag):
+    """p(t) - p(0) of the human-only reaches -0.12 -> +0.12 m not marked invalid, read here."""
+    states, starts, invalid = {}, [], set()
+    for topic, _, msg in read_messages(bag, ['/hvroc/state', '/hvroc/task/events']):
+        if topic == '/hvroc/state':
+            states[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = \
+                msg.position[0]
+            continue
+        event = json.loads(msg.data)
+        if event['phase'] == 'invalid':
+            invalid.add(event['trial'])
+        elif event['phase'] == 'start' and event['start'] < 0 < event['target']:
+            starts.append(event)
+    rows = []
+    for event in starts:
+        dt_ns = round(event['dt'] * 1e9)
+        stamps = [event['due_ns'] + k * dt_ns for k in range(event['samples'])]
+        if event['trial'] not in invalid and all(stamp in states for stamp in stamps):
+            rows.append(np.array([states[stamp] for stamp in stamps]) - states[stamps[0]])
+    return np.array(rows)
+
+
+def test_parity_against_the_ideal_chain_compares_the_variance_profiles(kuka, ideal, tmp_path,
+                                                                        capsys):
+    from hvroc_ros.cli import main
+
+    document = tmp_path / 'parity.json'
+    assert main(['parity', str(kuka.bag), '--ideal', str(ideal.bag), '--json',
+                 str(document)]) == 0
+    figures = json.loads(document.read_text())['bags'][0]['against_ideal']
+    driver, reference = analysed_positions(kuka.bag), analysed_positions(ideal.bag)
+    assert (figures['trials'], figures['ideal_trials']) == (len(driver), len(reference))
+    var, var_ideal = driver.var(axis=0, ddof=1), reference.var(axis=0, ddof=1)
+    assert figures['peak_var_ratio'] == pytest.approx(var.max() / var_ideal.max(), rel=1e-9)
+    low, high = figures['peak_var_ratio_interval']
+    assert low < 1 < high and figures['within_sampling'] == (low <= figures['peak_var_ratio']
+                                                             <= high)
+    assert figures['mean_rms_m'] == pytest.approx(
+        np.sqrt(np.mean((driver.mean(axis=0) - reference.mean(axis=0)) ** 2)), rel=1e-9)
+    assert 'against the ideal chain' in capsys.readouterr().out

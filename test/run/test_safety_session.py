@@ -1,8 +1,7 @@
 """The sim's safety envelope in a real session: each limit crossed on purpose is held, said in
 the bag and the summary, counted in the report, and the session goes on.
 
-The node classes run on the in-process transport (the DDS graph's bags, test_inprocess.py); the
-bag is read back with mcap_ros2. The limits are set far below what the simulated participant
+Real nodes over DDS, lockstep; the bag is read back with mcap_ros2. The limits are set far below what the simulated participant
 and the low gains do (human force up to about 250 N, speed 0.6 m/s, overshoot to 0.17 m; the
 workspace just beyond the +-0.12 m targets).
 """
@@ -27,7 +26,7 @@ def session(tmp_path_factory):
     root = tmp_path_factory.mktemp('safety')
     result = run_session(SessionSpec(
         'P01', 'low', root, gains=write_test_gains(root / 'low.npz', variability='low'),
-        trials=6, seed=3, robot=False, transport='inprocess',
+        trials=6, seed=3, robot=False,
         overrides={'mass_damper_sim': LIMITS, 'task_scheduler': {'hold_time': 0.05}},
     ))
     states, human, events = [], [], []
