@@ -1,9 +1,9 @@
 """The sim's safety envelope in a real session: each limit crossed on purpose is held, said in
 the bag and the summary, counted in the report, and the session goes on.
 
-Real nodes over DDS, lockstep; the bag is read back with mcap_ros2. The limits are set far below what the simulated participant
-and the low gains do (human force up to about 250 N, speed 0.6 m/s, overshoot to 0.17 m; the
-workspace just beyond the +-0.12 m targets).
+Real nodes over DDS, lockstep; the bag is read back with mcap_ros2. The limits are set far
+below what the simulated participant and the low gains do (human force up to about 250 N,
+speed 0.6 m/s, overshoot to 0.17 m; the workspace just beyond the +-0.12 m targets).
 """
 
 import json
