@@ -273,7 +273,9 @@ class OperatorConsole:
         if mode not in OUTPUT_MODES:
             raise ValueError(f'console mode {mode!r}: expected one of {OUTPUT_MODES}')
         self.mode = mode
-        self.stream = stream or sys.stdout
+        # Plain lines are progress, so they go to standard error: standard output keeps the one
+        # summary line that scripts read. The live panel is for the terminal standard output is.
+        self.stream = stream or (sys.stdout if mode == 'live' else sys.stderr)
         self.rich = Console(file=self.stream, force_terminal=mode == 'live' or None)
 
     def say(self, line: str) -> None:

@@ -157,10 +157,13 @@ def _supervise(
     try:
         _start(spec, processes, mode)
         started = time.monotonic()
-        while sim not in processes.exited():
-            early = processes.exited()
-            if early:
-                failure = _early_exit(processes, early)
+        while True:
+            # One look per turn: the sim exiting between two looks would count as early.
+            exited = processes.exited()
+            if sim in exited:
+                break
+            if exited:
+                failure = _early_exit(processes, exited)
                 break
             if interrupted:
                 failure = 'interrupted'

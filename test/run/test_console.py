@@ -137,16 +137,18 @@ def test_the_live_panel_moves_and_ends_at_the_bags_totals(tmux, tmp_path):
 
 
 def test_a_pipe_gets_plain_lines_at_most_every_few_seconds(tmp_path):
-    """Realtime over DDS, stdout a pipe: plain lines PLAIN_PERIOD_S apart, then the summary."""
+    """Realtime over DDS, stdout a pipe: plain lines PLAIN_PERIOD_S apart on standard error, the
+    summary alone on standard output."""
     out = tmp_path / 'data'
     started = time.monotonic()
     process = subprocess.Popen(
-        session_args(out, 3, '--realtime'), stdout=subprocess.PIPE, text=True
+        session_args(out, 3, '--realtime'), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True,
     )
-    lines = []
-    for line in process.stdout:
-        lines.append((time.monotonic(), line.rstrip('\n')))
-    *plain, (_, summary) = lines
+    plain = [(time.monotonic(), line.rstrip('\n')) for line in process.stderr
+             if line.startswith('hvroc session: P01 ')]
+    summary = process.stdout.read().rstrip('\n')
+    lines = [*plain, (time.monotonic(), summary)]
     match = SUMMARY.match(summary)
     assert match, lines
     assert process.wait(timeout=120) == (0 if match[2] == 'ok' else 1), lines
