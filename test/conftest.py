@@ -25,6 +25,7 @@ from test.shared_study import finished_study  # noqa: E402, F401 (a fixture for 
 
 # Node ids (or their prefixes) run alone: realtime loops and stalls, timed replays and waits,
 # kills whose timing matters, concurrent processes, sessions that pick their own DDS domain.
+# (The killed study runs on a worker: it kills whenever its block is recording, and resumes.)
 SERIAL = (
     'test/run/test_domain.py',
     'test/run/test_stalls.py',
@@ -40,7 +41,6 @@ SERIAL = (
     'test/nodes/test_bad_input.py',
     'test/io/test_bag.py',
     'test/io/test_session_layout.py',
-    'test/study/test_study_e2e.py::test_study_killed_mid_way',
 )
 # Tests that read the one shared study (test/shared_study.py) go to one worker, so it runs once.
 SHARED_STUDY_GROUP = 'shared_study'
