@@ -1,7 +1,8 @@
 """Test-session isolation and the two phases of tools/run_tests.sh.
 
 Every run gets its own DDS domain and localhost-only discovery; under ``pytest -n`` (xdist) each
-worker takes the next domain, so two workers never hear each other's graph. Tests in
+worker takes the next domain, so two workers never hear each other's graph, and each module's
+tests share a worker (``--dist loadgroup``). Tests in
 :data:`SERIAL` are marked ``serial``: tools/run_tests.sh runs them alone, after the others ran
 on two workers, because they measure the wall clock or pick domains themselves.
 """
@@ -47,9 +48,11 @@ SHARED_STUDY_GROUP = 'shared_study'
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark the SERIAL tests, and group the shared study's readers on one worker."""
+    """Mark the SERIAL tests; put each module's tests on one worker (its module-scoped
+    sessions then run once), and every reader of the shared study on one worker."""
     for item in items:
         if item.nodeid.startswith(SERIAL):
             item.add_marker(pytest.mark.serial)
-        if 'finished_study' in getattr(item, 'fixturenames', ()):
-            item.add_marker(pytest.mark.xdist_group(SHARED_STUDY_GROUP))
+        shared = 'finished_study' in getattr(item, 'fixturenames', ())
+        group = SHARED_STUDY_GROUP if shared else item.nodeid.split('::')[0]
+        item.add_marker(pytest.mark.xdist_group(group))
