@@ -20,7 +20,9 @@ import numpy as np
 
 from hvroc_ros.session.guards import Reading
 
-LIMITS = ('human_force', 'automation_force', 'speed', 'workspace', 'watchdog')
+FORCE_LIMITS = ('human_force', 'automation_force')  # held before the plant moves
+STATE_LIMITS = ('speed', 'workspace')  # held after it moved
+LIMITS = (*FORCE_LIMITS, *STATE_LIMITS, 'watchdog')
 
 
 @dataclass(frozen=True)
@@ -143,7 +145,7 @@ class SafetyEnvelope:
         if new_f_A != f_A:
             crossed['automation_force'] = (f_A, float(np.sign(f_A)) * limits.automation_force)
             u_A = (new_f_A - c) / g
-        return new_human, u_A, self._mark(crossed, LIMITS[:2], stamp_ns)
+        return new_human, u_A, self._mark(crossed, FORCE_LIMITS, stamp_ns)
 
     def bound_state(self, stamp_ns: int, p: float, v: float) -> tuple[
             float, float, list[Intervention]]:
@@ -155,7 +157,7 @@ class SafetyEnvelope:
         if abs(p) > limits.workspace:
             crossed['workspace'] = (p, float(np.sign(p)) * limits.workspace)
             p, v = crossed['workspace'][1], 0.0
-        return p, v, self._mark(crossed, LIMITS[2:4], stamp_ns)
+        return p, v, self._mark(crossed, STATE_LIMITS, stamp_ns)
 
     def _mark(self, crossed: dict[str, tuple[float, float]], limits: tuple[str, ...],
               stamp_ns: int) -> list[Intervention]:
