@@ -12,3 +12,15 @@ assisted:
     - Move the handle (red dot) to the target below each falling block.
     - Reach the target when the block lands, and hold it there.
 start: Press any key to start.
+# Between blocks (hvroc_ros/display/break_screen.py): shown while the next block is prepared,
+# while the participant answers the questionnaires of the block just done, and at the end.
+break:
+  title: Break
+  prepare:
+    - Well done. Please rest for a moment.
+    - The next block is being prepared; the experimenter will tell you when it starts.
+  questionnaires:
+    - Please answer the questionnaires about the block you have just done.
+    - The experimenter hands them to you. Take your time.
+  end:
+    - The study is over. Thank you for taking part.

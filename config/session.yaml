@@ -97,6 +97,7 @@
     png_every: 0                  # frames, dump every k-th frame; 0: none
     report_file: ''               # JSON flip-timing report written when it stops; empty: none
     instructions_file: ''         # the block's instructions before it starts; empty: config/instructions.yaml
+    start_on_key: false           # a person at the screen: the block starts when a key is pressed on its instructions
     pilot_input: none             # none | mouse | gamepad | keyboard: the pilot's force (hvroc_ros/display/pilot_input.py)
     mouse_stiffness: 1000.0       # N/m, mouse: F = k (x_pointer - p) - b v
     mouse_damping: 200.0          # N s/m, b (with the plant's 75 kg/s: damping ratio 0.62 at k = 1000 N/m, 50 kg)

@@ -136,8 +136,8 @@ class NodeSpec:
         The node's class in ``module`` (the in-process transport builds it directly).
     waited_for : callable
         Whether other nodes wait for its subscriptions before they start in a mode (the display
-        only in a pilot session, where it carries the person's force: elsewhere a late display
-        only misses frames, never data).
+        only with a person at the screen, who starts the block from its instructions and, as a
+        pilot, whose force it carries: elsewhere a late display only misses frames, never data).
     stop_rank : int
         Stop order after the sim: lower first (the recorder last, after the drain).
     """
@@ -241,7 +241,7 @@ NODES = (
             (contract.HUMAN_WRENCH,) if m.pilot_input else ()
         ) + (contract.DISPLAY_FLIP,),
         subscribes=lambda m: (contract.STATE, contract.EVENTS),
-        node_class='DisplayNode', waited_for=lambda m: m.pilot_input is not None, stop_rank=0,
+        node_class='DisplayNode', waited_for=lambda m: not m.sim_human, stop_rank=0,
     ),
     NodeSpec(
         SIM, 'mass_damper_sim', 'hvroc_ros.nodes.mass_damper_sim', _always,

@@ -35,6 +35,7 @@ SERIAL = (
     'test/replay/',
     'test/display/test_node.py',
     'test/display/test_window_pilot.py',
+    'test/display/test_window_manager.py',
     'test/robot_nodes/test_driver_sessions.py',
     'test/session/test_display_in_session.py',
     'test/session/test_timing.py',

@@ -74,8 +74,13 @@ HAND_COUNTED = {
 @pytest.mark.parametrize('display', [None, 'headless'])
 def test_derived_counts_equal_the_former_hand_counts(key, display):
     mode = graph.Mode(sim_human=key[0], robot=key[1], display=display)
+    # A display is waited for (on the state and the events it subscribes) only where a person
+    # is at the screen, to start the block from its instructions: no simulated participant.
+    person_display = {('mass_damper_sim', contract.STATE.name),
+                      ('task_scheduler', contract.EVENTS.name)}
     for (node, topic), count in HAND_COUNTED[key].items():
-        assert graph.wait_counts(mode, node)[topic] == count, (node, topic)
+        waited = display is not None and not key[0] and (node, topic) in person_display
+        assert graph.wait_counts(mode, node)[topic] == count + waited, (node, topic)
 
 
 def test_contradictory_options_are_refused():
@@ -161,10 +166,12 @@ def test_a_pilot_display_publishes_the_force_and_the_sim_waits_for_it():
     display = graph.node('display')
     assert display.publishes(pilot)[0] == contract.HUMAN_WRENCH
     assert contract.HUMAN_WRENCH not in display.publishes(plain)
-    # The sim's state waits for the display only when the display carries the person's force.
+    # With a person at the screen the sim waits for the display (its key press starts the
+    # block), whether or not the display carries the person's force.
+    alone = graph.Mode(sim_human=False, robot='none')
     assert graph.wait_counts(pilot, graph.SIM)[contract.STATE.name] == (
-        graph.wait_counts(plain, graph.SIM)[contract.STATE.name] + 1
-    )
+        graph.wait_counts(plain, graph.SIM)[contract.STATE.name]
+    ) == graph.wait_counts(alone, graph.SIM)[contract.STATE.name] + 1
     assert graph.describe(pilot)['mode']['pilot_input'] == 'mouse'
 
 

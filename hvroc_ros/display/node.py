@@ -20,10 +20,12 @@ Topics (names and QoS from :mod:`hvroc_ros.contract`)
     the force is published from the start so that the sim's first step already has an input.
 
 Before the first state the display shows the block's instructions (``instructions_file``, by
-``condition``; :func:`~hvroc_ros.display.scene.instructions_for`). With a pilot the display
-subscribes to ``/hvroc/state`` only once a key is pressed: the sim waits for that subscription
-(the node table waits for a pilot's display), so the block starts when the person is ready.
-Without a pilot the display subscribes at once and the instructions pass by themselves.
+``condition``; :func:`~hvroc_ros.display.scene.instructions_for`). With a person at the screen
+(a pilot, or a participant at the robot: ``start_on_key``) the display subscribes to
+``/hvroc/state`` only once a key is pressed: the sim waits for that subscription (the node
+table waits for the display when no simulated participant runs), so the block starts when the
+person is ready. With the simulated participant the display subscribes at once and the
+instructions pass by themselves.
 
 Parameters are declared from :data:`PARAMETERS` with their defaults in the ``/**/display`` block
 of ``config/session.yaml``, as for every node. The node runs its own loop
@@ -85,6 +87,7 @@ PARAMETERS = (
     Param('report_file', 'JSON flip-timing report written when the node stops (empty: none)'),
     Param('condition', 'Condition of the block (its instructions)', choices=contract.CONDITIONS),
     Param('instructions_file', 'Instructions YAML (empty: config/instructions.yaml)'),
+    Param('start_on_key', 'Hold the instructions until a key is pressed (a person is there)'),
     Param('dt', 'Sample time of the pilot input, the study rate [s]', 1e-4, 1.0),
     Param('initial_position', 'Handle position before the first state [m]', -10.0, 10.0),
     Param('pilot_input', 'Pilot input device (none: no force published)',
@@ -152,7 +155,7 @@ class DisplayNode(Node):
             read_instructions(params['instructions_file'] or None), params['condition']
         )
         self._state_sub = None
-        if kind is None:
+        if not params['start_on_key']:
             self._subscribe_state()
         self.create_subscription(String, contract.EVENTS.name, self._on_event, EVENTS_QOS)
         self._flip_pub = self.create_publisher(

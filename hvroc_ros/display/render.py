@@ -131,7 +131,9 @@ class Renderer:
     config : SceneConfig
         Gives the surface size.
     mode : {'headless', 'windowed', 'fullscreen'}
-        ``headless`` uses SDL's dummy video driver (no screen; PNG dumps only).
+        ``headless`` uses SDL's dummy video driver (no screen; PNG dumps only). ``fullscreen``
+        fills the screen, the scene scaled to it with its aspect ratio kept (pointer positions
+        are given in the scene's pixels all the same).
     vsync : bool
         Ask for a flip that waits for the vertical blank (windowed/fullscreen only; uses
         ``SCALED``). Ignored in headless mode.
@@ -167,7 +169,10 @@ class Renderer:
         if mode != 'headless' and vsync:
             flags |= pygame.SCALED
         if mode == 'fullscreen':
-            flags |= pygame.FULLSCREEN
+            # The whole screen, whatever its size, the scene scaled to it with its aspect kept:
+            # without SCALED, SDL asks for a video mode of the scene's size, and where the
+            # screen cannot change its mode (Xvfb, a fixed panel) it only centres a window.
+            flags |= pygame.FULLSCREEN | pygame.SCALED
         try:
             pygame.display.init()
             self.surface = pygame.display.set_mode(

@@ -374,11 +374,21 @@ def build_scene(
 
 @dataclass(frozen=True)
 class Instructions:
-    """A block's instructions screen (the text of ``config/instructions.yaml``)."""
+    """A text screen of ``config/instructions.yaml``: a block's instructions or a break.
+
+    ``start`` is the prompt under the lines (the key that starts a block); a break screen has
+    none (``''``): the operator ends it by starting the next block.
+    """
 
     title: str
     lines: tuple[str, ...]
     start: str
+
+
+# The break screens between blocks (hvroc_ros.display.break_screen), by what happens meanwhile:
+# the next block is prepared (after the human block: identification and synthesis), the
+# participant answers the questionnaires of the block just done, or the study is over.
+BREAK_STAGES = ('prepare', 'questionnaires', 'end')
 
 
 def instructions_for(document: Mapping[str, Any], condition: str) -> Instructions:
@@ -398,22 +408,47 @@ def instructions_for(document: Mapping[str, Any], condition: str) -> Instruction
     if not isinstance(entry, Mapping) or not isinstance(start, str):
         raise SceneError(f'instructions: expected a mapping {key!r} and a text start')
     title, lines = entry.get('title'), entry.get('lines')
-    if not isinstance(title, str) or not isinstance(lines, list) or not all(
-        isinstance(line, str) for line in lines
-    ):
+    if not isinstance(title, str) or not _text_lines(lines):
         raise SceneError(f'instructions: {key} needs a text title and a list of text lines')
     return Instructions(title=title, lines=tuple(lines), start=start)
+
+
+def break_for(document: Mapping[str, Any], stage: str) -> Instructions:
+    """Return the break screen of a stage (:data:`BREAK_STAGES`) from the instructions file.
+
+    The file's ``break`` mapping holds a ``title`` and, per stage, a list of lines.
+
+    Raises
+    ------
+    SceneError
+        If the stage is unknown, or the file lacks the title or the stage's lines.
+    """
+    if stage not in BREAK_STAGES:
+        raise SceneError(f'break: expected a stage of {BREAK_STAGES}, got {stage!r}')
+    entry = document.get('break')
+    if not isinstance(entry, Mapping):
+        raise SceneError('instructions: expected a mapping \'break\'')
+    title, lines = entry.get('title'), entry.get(stage)
+    if not isinstance(title, str) or not _text_lines(lines):
+        raise SceneError(f'instructions: break needs a text title and a list of text lines '
+                         f'{stage!r}')
+    return Instructions(title=title, lines=tuple(lines), start='')
+
+
+def _text_lines(lines: Any) -> bool:
+    return isinstance(lines, list) and all(isinstance(line, str) for line in lines)
 
 
 def instructions_scene(
     config: SceneConfig, instructions: Instructions, *, now_s: float, pilot: bool = False
 ) -> Scene:
-    """Return the instructions screen: title, lines and the start prompt, centred vertically."""
+    """Return a text screen: title, lines and the start prompt (if any), centred vertically."""
     palette = config.palette
     size = config.block_height_px
     left = config.width_px / 10
-    rows = [(instructions.title, 2 * size), *((line, size) for line in instructions.lines),
-            ('', size), (instructions.start, size)]
+    rows = [(instructions.title, 2 * size), *((line, size) for line in instructions.lines)]
+    if instructions.start:
+        rows += [('', size), (instructions.start, size)]
     y = (config.height_px - sum(1.5 * height for _, height in rows)) / 2
     primitives: list[Primitive] = []
     for text, height in rows:

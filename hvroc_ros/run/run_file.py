@@ -17,7 +17,7 @@ from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, model_path
 
-PILOT_STARTUP_TIMEOUT_S = 600.0  # a person reads the instructions before pressing a key
+PERSON_STARTUP_TIMEOUT_S = 600.0  # a person reads the instructions before pressing a key
 
 
 def node_report_path(report: Path, node: str) -> Path:
@@ -109,8 +109,9 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     }
     if spec.trials is not None:
         params['/**/task_scheduler']['trials'] = spec.trials
-    if spec.pilot:  # the sim waits for the pilot's key press on the instructions screen
-        params['/**/mass_damper_sim']['startup_timeout'] = PILOT_STARTUP_TIMEOUT_S
+    person_at_screen = 'display' in names and not spec.sim_human
+    if person_at_screen:  # the sim waits for their key press on the instructions screen
+        params['/**/mass_damper_sim']['startup_timeout'] = PERSON_STARTUP_TIMEOUT_S
     if 'sim_human' in names:
         force = graph.node('sim_human').publishes(mode)[0]
         params['/**/sim_human'] = {
@@ -123,6 +124,7 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'mode': spec.display,
             'pilot_input': spec.pilot_input or 'none',
             'report_file': str(display_report_path(report)),
+            'start_on_key': person_at_screen,
         }
     if 'iiwa_sim' in names:
         params['/**/iiwa_sim'] = {

@@ -22,6 +22,7 @@ import json
 import os
 import re
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import MISSING, asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, TextIO
@@ -35,6 +36,7 @@ from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.group_stats import effect_gap
 from hvroc_ros.core.isoc import MIN_TRIALS, IdentificationSettings
+from hvroc_ros.display.break_screen import break_screen
 from hvroc_ros.graph import default_display
 from hvroc_ros.io.bag_repair import free_name
 from hvroc_ros.io.files import private_dir, write_json
@@ -74,6 +76,7 @@ ASSISTED = ('high', 'low')
 HUMAN_SESSION = 1
 EFFECTS_STREAM = 100  # np.random.default_rng([seed, EFFECTS_STREAM]): the effects' bootstrap
 _BLOCKS = ('human_block', 'block_1', 'block_2')
+SCREEN_MODES = ('windowed', 'fullscreen')  # a display a person sees: breaks are shown there
 _QUESTIONNAIRES = ('questionnaire_1', 'questionnaire_2')
 # The steps each setting goes into; on resume a setting may change while none of them is done.
 # A setting missing here (participant, out) is taken as used by every step.
@@ -610,18 +613,41 @@ class Study:
             )
         return effects
 
+    def _break(self, stage: str, *steps: str) -> AbstractContextManager:
+        """Return the participant's break screen for while ``steps`` run.
+
+        It shows where a person sees the display, if any of the steps is left to do
+        (:mod:`hvroc_ros.display.break_screen`).
+        """
+        mode = default_display(self.spec.display, self.spec.pilot_input)
+        steps_done = self.state['steps']
+        if mode not in SCREEN_MODES or all(steps_done.get(s, {}).get('done') for s in steps):
+            return nullcontext()
+        self.say(f'break screen: {stage}')
+        return break_screen(stage, mode=mode, pilot=self.spec.pilot_input is not None,
+                            say=self.say)
+
     def run(self) -> Path:
-        """Do every step not done yet; return the report's path."""
+        """Do every step not done yet; return the report's path.
+
+        Between the blocks the participant's screen shows a break (the next block being
+        prepared, the questionnaires handed over, the end), until the next block's display
+        opens with its instructions.
+        """
         order = self.state['order']
         self._step('human_block', lambda: self._block(HUMAN_SESSION, 'human', None))
-        self._step('identification', self._identify)
-        for variability in ASSISTED:
-            self._step(f'synthesis_{variability}', lambda v=variability: self._synthesize(v))
+        syntheses = [f'synthesis_{variability}' for variability in ASSISTED]
+        with self._break('prepare', 'identification', *syntheses):
+            self._step('identification', self._identify)
+            for variability in ASSISTED:
+                self._step(f'synthesis_{variability}', lambda v=variability: self._synthesize(v))
         for index, condition in enumerate(order, start=1):
             gains = Path(self.state['steps'][f'synthesis_{condition}']['gains'])
             self._step(f'block_{index}',
                        lambda s=index + 1, c=condition, g=gains: self._block(s, c, g))
-            self._step(f'questionnaire_{index}',
-                       lambda s=index + 1, c=condition: self._questionnaires(s, c))
-        report = self._step('report', self._report)
+            with self._break('questionnaires', f'questionnaire_{index}'):
+                self._step(f'questionnaire_{index}',
+                           lambda s=index + 1, c=condition: self._questionnaires(s, c))
+        with self._break('end', 'report'):
+            report = self._step('report', self._report)
         return Path(report['report'])

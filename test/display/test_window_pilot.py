@@ -37,6 +37,7 @@ from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.nodes._ros import EVENTS_QOS
 from hvroc_ros.session.analysis import load_recording
+from test.display.xvfb import find_window, screen_env, x_server, xdotool
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -56,32 +57,10 @@ SHOT_FROM_S = 1.0  # the first, once the window has drawn its first frames
 KNOWN_ERRORS = ('human force: stale; using 0 N until it recovers',)
 
 
-def _tools() -> dict[str, str]:
-    tools = {name: shutil.which(name) for name in ('Xvfb', 'xdotool', 'import')}
-    missing = [name for name, path in tools.items() if path is None]
-    if missing:
-        pytest.skip(f'needs {", ".join(missing)} (apt-get install xvfb xdotool imagemagick)')
-    return tools
-
-
 @pytest.fixture(scope='module')
 def x_display():
     """A fresh Xvfb screen; yields its DISPLAY value."""
-    tools = _tools()
-    read, write = os.pipe()
-    server = subprocess.Popen(
-        [tools['Xvfb'], '-displayfd', str(write), '-screen', '0', '1600x900x24', '-nolisten',
-         'tcp'], pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )
-    os.close(write)
-    with os.fdopen(read) as stream:
-        number = stream.readline().strip()  # Xvfb writes its display number once it is ready
-    if not number:
-        server.kill()
-        pytest.skip('Xvfb did not start a screen here')
-    yield f':{number}'
-    server.terminate()
-    server.wait(timeout=10)
+    yield from x_server()
 
 
 class Pilot:
@@ -129,46 +108,23 @@ def _column(x_m: float) -> int:
     return round(WIDTH_PX / 2 + x_m * WIDTH_PX / SPAN_M)
 
 
-def _xdotool(env: dict[str, str], *words: str) -> str:
-    return subprocess.run(
-        ['xdotool', *words], env=env, capture_output=True, text=True, check=False
-    ).stdout.strip()
-
-
-def _find_window(env: dict[str, str], session: subprocess.Popen, timeout_s: float = 90.0) -> str:
-    """Return the display window's id once it is mapped.
-
-    ``xdotool search --name`` misses it: SDL writes WM_NAME as UTF8_STRING, which that search
-    does not read, while ``getwindowname`` does.
-    """
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and session.poll() is None:
-        for window in _xdotool(env, 'search', '--onlyvisible', '--class', '').split():
-            if _xdotool(env, 'getwindowname', window) == CAPTION:
-                return window
-        time.sleep(0.2)
-    session.kill()
-    raise AssertionError(f'no window {CAPTION!r}: {session.communicate()[1][-3000:]}')
-
-
 @pytest.fixture(scope='module')
 def pilot(x_display, tmp_path_factory):
     """Run the pilot session while moving the pointer; return its files and the moves made."""
     out = tmp_path_factory.mktemp('pilot')
-    env = dict(os.environ, DISPLAY=x_display, PYTHONPATH=str(REPO))
-    env.pop('SDL_VIDEODRIVER', None)  # other tests' headless setting must not hide the window
+    env = screen_env(x_display, PYTHONPATH=str(REPO))
     script = Pilot()
     session = subprocess.Popen(
         [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P90',
          '--condition', 'human', '--input', 'mouse', '--trials', str(TRIALS), '--out',
          str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )
-    window = _find_window(env, session)
+    window = find_window(env, CAPTION, session)
     time.sleep(SHOT_FROM_S)  # the first frames drawn: the block's instructions
     instructions = out / 'instructions.png'
     subprocess.run(['import', '-window', window, str(instructions)], env=env, check=True)
     # XTEST key press with the pointer in the window (no window manager: focus follows it).
-    _xdotool(env, 'mousemove', '--window', window, str(_column(-0.12)), '300', 'key', 'space')
+    xdotool(env, 'mousemove', '--window', window, str(_column(-0.12)), '300', 'key', 'space')
     key_ns = time.time_ns()
     moves, shots = [], []  # (wall time [ns] after the move, x [m]); screenshot paths
     started = time.monotonic()

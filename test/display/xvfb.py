@@ -1,0 +1,111 @@
+"""A fresh Xvfb screen and xdotool for the tests that open real windows (issue 14).
+
+Xvfb, xdotool, ImageMagick's ``import`` and the openbox window manager are Debian packages that
+``.ci/run`` installs; a test that needs them skips, saying which is missing, only where they
+cannot be had. A fullscreen window needs a window manager: SDL asks it to fill the screen
+(``_NET_WM_STATE_FULLSCREEN``), and on a bare X server the window keeps the scene's size,
+centred.
+"""
+
+import os
+import shutil
+import subprocess
+import time
+from collections.abc import Iterator
+
+import pytest
+
+SCREEN = (1600, 900)  # px, the virtual screen: larger than the display's 1280 x 720 window
+
+
+def tools(*extra: str) -> dict[str, str]:
+    """Return the paths of Xvfb, xdotool, import and ``extra`` programs, or skip the test
+    naming what is missing."""
+    found = {name: shutil.which(name) for name in ('Xvfb', 'xdotool', 'import', *extra)}
+    missing = [name for name, path in found.items() if path is None]
+    if missing:
+        pytest.skip(f'needs {", ".join(missing)} (apt-get install xvfb xdotool imagemagick '
+                    'openbox x11-utils)')
+    return found
+
+
+def x_server(*, window_manager: bool = False) -> Iterator[str]:
+    """Start Xvfb on a free display number, and openbox on it if asked; yield its DISPLAY
+    value, then stop them."""
+    found = tools('openbox', 'xprop') if window_manager else tools()
+    xvfb = found['Xvfb']
+    read, write = os.pipe()
+    server = subprocess.Popen(
+        [xvfb, '-displayfd', str(write), '-screen', '0', f'{SCREEN[0]}x{SCREEN[1]}x24',
+         '-nolisten', 'tcp'], pass_fds=(write,), stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    os.close(write)
+    with os.fdopen(read) as stream:
+        number = stream.readline().strip()  # Xvfb writes its display number once it is ready
+    if not number:
+        server.kill()
+        pytest.skip('Xvfb did not start a screen here')
+    display = f':{number}'
+    manager = None
+    if window_manager:
+        manager = subprocess.Popen([found['openbox']], env=screen_env(display),
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 30
+        while not _window_manager_runs(found['xprop'], display):
+            if time.monotonic() > deadline:
+                raise AssertionError('openbox did not take the screen')
+            time.sleep(0.1)
+    yield display
+    for process in (manager, server):
+        if process is not None:
+            process.terminate()
+            process.wait(timeout=10)
+
+
+def _window_manager_runs(xprop: str, display: str) -> bool:
+    """Whether a window manager has announced itself on the root window (EWMH)."""
+    shown = subprocess.run([xprop, '-root', '_NET_SUPPORTING_WM_CHECK'], env=screen_env(display),
+                           capture_output=True, text=True, check=False).stdout
+    return 'window id' in shown
+
+
+def screen_env(display: str, **extra: str) -> dict[str, str]:
+    """This process's environment with ``DISPLAY`` set and no headless SDL driver."""
+    env = dict(os.environ, DISPLAY=display, **extra)
+    env.pop('SDL_VIDEODRIVER', None)  # other tests' headless setting must not hide the window
+    return env
+
+
+def xdotool(env: dict[str, str], *words: str) -> str:
+    """Run xdotool; return its standard output, stripped."""
+    return subprocess.run(
+        ['xdotool', *words], env=env, capture_output=True, text=True, check=False
+    ).stdout.strip()
+
+
+def find_window(
+    env: dict[str, str], caption: str, process: subprocess.Popen, timeout_s: float = 90.0
+) -> str:
+    """Return the id of the visible window titled ``caption`` once ``process`` has mapped it.
+
+    ``xdotool search --name`` misses it: SDL writes WM_NAME as UTF8_STRING, which that search
+    does not read, while ``getwindowname`` does.
+    """
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and process.poll() is None:
+        for window in xdotool(env, 'search', '--onlyvisible', '--class', '').split():
+            if xdotool(env, 'getwindowname', window) == caption:
+                return window
+        time.sleep(0.2)
+    process.kill()
+    raise AssertionError(f'no window {caption!r}: {process.communicate()[1]!s:.3000}')
+
+
+def geometry(env: dict[str, str], window: str) -> tuple[int, int, int, int]:
+    """Return a window's x, y, width and height [px] on the screen."""
+    values = dict(
+        line.split('=', 1) for line in xdotool(env, 'getwindowgeometry', '--shell', window)
+        .splitlines() if '=' in line
+    )
+    return tuple(int(values[key]) for key in ('X', 'Y', 'WIDTH', 'HEIGHT'))
