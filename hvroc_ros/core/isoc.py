@@ -509,6 +509,7 @@ def identify(
         if progress is not None:
             progress(entry)
     previous = (np.inf, np.inf)
+    alternated = []  # theta after each alternation
     for outer in range(settings.max_outer):
         steps = (('cost', mean_objective, COST), ('noise', var_objective, NOISE))
         for name, objective, block in steps:
@@ -517,6 +518,7 @@ def identify(
                 settings.global_points,
             )
             record(outer + 1, name, objective, theta)
+        alternated.append(theta)
         current = (history[-2]['objective'], history[-1]['objective'])
         changes = [
             abs(a - b) / max(abs(b), 1e-300) for a, b in zip(previous, current, strict=True)
@@ -524,8 +526,14 @@ def identify(
         previous = current
         if max(changes) < settings.tol:
             break
-    # The alternation matches means and variances apart; the last step weighs every sample, and
-    # how samples vary together, by the trajectory quasi-likelihood.
+    # The alternation need not descend: the noise also shapes the mean (signal-dependent noise
+    # changes the optimal controller), so a noise step that fits the variance can spoil the
+    # mean, and on 20 reaches of the paper's subject both objectives grew at every alternation
+    # (mean RMSE 46 mm at the end against 3 mm after the first). The last step starts from the
+    # alternation its own criterion rates best. It weighs every sample, and how samples vary
+    # together, by the trajectory quasi-likelihood.
+    scores = trajectory_objective(np.array(alternated))
+    theta = alternated[int(np.argmin(scores))]
     theta = _fisher_scoring(trajectory_objective, theta, bounds, settings.local_iterations)
     record(len(history) // 2, 'trajectory', trajectory_objective, theta)
     mean, var = model(theta[np.newaxis])

@@ -19,6 +19,7 @@ from hvroc_ros.core.human import solve_human
 from hvroc_ros.io.gains_file import load_gains
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
+from test.shared_study import HUMAN_TRIALS
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 PAPER = config_file('subject_paper.yaml')
@@ -88,28 +89,32 @@ def test_analyze_equals_an_independent_reading_and_agrees_with_the_core(human_ba
         assert (out / name).read_bytes()[:4] == b'\x89PNG'
 
 
-def test_identify_synthesize_and_assisted_session(human_bag, tmp_path):
-    subject_path = tmp_path / 'subject.yaml'
-    result = hvroc('identify', human_bag, '--out', subject_path)
-    assert 'identifying from 40 human-only trials -0.12 -> +0.12 m, N = 100' in result.stdout
-    assert 'outer 1 cost' in result.stdout and 'trajectory' in result.stdout
+def test_identify_synthesize_and_assisted_session(finished_study, tmp_path):
+    # The shared study (test/shared_study.py) identified its participant from its human-only
+    # bag and synthesised both gains with the functions `hvroc identify` and `hvroc synthesize`
+    # call (hvroc_ros.workflow); those commands' own runs: test_window_pilot.py (identify) and
+    # the test below (synthesize). Here: what they wrote, and an assisted session on it.
+    out, printed = finished_study
+    analysed = HUMAN_TRIALS // 2  # every other trial is the -0.12 -> +0.12 m reach
+    assert (f'identifying from {analysed} human-only trials -0.12 -> +0.12 m, N = 100'
+            in printed)
+    assert 'outer 1 cost' in printed and 'trajectory' in printed
+    model = out / 'sub-P03' / 'model'
+    subject_path = model / 'subject_identified.yaml'
     document = yaml.safe_load(subject_path.read_text())
     info = document['identification']
-    assert info['trials'] == 40 and info['transition'] == [-0.12, 0.12]
+    assert info['trials'] == analysed and info['transition'] == [-0.12, 0.12]
     assert len(info['bags']) == 1 and all(len(h) == 64 for h in info['bags'].values())
-    # Within 1.5 times the data mean's own standard error (RMS over the reach), which for 40
-    # trials of the simulated (paper) subject is 2.2 mm.
+    # Within 1.5 times the data mean's own standard error (RMS over the reach), which for 20
+    # trials of the simulated (paper) subject is 3.1 mm.
     true_var = solve_human(load_subject(PAPER).subject).moments.cov[:, 0, 0]
-    assert info['mean_rmse']['p'] < 1.5 * np.sqrt(np.mean(true_var / 40))
+    assert info['mean_rmse']['p'] < 1.5 * np.sqrt(np.mean(true_var / analysed))
     assert subject_path.with_suffix('.png').is_file()
     identified = load_subject(subject_path).subject
-    gains = {}
     for variability in ('high', 'low'):
-        gains[variability] = tmp_path / f'{variability}.npz'
-        hvroc('synthesize', '--subject', subject_path, '--variability', variability,
-              '--out', gains[variability])
-        assert load_gains(gains[variability], identified).metadata['variability'] == variability
-    bag = session(tmp_path / 'assisted', 'low', 12, 5, '--gains', gains['low'],
+        gains = load_gains(model / f'gains_{variability}.npz', identified)
+        assert gains.metadata['variability'] == variability
+    bag = session(tmp_path / 'assisted', 'low', 12, 5, '--gains', model / 'gains_low.npz',
                   '--subject', subject_path)
     counts = {}
     for message in read_ros2_messages(str(next(bag.glob('*.mcap')))):
@@ -123,6 +128,7 @@ def test_identify_synthesize_and_assisted_session(human_bag, tmp_path):
 def test_identify_refuses_bags_without_human_only_trials(tmp_path):
     gains = tmp_path / 'low.npz'
     hvroc('synthesize', '--subject', PAPER, '--variability', 'low', '--out', gains)
+    assert load_gains(gains, load_subject(PAPER).subject).metadata['variability'] == 'low'
     bag = session(tmp_path / 'assisted', 'low', 12, 2, '--gains', gains)
     out = tmp_path / 'subject.yaml'
     result = hvroc('identify', bag, '--out', out, check=False)
