@@ -42,8 +42,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         f'{MAX_OFFSET_S:g} and within the bag (default 0)')
     parser.add_argument('--delay', '-d', dest='delay_s', type=float, default=0.0, metavar='D',
                         help=f'wait up to D seconds (0 .. {MAX_DELAY_S:g}) before the first '
-                        'message until every replayed topic has a subscriber (default 0: start '
-                        'at once)')
+                        'message until every replayed topic has a subscriber, then 1 s for the '
+                        'subscribers to match back (default 0: start at once)')
     parser.add_argument('--clock', dest='clock_hz', type=float, nargs='?',
                         const=DEFAULT_CLOCK_HZ, default=0.0, metavar='HZ',
                         help='publish the bag time on /clock HZ times a second of wall time, '

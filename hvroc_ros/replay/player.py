@@ -48,6 +48,11 @@ from hvroc_ros.replay.schedule import (
 from hvroc_ros.replay.source import BagSource
 
 MATCH_POLL_S = 0.01  # period [s] of the matched-subscription check during the delay
+# Fast DDS matches the two ends of a topic one at a time: a subscriber can still be matching the
+# player for a while after the player's publisher matched it, and what is sent meanwhile arrives
+# later in one burst (reliable) or never (best effort). Seen on a slow day: a whole 0.5 s replay
+# received in bursts. So the replay starts this long after the last match.
+MATCH_SETTLE_S = 1.0
 ACK_TIMEOUT_S = 1.0  # longest wait [s] at the end for reliable subscribers to acknowledge
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -136,6 +141,8 @@ class BagPlayer(Node):
     def wait_for_subscribers(self, timeout_s: float) -> bool:
         """Wait until every publisher has a matched subscription, at most ``timeout_s`` [s].
 
+        Then wait :data:`MATCH_SETTLE_S` more, for the subscribers' side of the match.
+
         Returns
         -------
         bool
@@ -144,7 +151,8 @@ class BagPlayer(Node):
         deadline = time.monotonic() + timeout_s
         while self._keep_going():
             if all(pub.get_subscription_count() > 0 for pub in self._replay_publishers.values()):
-                return True
+                time.sleep(MATCH_SETTLE_S)
+                return self._keep_going()
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return False
