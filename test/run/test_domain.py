@@ -31,8 +31,11 @@ def environment(domain):
 
 
 def run_alone(participant, out, seed, trials, domain=None):
+    # The reference: the same session on the in-process transport, whose bags equal the DDS
+    # graph's (test/run/test_inprocess.py), four times as fast.
     done = subprocess.run(
-        session_command(participant, out, seed, trials), env=environment(domain),
+        [*session_command(participant, out, seed, trials), '--transport', 'inprocess'],
+        env=environment(domain),
         capture_output=True, text=True, timeout=300, check=False,
     )
     assert done.returncode == 0, done.stdout + done.stderr

@@ -20,7 +20,9 @@ from hvroc_ros.io.bag import bag_info
 from hvroc_ros.study.answers import read_answers
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-ARGS = ['--sim-human', '--trials', '24', '--assisted-trials', '12', '--seed', '3']
+# 40 reaches (20 analysed) identify faster than 24 (test/shared_study.py): the fit of a few noisy
+# reaches wanders.
+ARGS = ['--sim-human', '--trials', '40', '--assisted-trials', '12', '--seed', '3']
 
 
 def study_command(out, participant, transport='inprocess'):
