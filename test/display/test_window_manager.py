@@ -67,7 +67,7 @@ def test_the_break_window_shows_the_saved_frame_and_closes_on_sigterm(x_display,
         assert np.all(seen == axis, axis=2).sum() > np.all(frame == axis, axis=2).sum()
 
 
-KEY_HOLD_S = 0.6  # s: at 60 N on the 50 kg mass, about 0.16 m, inside the 0.3 m workspace
+KEY_HOLD_S = 0.7  # s: at 60 N on the 50 kg mass, about 0.2 m, inside the 0.3 m workspace
 DISPLAY_CAPTION = 'hvroc participant display'
 
 
@@ -115,9 +115,11 @@ def test_a_fullscreen_keyboard_pilot_fills_the_screen_and_the_keys_make_the_docu
         for _, _, msg in read_messages(bag, ['/hvroc/human/wrench'])
     ])
     for (key, pressed, released), sign in zip(held, (1.0, -1.0), strict=True):
-        at_full = forces[(forces[:, 0] > pressed + (ramp_s + 0.1) * 1e9)
-                         & (forces[:, 0] < released - 0.05e9), 1]
-        assert len(at_full) > 10 and np.all(at_full == pytest.approx(sign * full)), (key, at_full)
-    quiet = forces[(forces[:, 0] > held[0][2] + (ramp_s + 0.1) * 1e9)
-                   & (forces[:, 0] < held[1][1] - 0.05e9), 1]
-    assert len(quiet) > 10 and np.all(quiet == 0.0)  # released: back to 0 N
+        # From the press's wall time after xdotool returned: X, SDL and the 10 ms input timer
+        # add some tens of ms on a loaded machine.
+        at_full = forces[(forces[:, 0] > pressed + (ramp_s + 0.2) * 1e9)
+                         & (forces[:, 0] < released - 0.03e9), 1]
+        assert len(at_full) > 8 and np.all(at_full == pytest.approx(sign * full)), (key, at_full)
+    quiet = forces[(forces[:, 0] > held[0][2] + (ramp_s + 0.2) * 1e9)
+                   & (forces[:, 0] < held[1][1] - 0.03e9), 1]
+    assert len(quiet) > 8 and np.all(quiet == 0.0)  # released: back to 0 N

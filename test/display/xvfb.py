@@ -8,10 +8,13 @@ centred.
 """
 
 import os
+import random
 import shutil
 import subprocess
+import tempfile
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -31,21 +34,38 @@ def tools(*extra: str) -> dict[str, str]:
 
 def x_server(*, window_manager: bool = False) -> Iterator[str]:
     """Start Xvfb on a free display number, and openbox on it if asked; yield its DISPLAY
-    value, then stop them."""
+    value, then stop them.
+
+    The number is drawn at random among the free ones from 100 on, not the lowest free one: in
+    one CI run a second screen started right after the first had stopped took the same number
+    (:0) and no client could connect to it, which did not happen again by hand. The server must
+    answer a client (``xdotool getdisplaygeometry``) before it is handed out.
+    """
     found = tools('openbox', 'xprop') if window_manager else tools()
-    xvfb = found['Xvfb']
+    taken = {path.name[2:-5] for path in Path('/tmp').glob('.X*-lock')}
+    number = random.SystemRandom().choice(
+        [n for n in range(100, 1000) if str(n) not in taken]
+    )
+    errors = tempfile.TemporaryFile()
     read, write = os.pipe()
     server = subprocess.Popen(
-        [xvfb, '-displayfd', str(write), '-screen', '0', f'{SCREEN[0]}x{SCREEN[1]}x24',
-         '-nolisten', 'tcp'], pass_fds=(write,), stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        [found['Xvfb'], f':{number}', '-displayfd', str(write), '-screen', '0',
+         f'{SCREEN[0]}x{SCREEN[1]}x24', '-nolisten', 'tcp'], pass_fds=(write,),
+        stdout=subprocess.DEVNULL, stderr=errors,
     )
     os.close(write)
     with os.fdopen(read) as stream:
-        number = stream.readline().strip()  # Xvfb writes its display number once it is ready
-    if not number:
+        ready = stream.readline().strip()  # Xvfb writes its display number once it is ready
+    if not ready:
         server.kill()
         pytest.skip('Xvfb did not start a screen here')
+    deadline = time.monotonic() + 30
+    while xdotool(screen_env(f':{number}'), 'getdisplaygeometry') != f'{SCREEN[0]} {SCREEN[1]}':
+        if time.monotonic() > deadline or server.poll() is not None:
+            server.kill()
+            errors.seek(0)
+            raise AssertionError(f'Xvfb :{number} does not answer: {errors.read()[-2000:]!r}')
+        time.sleep(0.1)
     display = f':{number}'
     manager = None
     if window_manager:
