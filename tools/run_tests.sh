@@ -8,10 +8,21 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 bash "$root/tools/setup_venv.sh"
 cd "$root"
 .venv/bin/ruff check .
+# The machine's speed moves from day to day and within minutes: print a baseline before and
+# after, to quote the suite's time against (README, "The two commands").
+baseline() {
+  .venv/bin/python -c 'import time
+t = time.perf_counter()
+s = 0
+for i in range(10_000_000): s += i
+print(f"run_tests: baseline {time.perf_counter() - t:.2f} s (a plain Python loop of 10M additions)")'
+}
+baseline
 parallel=0
 .venv/bin/python -m pytest -n 2 --dist loadgroup -m 'not serial' "$@" || parallel=$?
 serial=0
 .venv/bin/python -m pytest -m serial "$@" || serial=$?
+baseline
 echo "run_tests: parallel phase exit $parallel, serial phase exit $serial"
 # 5: that phase had no test to run (a subset given as arguments)
 [[ $parallel =~ ^[05]$ && $serial =~ ^[05]$ && $parallel$serial != 55 ]]

@@ -54,7 +54,14 @@ END_JITTER_M = 0.01  # m, standard deviation of the scripted end point
 IDENTIFY_HORIZON = 30  # samples of each reach fitted: identification in under a minute
 SHOT_EVERY_S = 1.3  # a screenshot of the window this often while the session runs
 SHOT_FROM_S = 1.0  # the first, once the window has drawn its first frames
-KNOWN_ERRORS = ('human force: stale; using 0 N until it recovers',)
+# The known errors of a loaded machine (README, issue 14), let be by name: the pilot's force
+# going stale (older than input_timeout, 0.1 s) while the display's one thread, which also draws,
+# stalls (screenshots grab the X server), and, when the whole VM stalls, the automation's input
+# with it (in CI both at the same millisecond).
+KNOWN_ERRORS = (
+    'human force: stale; using 0 N until it recovers',
+    'automation input: stale; using 0 N until it recovers',
+)
 
 
 @pytest.fixture(scope='module')
@@ -157,9 +164,7 @@ def pilot(x_display, tmp_path_factory):
 
 
 def test_the_session_is_recorded_as_a_pilot_everywhere(pilot):
-    # One known error of a loaded machine (README, issue 14) is let be: the pilot's force going
-    # stale (older than input_timeout, 0.1 s) while the display's one thread, which also draws,
-    # stalls (screenshots grab the X server). Any other error fails.
+    # KNOWN_ERRORS are let be; any other error fails.
     errors = load_recording(pilot['bag']).errors
     assert set(errors) <= {('mass_damper_sim', message) for message in KNOWN_ERRORS}, errors
     assert (' PILOT (mouse): ok, ' in pilot['summary']) == (not errors), pilot['summary']
