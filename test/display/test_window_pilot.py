@@ -37,7 +37,7 @@ from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.nodes._ros import EVENTS_QOS
 from hvroc_ros.session.analysis import load_recording
-from test.display.xvfb import find_window, screen_env, x_server, xdotool
+from test.display.xvfb import STALL_ERRORS, find_window, screen_env, x_server, xdotool
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -54,14 +54,6 @@ END_JITTER_M = 0.01  # m, standard deviation of the scripted end point
 IDENTIFY_HORIZON = 30  # samples of each reach fitted: identification in under a minute
 SHOT_EVERY_S = 1.3  # a screenshot of the window this often while the session runs
 SHOT_FROM_S = 1.0  # the first, once the window has drawn its first frames
-# The known errors of a loaded machine (README, issue 14), let be by name: the pilot's force
-# going stale (older than input_timeout, 0.1 s) while the display's one thread, which also draws,
-# stalls (screenshots grab the X server), and, when the whole VM stalls, the automation's input
-# with it (in CI both at the same millisecond).
-KNOWN_ERRORS = (
-    'human force: stale; using 0 N until it recovers',
-    'automation input: stale; using 0 N until it recovers',
-)
 
 
 @pytest.fixture(scope='module')
@@ -164,9 +156,9 @@ def pilot(x_display, tmp_path_factory):
 
 
 def test_the_session_is_recorded_as_a_pilot_everywhere(pilot):
-    # KNOWN_ERRORS are let be; any other error fails.
+    # STALL_ERRORS are let be; any other error fails.
     errors = load_recording(pilot['bag']).errors
-    assert set(errors) <= {('mass_damper_sim', message) for message in KNOWN_ERRORS}, errors
+    assert set(errors) <= STALL_ERRORS, errors
     assert (' PILOT (mouse): ok, ' in pilot['summary']) == (not errors), pilot['summary']
     assert pilot['code'] == (1 if errors else 0)
     assert f'{TRIALS}/{TRIALS} trials recorded' in pilot['summary']

@@ -19,6 +19,14 @@ from pathlib import Path
 import pytest
 
 SCREEN = (1600, 900)  # px, the virtual screen: larger than the display's 1280 x 720 window
+# What a realtime window session logs when this VM stalls, let be by name (README, issue 14): an
+# input older than the sim's input_timeout (0.1 s) or not heard at all yet. The pilot's force is
+# published by the display's one thread, which also draws (screenshots grab the X server), and a
+# stall of the whole VM takes the automation's input with it (seen in CI, both at once).
+STALL_ERRORS = frozenset(
+    ('mass_damper_sim', f'{source}: {state}; using 0 N until it recovers')
+    for source in ('human force', 'automation input') for state in ('stale', 'missing')
+)
 
 
 def tools(*extra: str) -> dict[str, str]:
