@@ -27,13 +27,20 @@ def as_array(value: object, shape: tuple[int | None, ...], name: str) -> np.ndar
 
 
 def check_symmetric_psd(matrix: np.ndarray, name: str) -> None:
-    """Raise ParameterError unless ``matrix`` is symmetric positive semidefinite."""
-    scale = max(np.linalg.norm(matrix, 1), np.finfo(float).tiny)
+    """Raise ParameterError unless ``matrix`` is symmetric positive semidefinite.
+
+    ``matrix`` may be one (a, a) matrix or a stack (t, a, a); a stack is checked in one batched
+    eigenvalue call and a failure names the matrix, ``name[t]``.
+    """
+    stack = matrix[np.newaxis] if matrix.ndim == 2 else matrix
+    scale = np.maximum(np.linalg.norm(stack, 1, axis=(-2, -1)), np.finfo(float).tiny)
     tolerance = 100 * np.spacing(scale)
-    if np.max(np.abs(matrix - matrix.T)) > tolerance:
-        raise ParameterError(f'{name}: must be symmetric')
-    if np.min(np.linalg.eigvalsh(matrix)) < -1e-10 * scale:
-        raise ParameterError(f'{name}: must be positive semidefinite')
+    asymmetric = np.max(np.abs(stack - np.swapaxes(stack, -1, -2)), axis=(-2, -1)) > tolerance
+    indefinite = np.min(np.linalg.eigvalsh(stack), axis=-1) < -1e-10 * scale
+    for failed, what in ((asymmetric, 'symmetric'), (indefinite, 'positive semidefinite')):
+        if failed.any():
+            where = name if matrix.ndim == 2 else f'{name}[{int(np.argmax(failed))}]'
+            raise ParameterError(f'{where}: must be {what}')
 
 
 def check_positive(value: float, name: str) -> float:

@@ -87,8 +87,7 @@ class LQSProblem:
             raise ParameterError('Q: the horizon needs at least 2 state samples')
         for name in ('R', 'Omega_xi', 'Omega_omega', 'Omega_eta', 'Sigma0'):
             check_symmetric_psd(checked[name], name)
-        for t, Q_t in enumerate(checked['Q']):
-            check_symmetric_psd(Q_t, f'Q[{t}]')
+        check_symmetric_psd(checked['Q'], 'Q')
         for name, value in checked.items():
             value.setflags(write=False)
             object.__setattr__(self, name, value)
@@ -128,19 +127,24 @@ class LQSSolution:
     cost_history: np.ndarray = field(repr=False)
 
 
-def _swap(array: np.ndarray) -> np.ndarray:
-    """Transpose the last two axes of a stack of matrices."""
-    return np.swapaxes(array, -1, -2)
+def _sandwich_operator(mats: np.ndarray) -> np.ndarray:
+    """Return G (b, a, a, a2*a2) with sum_i mats_i X mats_i' = G vec(X), for mats (b, c, a, a2).
+
+    The noise sums are linear in X, so each pass builds its operator once and applies it with one
+    small matmul per time step instead of c products and a sum.
+    """
+    batch, _, a, a2 = mats.shape
+    return np.einsum('bipr,biqs->bpqrs', mats, mats).reshape(batch, a, a, a2 * a2)
 
 
-def _noise_sum(mats: np.ndarray, middle: np.ndarray) -> np.ndarray:
-    """Return sum_i mats_i middle mats_i' for stacks mats (b, c, a, a2) and middle (b, a2, a2)."""
-    return (mats @ middle[:, np.newaxis] @ _swap(mats)).sum(axis=1)
+def _apply(operator: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """Return the stack G vec(X) (b, a, a) for an operator (b, a, a, q*q) and X (b, q, q)."""
+    return (operator @ matrix.reshape(matrix.shape[0], 1, -1, 1))[..., 0]
 
 
-def _noise_sum_transposed(mats: np.ndarray, middle: np.ndarray) -> np.ndarray:
-    """Return sum_i mats_i' middle mats_i for stacks mats (b, c, a, a2) and middle (b, a, a)."""
-    return (_swap(mats) @ middle[:, np.newaxis] @ mats).sum(axis=1)
+def _symmetric(matrix: np.ndarray) -> np.ndarray:
+    """Return the symmetric part of a stack of square matrices (round-off would break symmetry)."""
+    return 0.5 * (matrix + matrix.mT)
 
 
 def _solve_right(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -185,34 +189,42 @@ def _controller_pass(P: SimpleNamespace, K: np.ndarray) -> tuple[np.ndarray, np.
     expected_cost : (b,) ndarray
         E[J] of each (L, K) pair.
     """
-    A, B, H, R = P.A, P.B, P.H, P.R
+    A, B, R = P.A, P.B, P.R
     batch, steps = K.shape[0], K.shape[1]
     n, m = B.shape[1], B.shape[2]
-    A_T, B_T = _swap(A), _swap(B)
+    A_T, B_T, K_T = A.mT, B.mT, K.mT
+    control_noise = _sandwich_operator(P.C.mT)  # X (n, n) -> sum_i C_i' X C_i (m, m)
+    sensory_noise = _sandwich_operator(P.D.mT)  # Y (k, k) -> sum_j D_j' Y D_j (n, n)
     # Everything that depends on K alone is computed for all t at once.
-    closed = A[:, np.newaxis] - K @ H[:, np.newaxis]
+    closed = A[:, np.newaxis] - K @ P.H[:, np.newaxis]
+    closed_T = closed.mT
     estimator_noise = (P.Omega_xi + P.Omega_eta)[:, np.newaxis] + K @ (
-        P.Omega_omega[:, np.newaxis] @ _swap(K)
+        P.Omega_omega[:, np.newaxis] @ K_T
     )
     L = np.empty((batch, steps, m, n))
+    # The value function's noise terms are summed over t once the recursion is done.
+    Sx_history = np.empty((batch, steps, n, n))
+    Se_history = np.empty((batch, steps, n, n))
     Sx = P.Q[:, -1].copy()
     Se = np.zeros_like(Sx)
-    s = np.zeros(batch)
     for t in range(steps - 1, -1, -1):
-        K_t = K[:, t]
-        s += np.sum(Sx * P.Omega_xi, axis=(1, 2)) + np.sum(Se * estimator_noise[:, t], axis=(1, 2))
+        Sx_history[:, t] = Sx
+        Se_history[:, t] = Se
         SxB = Sx @ B
-        M = R + B_T @ SxB + _noise_sum_transposed(P.C, Sx + Se)
-        L_t = _solve_right(M, _swap(SxB) @ A)
+        A_T_SxB = A_T @ SxB
+        M = R + B_T @ SxB + _apply(control_noise, Sx + Se)
+        L_t = _solve_right(M, A_T_SxB.mT)
         L[:, t] = L_t
-        closed_t = closed[:, t]
-        Se_next = A_T @ SxB @ L_t + _swap(closed_t) @ Se @ closed_t
-        Sx_next = P.Q[:, t] + A_T @ Sx @ (A - B @ L_t)
-        Sx = Sx_next + _noise_sum_transposed(P.D, _swap(K_t) @ Se @ K_t)
-        Sx = 0.5 * (Sx + _swap(Sx))
-        Se = 0.5 * (Se_next + _swap(Se_next))
+        A_T_SxBL = A_T_SxB @ L_t
+        Se_next = A_T_SxBL + closed_T[:, t] @ Se @ closed[:, t]
+        Sx_next = P.Q[:, t] + A_T @ Sx @ A - A_T_SxBL
+        Sx = _symmetric(Sx_next + _apply(sensory_noise, K_T[:, t] @ Se @ K[:, t]))
+        Se = _symmetric(Se_next)
+    s = np.sum(Sx_history * P.Omega_xi[:, np.newaxis], axis=(1, 2, 3)) + np.sum(
+        Se_history * estimator_noise, axis=(1, 2, 3)
+    )
     x0 = P.x0[:, :, np.newaxis]
-    cost = (_swap(x0) @ Sx @ x0)[:, 0, 0] + np.sum((Sx + Se) * P.Sigma0, axis=(1, 2)) + s
+    cost = (x0.mT @ Sx @ x0)[:, 0, 0] + np.sum((Sx + Se) * P.Sigma0, axis=(1, 2)) + s
     return L, cost
 
 
@@ -233,30 +245,34 @@ def _filter_pass(P: SimpleNamespace, L: np.ndarray) -> np.ndarray:
     A, B, H = P.A, P.B, P.H
     batch, steps = L.shape[0], L.shape[1]
     n, k = A.shape[1], H.shape[1]
-    A_T, H_T = _swap(A), _swap(H)
+    A_T, H_T, L_T = A.mT, H.mT, L.mT
+    sensory_noise = _sandwich_operator(P.D)  # X (n, n) -> sum_j D_j X D_j' (k, k)
+    control_noise = _sandwich_operator(P.C)  # Y (m, m) -> sum_i C_i Y C_i' (n, n)
     closed_control = A[:, np.newaxis] - B[:, np.newaxis] @ L
+    closed_control_T = closed_control.mT
     K = np.empty((batch, steps, n, k))
     Se = P.Sigma0.copy()
     Sxhat = P.x0[:, :, np.newaxis] * P.x0[:, np.newaxis, :]
     Sxe = np.zeros_like(Se)
     eta = P.Omega_eta
+    process = P.Omega_xi + eta
+    sensory = P.Omega_omega
     for t in range(steps):
-        L_t = L[:, t]
-        second_moment = Se + Sxhat + Sxe + _swap(Sxe)
+        second_moment = Se + Sxhat + Sxe + Sxe.mT
         SeA_T = Se @ A_T
-        innovation = H @ Se @ H_T + P.Omega_omega + _noise_sum(P.D, second_moment)
-        K_t = _swap(_solve_right(_swap(innovation), H @ SeA_T))
+        innovation = H @ Se @ H_T + sensory + _apply(sensory_noise, second_moment)
+        K_t = _solve_right(innovation.mT, H @ SeA_T).mT
         K[:, t] = K_t
-        AL = closed_control[:, t]
-        AL_T = _swap(AL)
+        AL, AL_T = closed_control[:, t], closed_control_T[:, t]
         KH = K_t @ H
+        A_KH = A - KH
         KHSeA = KH @ SeA_T
-        Se_next = P.Omega_xi + eta + (A - KH) @ SeA_T + _noise_sum(P.C, L_t @ Sxhat @ _swap(L_t))
-        cross = AL @ Sxe @ _swap(KH)
-        Sxhat_next = eta + KHSeA + AL @ Sxhat @ AL_T + cross + _swap(cross)
-        Sxe = AL @ Sxe @ _swap(A - KH) - eta
-        Se = 0.5 * (Se_next + _swap(Se_next))
-        Sxhat = 0.5 * (Sxhat_next + _swap(Sxhat_next))
+        Se_next = process + A_KH @ SeA_T + _apply(control_noise, L[:, t] @ Sxhat @ L_T[:, t])
+        cross = AL @ Sxe @ KH.mT
+        Sxhat_next = eta + KHSeA + AL @ Sxhat @ AL_T + cross + cross.mT
+        Sxe = AL @ Sxe @ A_KH.mT - eta
+        Se = _symmetric(Se_next)
+        Sxhat = _symmetric(Sxhat_next)
     return K
 
 

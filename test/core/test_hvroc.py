@@ -47,9 +47,12 @@ def test_zero_automation_reproduces_human_alone_moments_exactly(model):
     coupled = propagate_moments(
         coupled_loop(model.plant, model.problem, model.solution.L, model.solution.K, gains)
     )
-    # Equal to round-off: the 15 x 15 products sum in another order than the 10 x 10 ones.
+    # Equal to round-off: the 15 x 15 products sum in another order than the 10 x 10 ones, so an
+    # entry that is a difference of larger ones keeps the round-off of those (about 1e-12 of an
+    # entry near 1e-3 at sample 61), not of itself: the bound is relative to each sample's largest.
     np.testing.assert_allclose(coupled.mean[:, :10], model.moments.mean, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(coupled.cov[:, :10, :10], model.moments.cov, rtol=1e-12, atol=1e-18)
+    scale = np.abs(model.moments.cov).max(axis=(1, 2))[:, np.newaxis, np.newaxis]
+    assert np.all(np.abs(coupled.cov[:, :10, :10] - model.moments.cov) <= 1e-12 * scale)
 
 
 def test_human_reference_values(model):
@@ -150,6 +153,16 @@ def test_synthesis_is_reproducible_with_a_seed(model, shipped):
     settings = load_hvroc_settings(config_file('hvroc.yaml'), 'high')
     again = synthesize(model, settings)
     np.testing.assert_array_equal(again.log10_weights, shipped['high'].log10_weights)
+
+
+def test_synthesis_is_the_same_in_one_batch_and_in_worker_processes(model):
+    settings = replace(load_hvroc_settings(config_file('hvroc.yaml'), 'low'), popsize=3, maxiter=4)
+    batch = synthesize(model, settings)
+    pooled = synthesize(model, replace(settings, workers=2))
+    np.testing.assert_array_equal(pooled.log10_weights, batch.log10_weights)
+    # Every weight vector counts: 12 per generation (popsize 3 x 4 weights), the first
+    # population included, and the polish's.
+    assert pooled.evaluations == batch.evaluations > 12 * 5
 
 
 def test_settings_are_validated():
