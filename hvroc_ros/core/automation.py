@@ -70,8 +70,9 @@ def automation_lqr(
     Parameters
     ----------
     plant : Plant
-    running_weights, terminal_weights : (2,) array_like
-        Weights on p - p_ref [1/m^2] and v [s^2/m^2], >= 0.
+    running_weights, terminal_weights : (2,) or (S, 2) array_like
+        Weights on p - p_ref [1/m^2] and v [s^2/m^2], >= 0; with a leading axis, S weight
+        pairs are solved together (one recursion over stacked arrays).
     horizon : int
         State samples N.
     r_A : float
@@ -81,28 +82,33 @@ def automation_lqr(
 
     Returns
     -------
-    L_A : (N-1, 1, n) ndarray
+    L_A : (N-1, 1, n) ndarray, or (S, N-1, 1, n) for stacked weights
     """
-    running = as_array(running_weights, (2,), 'running_weights')
-    terminal = as_array(terminal_weights, (2,), 'terminal_weights')
+    shape = (None, 2) if np.ndim(running_weights) == 2 else (2,)
+    running = as_array(running_weights, shape, 'running_weights').reshape(-1, 2)
+    terminal = as_array(terminal_weights, shape, 'terminal_weights').reshape(-1, 2)
+    if running.shape != terminal.shape:
+        raise DimensionError(
+            f'terminal_weights: {terminal.shape[0]} rows, running_weights {running.shape[0]}'
+        )
     T = error_coordinates()[[P, V]]
-    Q_run = T.T @ np.diag(running) @ T
-    S = T.T @ np.diag(terminal) @ T
+    Q_run = np.einsum('ai,sa,aj->sij', T, running, T)
+    S = np.einsum('ai,sa,aj->sij', T, terminal, T)
     A, B = plant.A, plant.B_A
     n = A.shape[0]
-    L_A = np.empty((horizon - 1, 1, n))
+    L_A = np.empty((running.shape[0], horizon - 1, 1, n))
     for t in range(horizon - 2, -1, -1):
         A_t = A if human_gains is None else A - plant.B_H @ human_gains[t]
         SB = S @ B
         # Scalar input: (r + B'SB) is 1 x 1; dividing avoids a solve with weights up to 1e30.
-        L_t = (SB.T @ A_t) / (r_A + (B.T @ SB)[0, 0])
-        L_A[t] = L_t
+        L_t = (SB.mT @ A_t) / (r_A + B.T @ SB)
+        L_A[:, t] = L_t
         # Joseph form: a sum of PSD terms. The short form Q + A'S(A - BL) cancels catastrophically
         # once S is ~1e16 times Q (weights up to 1e30 are in the search box).
         closed = A_t - B @ L_t
-        S = Q_run + r_A * L_t.T @ L_t + closed.T @ S @ closed
-        S = 0.5 * (S + S.T)
-    return L_A
+        S = Q_run + r_A * L_t.mT @ L_t + closed.mT @ S @ closed
+        S = 0.5 * (S + S.mT)
+    return L_A if len(shape) == 2 else L_A[0]
 
 
 def automation_estimator(

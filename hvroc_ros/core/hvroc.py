@@ -27,7 +27,11 @@ from hvroc_ros.core.automation import (
 )
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.core.human import HumanModel
-from hvroc_ros.core.moments import Moments, control_energy, propagate_moments
+from hvroc_ros.core.moments import (
+    Moments,
+    control_energy,
+    propagate_moments_batch,
+)
 from hvroc_ros.core.plant import P_REF, P, Plant
 
 N_WEIGHTS = 4
@@ -58,7 +62,8 @@ class HvrocSettings:
     seed : int
         Seed of the optimiser.
     workers : int
-        Processes for the population evaluation (1 = serial).
+        Processes for the population evaluation (1: the whole population is evaluated as one
+        batch in this process).
     """
 
     s: np.ndarray
@@ -162,22 +167,27 @@ class _Objective:
         self.K_A = automation_estimator(
             model.plant, model.problem, solution.L, model.moments, settings.measurement_std
         )
+        self.evaluations = 0  # weight vectors evaluated (scipy counts a batch as one call)
 
-    def gains(self, log10_weights: np.ndarray) -> AutomationGains:
+    def gains(self, log10_weights: np.ndarray) -> list[AutomationGains]:
+        """Gains for log10 weight rows (S, 4), solved together."""
         weights = 10.0 ** np.asarray(log10_weights, dtype=float)
         model = self.model
         L_A = automation_lqr(
             model.plant,
-            weights[:2],
-            weights[2:],
+            weights[:, :2],
+            weights[:, 2:],
             model.problem.horizon,
             human_gains=model.solution.L if self.settings.aware else None,
         )
-        return AutomationGains(L_A, self.K_A, model.solution.L)
+        return [AutomationGains(L, self.K_A, model.solution.L) for L in L_A]
 
-    def moments(self, gains: AutomationGains) -> Moments:
+    def moments(self, gains: list[AutomationGains]) -> list[Moments]:
+        """Coupled moments of each gains, propagated together."""
         plant, problem, human = self.model.plant, self.model.problem, self.model.solution
-        return propagate_moments(coupled_loop(plant, problem, human.L, human.K, gains))
+        return propagate_moments_batch(
+            [coupled_loop(plant, problem, human.L, human.K, each) for each in gains]
+        )
 
     def ratios(self, gains: AutomationGains, moments: Moments) -> Ratios:
         reference, N = self.reference, self.model.problem.horizon
@@ -204,23 +214,35 @@ class _Objective:
             + settings.s_eff * ratios.effort
         )
 
-    def __call__(self, log10_weights: np.ndarray) -> float:
+    def __call__(self, log10_weights: np.ndarray) -> float | np.ndarray:
+        """J of log10 weights (4,), or of each column of (4, S): scipy's vectorized form."""
+        weights = np.asarray(log10_weights, dtype=float)
         with np.errstate(all='ignore'):
-            gains = self.gains(log10_weights)
-            value = self.value(self.ratios(gains, self.moments(gains)))
-        return value if np.isfinite(value) else _DIVERGED
+            gains = self.gains(weights.reshape(N_WEIGHTS, -1).T)
+            self.evaluations += len(gains)
+            values = np.array([
+                self.value(self.ratios(each, moments))
+                for each, moments in zip(gains, self.moments(gains), strict=True)
+            ])
+        values = np.where(np.isfinite(values), values, _DIVERGED)
+        return values if weights.ndim == 2 else float(values[0])
+
+    def result(self, log10_weights: np.ndarray, evaluations: int) -> 'HvrocResult':
+        """Gains, coupled moments, ratios and objective of one weight vector (4,)."""
+        (gains,) = self.gains(log10_weights[np.newaxis])
+        (moments,) = self.moments([gains])
+        ratios = self.ratios(gains, moments)
+        return HvrocResult(
+            gains, log10_weights, self.value(ratios), ratios, moments, evaluations
+        )
 
 
 def evaluate(
     model: HumanModel, settings: HvrocSettings, log10_weights: np.ndarray
 ) -> HvrocResult:
     """Gains, coupled moments, ratios and objective for given log10 weights (4,)."""
-    objective = _Objective(model, settings)
     weights = as_array(log10_weights, (N_WEIGHTS,), 'log10_weights')
-    gains = objective.gains(weights)
-    moments = objective.moments(gains)
-    ratios = objective.ratios(gains, moments)
-    return HvrocResult(gains, weights, objective.value(ratios), ratios, moments, 1)
+    return _Objective(model, settings).result(weights, 1)
 
 
 def ratios_with_gains(
@@ -231,7 +253,7 @@ def ratios_with_gains(
     E.g. gains synthesised for an identified model, evaluated with the true one.
     """
     objective = _Objective(model, settings)
-    return objective.ratios(gains, objective.moments(gains))
+    return objective.ratios(gains, objective.moments([gains])[0])
 
 
 def synthesize(
@@ -250,7 +272,9 @@ def synthesize(
     Returns
     -------
     HvrocResult
-        Reproducible for a given ``settings.seed`` (also with several workers).
+        Reproducible for a given ``settings.seed``, and the same for any ``settings.workers``:
+        each generation is evaluated as a whole (deferred updating), in one batch or by the
+        worker processes.
     """
     objective = _Objective(model, settings)
     bounds = [tuple(settings.bounds_log10)] * N_WEIGHTS
@@ -271,7 +295,8 @@ def synthesize(
         polish=False,
         tol=1e-8,
         workers=settings.workers,
-        updating='deferred' if settings.workers != 1 else 'immediate',
+        updating='deferred',
+        vectorized=settings.workers == 1,
         callback=generation_done,
     )
     polished = scipy.optimize.minimize(
@@ -280,17 +305,9 @@ def synthesize(
     if progress is not None:
         progress(settings.maxiter + 1)
     best = polished if polished.fun < result.fun else result
-    gains = objective.gains(best.x)
-    moments = objective.moments(gains)
-    ratios = objective.ratios(gains, moments)
-    return HvrocResult(
-        gains,
-        np.asarray(best.x),
-        objective.value(ratios),
-        ratios,
-        moments,
-        int(result.nfev + polished.nfev),
-    )
+    # Worker processes evaluate copies of the objective; scipy counts theirs (not a batch's).
+    in_workers = 0 if settings.workers == 1 else int(result.nfev)
+    return objective.result(np.asarray(best.x), objective.evaluations + in_workers)
 
 
 def end_variance_floor(plant: Plant, Omega_xi: np.ndarray) -> float:
