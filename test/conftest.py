@@ -46,14 +46,31 @@ SERIAL = (
 )
 # Tests that read the one shared study (test/shared_study.py) go to one worker, so it runs once.
 SHARED_STUDY_GROUP = 'shared_study'
+# The groups that take minutes, longest first (measured: README, issue 17): the workers take them
+# first, so the two finish together (tools/run_tests.sh keeps this order: --no-loadscope-reorder).
+LONGEST_GROUPS = (
+    SHARED_STUDY_GROUP,
+    'test/cohort/test_cohort.py',
+    'test/study/test_study_e2e.py',
+    'test/core/test_isoc.py',
+    'test/session/test_session_e2e.py',
+    'test/session/test_session_robot_e2e.py',
+    'test/test_cli_outputs.py',
+    'test/run/test_inprocess.py',
+    'test/test_cli.py',
+)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Mark the SERIAL tests; put each module's tests on one worker (its module-scoped
-    sessions then run once), and every reader of the shared study on one worker."""
+    sessions then run once), every reader of the shared study on one worker, and the
+    LONGEST_GROUPS first."""
+    groups = {}
     for item in items:
         if item.nodeid.startswith(SERIAL):
             item.add_marker(pytest.mark.serial)
         shared = 'finished_study' in getattr(item, 'fixturenames', ())
-        group = SHARED_STUDY_GROUP if shared else item.nodeid.split('::')[0]
-        item.add_marker(pytest.mark.xdist_group(group))
+        groups[item.nodeid] = SHARED_STUDY_GROUP if shared else item.nodeid.split('::')[0]
+        item.add_marker(pytest.mark.xdist_group(groups[item.nodeid]))
+    rank = {group: index for index, group in enumerate(LONGEST_GROUPS)}
+    items.sort(key=lambda item: rank.get(groups[item.nodeid], len(rank)))

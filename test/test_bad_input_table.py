@@ -4,18 +4,15 @@ Each case runs ``hvroc_ros.cli`` as ``python -m hvroc_ros.cli`` would, in a proc
 with its own copy of the inputs, and must end with exit code 2, exactly one stderr line
 ``hvroc <command>: error: ...`` that names the file, key or option, and no file created or
 changed in its folder. To stay fast on two cores the processes are forked from a few drivers
-that import the package once (``python -m test.test_bad_input_table`` is a driver); the output
-path cases of test/test_cli_outputs.py are not repeated here.
+that import the package once (test/cli_fork.py); the output path cases of
+test/test_cli_outputs.py are not repeated here.
 """
 
 import json
 import os
-import runpy
 import shutil
-import signal
 import subprocess
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -26,7 +23,6 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 DRIVERS = 4
-CASE_TIMEOUT_S = 20.0  # a refusal takes a second; more means the command started work
 
 
 @dataclass(frozen=True)
@@ -378,63 +374,7 @@ def cases() -> list[Case]:
 TABLE = cases()
 
 
-# -- running: a driver forks one process per case after importing the package once ------------
-
-
-def _run_in_child(argv: list[str], cwd: str, stdout: str, stderr: str) -> int:
-    """Fork, run ``python -m hvroc_ros.cli argv`` in the child, return its exit code."""
-    pid = os.fork()
-    if pid == 0:  # pragma: no cover (the child)
-        code = 70
-        try:
-            os.chdir(cwd)
-            for fd, path in ((1, stdout), (2, stderr)):
-                os.dup2(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600), fd)
-            os.dup2(os.open(os.devnull, os.O_RDONLY), 0)
-            sys.argv = ['hvroc', *argv]
-            sys.modules.pop('hvroc_ros.cli')  # run as __main__, as -m does; its imports stay
-            try:
-                runpy.run_module('hvroc_ros.cli', run_name='__main__', alter_sys=True)
-                code = 0
-            except SystemExit as done:
-                code = done.code if isinstance(done.code, int) else 1
-        finally:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(code)
-    deadline = time.monotonic() + CASE_TIMEOUT_S
-    while time.monotonic() < deadline:
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if done:
-            return os.waitstatus_to_exitcode(status)
-        time.sleep(0.02)
-    os.kill(pid, signal.SIGKILL)  # it did work instead of refusing: the case fails
-    os.waitpid(pid, 0)
-    return -signal.SIGKILL
-
-
-# What the commands import only once they run (lazily, or in the forked child each time).
-PRELOADED = ('hvroc_ros.workflow', 'hvroc_ros.study.procedure', 'hvroc_ros.nodes.task_scheduler',
-             'hvroc_ros.replay.source', 'hvroc_ros.run.runner')
-
-
-def _drive() -> None:
-    """Driver: read ``[[argv, stdout, stderr], ...]`` as JSON on stdin, print the exit codes."""
-    import importlib
-
-    from hvroc_ros.cli import build_parser
-
-    build_parser()  # imports every command module once, before the forks
-    for name in PRELOADED:
-        importlib.import_module(name)
-
-    jobs = json.load(sys.stdin)
-    codes, seconds = [], []
-    for argv, out, err in jobs:
-        started = time.monotonic()
-        codes.append(_run_in_child(argv, str(REPO), out, err))
-        seconds.append(round(time.monotonic() - started, 2))
-    print(json.dumps([codes, seconds]))
+# -- running: a few drivers fork one process per case (test/cli_fork.py) ----------------------
 
 
 def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
@@ -470,21 +410,21 @@ def results(tmp_path_factory) -> dict[str, tuple[Case, Result, Path]]:
     for screen in ('DISPLAY', 'WAYLAND_DISPLAY'):  # the no-screen cases must find none
         env.pop(screen, None)
 
-    def drive(chunk: list) -> list[int]:
+    def drive(chunk: list) -> list[list]:
+        lines = ''.join(json.dumps([argv, str(REPO), out, err]) + '\n' for argv, out, err in chunk)
         done = subprocess.run(
-            [sys.executable, '-m', 'test.test_bad_input_table'], input=json.dumps(chunk),
+            [sys.executable, '-m', 'test.cli_fork'], input=lines,
             capture_output=True, text=True, cwd=REPO, env=env, timeout=300, check=True,
         )
-        return json.loads(done.stdout.splitlines()[-1])
+        return [json.loads(line) for line in done.stdout.splitlines()]
 
     with ThreadPoolExecutor(DRIVERS) as pool:
-        codes, seconds = zip(*pool.map(drive, chunks), strict=True)
-    slow = sorted(((seconds[i % DRIVERS][i // DRIVERS], case.id) for i, case in enumerate(TABLE)),
-                  reverse=True)[:15]
-    print('slowest cases:', slow)
+        answers = list(pool.map(drive, chunks))
+    answer = {case.id: answers[i % DRIVERS][i // DRIVERS] for i, case in enumerate(TABLE)}
+    print('slowest cases:', sorted(((answer[c][1], c) for c in answer), reverse=True)[:15])
     outcome = {}
     for index, case in enumerate(TABLE):
-        code = codes[index % DRIVERS][index // DRIVERS]
+        code = answer[case.id][0]
         folder = folders[case.id]
         after = _snapshot(folder)
         changed = sorted(k for k in after.keys() | before[case.id].keys()
@@ -513,7 +453,3 @@ def test_bad_input_ends_in_one_line_and_changes_nothing(results, case_id):
     for name in case.names.format(d=folder).split('|'):
         assert name in lines[0], (name, lines[0])
     assert result.changed == [], result.changed
-
-
-if __name__ == '__main__':
-    _drive()

@@ -1,14 +1,16 @@
 """Output paths of every writing subcommand are checked before any work (issue 12).
 
 Bad output paths end with exit code 2, one stderr line naming the option and the path, and no
-new file. The tests run as root, for whom chmod does not make a folder read-only, so the
-"folder not writable" case uses /proc, where nobody can create files.
+new file. Each case runs ``python -m hvroc_ros.cli`` in a process forked from a driver that
+imported the package once (test/cli_fork.py). The tests run as root, for whom chmod does not
+make a folder read-only, so the "folder not writable" case uses /proc, where nobody can create
+files.
 """
 
+import itertools
 import os
 import stat
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -16,6 +18,7 @@ import pytest
 from hvroc_ros.cli import SUBCOMMANDS, build_parser
 from hvroc_ros.commands._run import output_root
 from hvroc_ros.io.paths import config_file
+from test.cli_fork import REPO, run_case, start_driver
 
 PAPER = str(config_file('subject_paper.yaml'))
 
@@ -41,10 +44,20 @@ CASES = {
 }
 
 
-def hvroc(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, '-m', 'hvroc_ros.cli', *args], capture_output=True, text=True, timeout=120
-    )
+@pytest.fixture(scope='module')
+def hvroc(tmp_path_factory):
+    """Return a function running ``hvroc ARGS...`` as its own process; the logs live apart."""
+    driver = start_driver()
+    logs = tmp_path_factory.mktemp('cli_logs')
+    cases = itertools.count()
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        code, out, err, _ = run_case(driver, list(args), REPO, logs / str(next(cases)))
+        return subprocess.CompletedProcess(args, code, out, err)
+
+    yield run
+    driver.stdin.close()
+    assert driver.wait(timeout=30) == 0
 
 
 def tree(root: Path) -> set[tuple[str, int]]:
@@ -62,8 +75,8 @@ def output_cases():
 
 
 @pytest.mark.parametrize(('command', 'option', 'others', 'path', 'reason'), list(output_cases()))
-def test_bad_output_path_is_refused_before_any_work(tmp_path, command, option, others, path,
-                                                    reason):
+def test_bad_output_path_is_refused_before_any_work(hvroc, tmp_path, command, option, others,
+                                                    path, reason):
     (tmp_path / 'a_file').write_text('x')
     (tmp_path / 'a_folder').mkdir()
     before = tree(tmp_path)
@@ -78,7 +91,7 @@ def test_bad_output_path_is_refused_before_any_work(tmp_path, command, option, o
     assert tree(tmp_path) == before
 
 
-def test_bad_input_after_the_root_check_leaves_no_folder(tmp_path):
+def test_bad_input_after_the_root_check_leaves_no_folder(hvroc, tmp_path):
     out = tmp_path / 'new' / 'root'
     result = hvroc(
         'session', '--participant', 'P01', '--condition', 'low', '--sim-human', '--out', str(out)
@@ -123,7 +136,7 @@ def test_transition_starting_with_a_minus_as_the_readme_writes_it(tmp_path, comm
     assert args.transition == (0.12, -0.12)
 
 
-def test_transition_starting_with_a_minus_through_the_entry_point(tmp_path):
+def test_transition_starting_with_a_minus_through_the_entry_point(hvroc, tmp_path):
     result = hvroc('identify', str(tmp_path / 'no-bag'), '--transition', '-0.12:0.12',
                    '--out', str(tmp_path / 'subject.yaml'))
     assert result.returncode == 2

@@ -19,7 +19,7 @@ print(f"run_tests: baseline {time.perf_counter() - t:.2f} s (a plain Python loop
 }
 baseline
 parallel=0
-.venv/bin/python -m pytest -n 2 --dist loadgroup -m 'not serial' "$@" || parallel=$?
+.venv/bin/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder -m 'not serial' "$@" || parallel=$?
 serial=0
 .venv/bin/python -m pytest -m serial "$@" || serial=$?
 baseline

@@ -1,6 +1,11 @@
 """End to end: `hvroc session` runs the node graph (one process per node, real DDS), records it,
 and the recorded reaches have the exact moments of the core.
 
+Two kinds of session: seeded lockstep sessions over DDS, short, whose bags must hold exactly
+the numbers of the node logic run without ROS (and of the same seed again); and long ones of
+the same seeds on the in-process transport (the same node classes and recorder, without DDS),
+whose 100 analysed reaches must have the core's moments. The long runs begin with the short
+runs' trials, value for value (checked here), so the DDS recording has those moments too.
 The bag is read back with mcap_ros2 (independent of the recorder's mcap writer and of the
 package's rosbags-based reader), cut into trials by the task events and re-referenced to each
 trial's first sample. Tolerances: mean z-scores against the exact standard error, variance
@@ -11,6 +16,7 @@ numbers are reproducible; the measured values are printed (pytest -s).
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +40,8 @@ from test.session.helpers import (
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 TRIALS = 200  # alternating: 100 analysed reaches -0.12 -> +0.12
-SHORT_TRIALS = 40
+DDS_TRIALS = 40
+SHORT_TRIALS = 20
 HOLD = {'task_scheduler': {'hold_time': 0.05}}
 ALPHA = 1e-4
 CHECK_T = (25, 50, 75, 99)
@@ -106,38 +113,18 @@ def model():
 def sessions(tmp_path_factory):
     root = tmp_path_factory.mktemp('study')
     gains = write_test_gains(root / 'low.npz', variability='low')
+    human = {'participant': 'S01', 'condition': 'human', 'seed': 1}
+    low = {'participant': 'S01', 'condition': 'low', 'seed': 2, 'gains': gains}
     runs = {
-        'human': SessionSpec(
-            'S01', 'human', root, trials=TRIALS, seed=1, overrides=HOLD,
-            robot=False, timeout_s=120
-        ),
-        'repeat': SessionSpec(
-            'S01',
-            'human',
-            root,
-            session=2,
-            trials=SHORT_TRIALS,
-            seed=1,
-            overrides=HOLD,
-            robot=False,
-            timeout_s=60,
-        ),
-        'low': SessionSpec(
-            'S01',
-            'low',
-            root,
-            session=3,
-            gains=gains,
-            trials=TRIALS,
-            seed=2,
-            overrides=HOLD,
-            robot=False,
-            timeout_s=120,
-        ),
+        'human': SessionSpec(**human, out=root, trials=TRIALS, transport='inprocess'),
+        'low': SessionSpec(**low, out=root, session=2, trials=TRIALS, transport='inprocess'),
+        'human_dds': SessionSpec(**human, out=root, session=3, trials=DDS_TRIALS),
+        'repeat_dds': SessionSpec(**human, out=root, session=4, trials=SHORT_TRIALS),
+        'low_dds': SessionSpec(**low, out=root, session=5, trials=DDS_TRIALS),
     }
     results = {}
     for name, spec in runs.items():
-        result = run_session(spec)
+        result = run_session(replace(spec, overrides=HOLD, robot=False, timeout_s=120))
         print(f'\n{result.summary}')
         assert result.ok, result.summary
         results[name] = (result, read_bag(result.bag))
@@ -145,7 +132,7 @@ def sessions(tmp_path_factory):
 
 
 def test_session_records_the_contract(sessions):
-    result, data = sessions['human']
+    result, data = sessions['human_dds']
     assert data['topics']['/hvroc/state'] == 'sensor_msgs/msg/JointState'
     assert data['topics']['/hvroc/human/wrench'] == 'geometry_msgs/msg/WrenchStamped'
     assert data['topics']['/hvroc/automation/wrench'] == 'geometry_msgs/msg/WrenchStamped'
@@ -165,7 +152,7 @@ def test_session_records_the_contract(sessions):
     assert len(data['human']) == len(data['automation']) == steps + 1
     assert set(data['automation'].values()) == {0.0}  # condition human
     phases = [e['phase'] for e in data['events']]
-    assert phases.count('start') == phases.count('end') == TRIALS
+    assert phases.count('start') == phases.count('end') == DDS_TRIALS
     (finished,) = [e for e in data['events'] if e['phase'] == 'finished']
     assert finished['step'] == steps and finished['due_ns'] == max(data['state'])
     for event in data['events']:
@@ -185,31 +172,39 @@ def test_human_only_moments_match_the_core(sessions, model):
 @pytest.mark.parametrize('name, seed', [('human', 1), ('low', 2)])
 def test_graph_computes_exactly_the_node_logic(sessions, model, name, seed):
     """Over DDS, in lockstep, the graph records the same numbers as its logic run in-process."""
-    _, data = sessions[name]
+    _, data = sessions[f'{name}_dds']
     gains = fixed_weight_gains(model) if name == 'low' else None
-    _, _, states = pure_session(model, gains, TRIALS, seed=seed, hold=0.05)
+    _, _, states = pure_session(model, gains, DDS_TRIALS, seed=seed, hold=0.05)
     assert sorted(states) == sorted(data['state'])
     assert all(states[s] == data['state'][s] for s in states)
 
 
-def test_same_seed_records_identical_values(sessions):
-    _, first = sessions['human']
-    _, again = sessions['repeat']
-    assert len(again['state']) > 4000
-    # Up to the short run's last sample: after it the long run goes on with the next trial.
+@pytest.mark.parametrize('name', ['human', 'low'])
+def test_the_long_runs_begin_with_the_dds_runs_values(sessions, name):
+    """The moments below are of the DDS recordings' seeds: their trials begin the long runs."""
+    assert_begins_with(sessions[f'{name}_dds'][1], sessions[name][1], DDS_TRIALS)
+
+
+def assert_begins_with(short: dict, long: dict, trials: int) -> None:
+    """The shorter run's values are the longer run's, up to the shorter run's last sample (after
+    it the longer run goes on with the next trial), and so are its trials' start positions."""
     last = max(
         e['due_ns'] + (e['samples'] - 1) * round(e['dt'] * 1e9)
-        for e in again['events']
+        for e in short['events']
         if e['phase'] == 'end'
     )
     for key in ('state', 'human', 'automation'):
-        common = sorted(s for s in again[key] if s <= last)
-        assert common and all(stamp in first[key] for stamp in common)
-        assert [again[key][s] for s in common] == [first[key][s] for s in common], key
-    starts = [e for e in again['events'] if e['phase'] == 'start']
+        common = sorted(s for s in short[key] if s <= last)
+        assert len(common) > trials * 100 and all(stamp in long[key] for stamp in common)
+        assert [short[key][s] for s in common] == [long[key][s] for s in common], key
+    starts = [e for e in short['events'] if e['phase'] == 'start']
     assert [e['position'] for e in starts] == [
-        e['position'] for e in first['events'] if e['phase'] == 'start'
-    ][:SHORT_TRIALS]
+        e['position'] for e in long['events'] if e['phase'] == 'start'
+    ][:trials]
+
+
+def test_same_seed_records_identical_values(sessions):
+    assert_begins_with(sessions['repeat_dds'][1], sessions['human_dds'][1], SHORT_TRIALS)
 
 
 def test_low_gains_lower_the_peak_variance_as_predicted(sessions, model):
