@@ -19,7 +19,10 @@ and what the bridge published to the mass (``/hvroc/human/wrench``). Per session
   simulated participant's force changes every step, so the raw residual is mostly the
   filter's smoothing, not noise;
 - ``quiet``: where the applied force has been steady for 0.2 s (between reaches), the offset
-  (the bias at rest) and the noise of published - applied, free of timing jitter.
+  (the bias at rest) and the noise of published - applied, free of timing jitter: as its
+  standard deviation (``noise_rms_n``) and as 1.4826 times its median absolute deviation
+  (``noise_robust_n``, the same for Gaussian noise), which the few samples a stalled machine
+  puts at a wrong receive time do not move.
 
 Time bases: the applied force at its receive time (the recorder hears sim_human's message when
 the driver does), the published force at its stamp, the driver's measurement time on the same
@@ -168,6 +171,9 @@ def first_order_fit(
     }
 
 
+MAD_TO_SIGMA = 1.4826  # 1 / Phi^-1(3/4): the MAD of Gaussian noise times this is its sigma
+
+
 def quiet_parity(
     applied: ForceSeries, published: ForceSeries, times_ns: np.ndarray, measured: np.ndarray
 ) -> dict[str, float]:
@@ -189,11 +195,15 @@ def quiet_parity(
     difference = measured[quiet] - held[ends[quiet] + width]
     if difference.size < MIN_SAMPLES:
         return {'samples': int(difference.size), 'offset_n': float('nan'),
-                'noise_rms_n': float('nan')}
+                'noise_rms_n': float('nan'), 'noise_robust_n': float('nan')}
+    # In CI a stalled recorder once put 3 of 516 quiet samples 6-18 N off (a reach's end at a
+    # wrong receive time): the standard deviation went from 1.05 to 1.45 N, the MAD's stayed.
+    deviation = np.abs(difference - np.median(difference))
     return {
         'samples': int(difference.size),
         'offset_n': float(difference.mean()),
         'noise_rms_n': float(difference.std()),
+        'noise_robust_n': float(MAD_TO_SIGMA * np.median(deviation)),
     }
 
 

@@ -144,6 +144,8 @@ def test_parity_recovers_the_emulated_filter_bias_and_noise(robot, q0):
     # Between reaches: the bias at rest and the noise, without any model.
     assert figures['quiet']['offset_n'] == pytest.approx(expected_bias, abs=0.1)
     assert figures['quiet']['noise_rms_n'] == pytest.approx(expected_noise, rel=0.1)
+    # Gaussian noise without stalls: its MAD gives the same sigma (a less efficient estimate).
+    assert figures['quiet']['noise_robust_n'] == pytest.approx(expected_noise, rel=0.15)
     # The raw cross-correlation lag depends on the force's spectrum (a random walk here):
     # short of the group delay, never beyond it plus a cycle.
     assert 0.5 * group_delay <= figures['lag_s'] <= group_delay + period
