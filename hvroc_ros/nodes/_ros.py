@@ -7,6 +7,7 @@ while ``spin_once`` works.
 """
 
 import os
+import signal
 import struct
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -314,9 +315,29 @@ def event_message(text: str) -> String:
     return String(data=text)
 
 
+def stop_on_signals() -> Callable[[], bool]:
+    """Replace rclpy's SIGINT and SIGTERM handlers: the first signal asks, a second interrupts.
+
+    Returns whether a stop was asked. rclpy's handler raises KeyboardInterrupt wherever the node
+    is, also inside a callback, where the executor logs it as an error (in CI the bridge's
+    "Exception in 'subscriptions' callback" reached /rosout and the bag), and shuts the context
+    down before the node's last log lines. The display node does the same between frames.
+    """
+    asked: list[int] = []
+
+    def handler(signum: int, frame: object) -> None:
+        if asked:
+            raise KeyboardInterrupt
+        asked.append(signum)
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return lambda: bool(asked)
+
+
 def spin_forever(node: Node, executor: Executor) -> bool:
-    """Drive a node until shutdown."""
-    spin_until(executor, lambda: False)
+    """Drive a node until SIGINT, SIGTERM or shutdown, ending between callbacks."""
+    spin_until(executor, stop_on_signals())
     return True
 
 

@@ -44,7 +44,7 @@ from hvroc_ros.nodes._robot import (
     ROBOT_PARAMETERS,
     RobotNode,
 )
-from hvroc_ros.nodes._ros import ns_to_stamp, run_node, spin_until
+from hvroc_ros.nodes._ros import ns_to_stamp, run_node, spin_until, stop_on_signals
 from hvroc_ros.robot.driver_emulator import DriverSample, EmulatedArm, EmulatorSettings
 from hvroc_ros.robot.model import base_frame, start_configuration
 from hvroc_ros.robot.tracking import unit_direction
@@ -216,7 +216,8 @@ def main(args: list[str] | None = None) -> None:
 
     def drive(node: DriverEmulator, executor: Executor) -> bool:
         node.connect(executor)
-        spin_until(executor, lambda: bool(node.arm.cut))
+        stopped = stop_on_signals()
+        spin_until(executor, lambda: bool(node.arm.cut) or stopped())
         cut.append(node.arm.cut)
         return True
 
