@@ -176,6 +176,7 @@ def coupled_loop(
     L_H: np.ndarray,
     K_H: np.ndarray,
     gains: AutomationGains,
+    human: LinearStochasticSystem | None = None,
 ) -> LinearStochasticSystem:
     """Build the human-automation closed loop over z = [x, xhat_H, xhat_A] for any gains.
 
@@ -190,6 +191,9 @@ def coupled_loop(
     L_H : (N-1, 1, n) ndarray
     K_H : (N-1, n, k) ndarray
     gains : AutomationGains
+    human : LinearStochasticSystem, optional
+        ``human_loop(problem, L_H, K_H)``, if already built: the synthesis couples many gains
+        with one human.
 
     Returns
     -------
@@ -200,7 +204,7 @@ def coupled_loop(
         raise DimensionError(
             f'gains: cover {gains.horizon} samples but the human model {L_H.shape[0] + 1}'
         )
-    human = human_loop(problem, L_H, K_H)
+    human = human_loop(problem, L_H, K_H) if human is None else human
     n = plant.A.shape[0]
     steps = L_H.shape[0]
     nz = 3 * n

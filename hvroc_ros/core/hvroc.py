@@ -27,11 +27,7 @@ from hvroc_ros.core.automation import (
 )
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.core.human import HumanModel
-from hvroc_ros.core.moments import (
-    Moments,
-    control_energy,
-    propagate_moments_batch,
-)
+from hvroc_ros.core.moments import Moments, control_energy, human_loop, propagate_moments_batch
 from hvroc_ros.core.plant import P_REF, P, Plant
 
 N_WEIGHTS = 4
@@ -168,6 +164,7 @@ class _Objective:
             model.plant, model.problem, solution.L, model.moments, settings.measurement_std
         )
         self.evaluations = 0  # weight vectors evaluated (scipy counts a batch as one call)
+        self.human_loop = human_loop(model.problem, solution.L, solution.K)
 
     def gains(self, log10_weights: np.ndarray) -> list[AutomationGains]:
         """Gains for log10 weight rows (S, 4), solved together."""
@@ -185,9 +182,10 @@ class _Objective:
     def moments(self, gains: list[AutomationGains]) -> list[Moments]:
         """Coupled moments of each gains, propagated together."""
         plant, problem, human = self.model.plant, self.model.problem, self.model.solution
-        return propagate_moments_batch(
-            [coupled_loop(plant, problem, human.L, human.K, each) for each in gains]
-        )
+        return propagate_moments_batch([
+            coupled_loop(plant, problem, human.L, human.K, each, self.human_loop)
+            for each in gains
+        ])
 
     def ratios(self, gains: AutomationGains, moments: Moments) -> Ratios:
         reference, N = self.reference, self.model.problem.horizon
