@@ -55,7 +55,6 @@ LONGEST_GROUPS = (
     'test/core/test_isoc.py',
     'test/session/test_session_e2e.py',
     'test/session/test_session_robot_e2e.py',
-    'test/test_cli_outputs.py',
     'test/run/test_inprocess.py',
     'test/test_cli.py',
 )

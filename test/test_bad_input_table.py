@@ -11,8 +11,6 @@ test/test_cli_outputs.py are not repeated here.
 import json
 import os
 import shutil
-import subprocess
-import sys
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -20,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+
+from test.cli_fork import start_driver
 
 REPO = Path(__file__).resolve().parents[1]
 DRIVERS = 4
@@ -406,17 +406,16 @@ def results(tmp_path_factory) -> dict[str, tuple[Case, Result, Path]]:
         argv = [word.format(d=folder) for word in case.argv]
         jobs.append((argv, str(logs / f'{index}.out'), str(logs / f'{index}.err')))
     chunks = [jobs[i::DRIVERS] for i in range(DRIVERS)]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env = dict(os.environ)
     for screen in ('DISPLAY', 'WAYLAND_DISPLAY'):  # the no-screen cases must find none
         env.pop(screen, None)
 
     def drive(chunk: list) -> list[list]:
         lines = ''.join(json.dumps([argv, str(REPO), out, err]) + '\n' for argv, out, err in chunk)
-        done = subprocess.run(
-            [sys.executable, '-m', 'test.cli_fork'], input=lines,
-            capture_output=True, text=True, cwd=REPO, env=env, timeout=300, check=True,
-        )
-        return [json.loads(line) for line in done.stdout.splitlines()]
+        driver = start_driver(env)
+        answers, _ = driver.communicate(lines, timeout=300)
+        assert driver.returncode == 0, driver.returncode
+        return [json.loads(line) for line in answers.splitlines()]
 
     with ThreadPoolExecutor(DRIVERS) as pool:
         answers = list(pool.map(drive, chunks))
