@@ -144,6 +144,9 @@ class DisplayNode(Node):
             caption='hvroc participant display',
             pilot_input=kind,
         )
+        self.get_logger().info(
+            f'display open: {params["mode"]} on SDL\'s {self._renderer.driver} video driver'
+        )
         self._blocks: dict[int, Block] = {}
         self._cursor_m: float | None = None
         self._handle = (params['initial_position'], 0.0)  # p [m], v [m/s] the pilot pushes

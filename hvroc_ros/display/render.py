@@ -10,6 +10,7 @@ floats so that its geometry is exact.
 
 import os
 import sys
+import time
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,8 @@ from hvroc_ros.io.files import atomic_writer
 MODES = ('headless', 'windowed', 'fullscreen')
 # SDL drivers that open no screen: a windowed display on them would show nobody anything.
 NO_SCREEN_DRIVERS = ('dummy', 'offscreen')
+SCREEN_ATTEMPTS = 3  # tries to reach the screen before giving up (see init_screen_video)
+SCREEN_RETRY_S = 1.0
 
 
 class RenderError(HvrocError, RuntimeError):
@@ -88,6 +91,45 @@ def _draw_one(pygame: Any, surface: Any, primitive: Primitive) -> None:
         raise RenderError(f'cannot draw {type(primitive).__name__}')
 
 
+def init_screen_video(pygame: Any) -> None:
+    """Initialise SDL's video on a driver that shows a screen.
+
+    Where SDL cannot reach the X server or the Wayland compositor and no driver was chosen, it
+    falls back to its offscreen driver, which draws into memory: a window there is shown to
+    nobody. In CI a display node once did so while its session's own check, seconds before,
+    had reached the same X server: the block ran at 60 frames/s with no window on the screen.
+    So a fallback is tried again :data:`SCREEN_ATTEMPTS` times, a second apart, then refused.
+
+    Raises
+    ------
+    RenderError
+        If SDL's video cannot be initialised or gives only a driver that shows no screen.
+    """
+    chosen = os.environ.get('SDL_VIDEODRIVER')
+    driver = None
+    for attempt in range(1 if chosen else SCREEN_ATTEMPTS):
+        if attempt:
+            time.sleep(SCREEN_RETRY_S)
+        try:
+            pygame.display.init()
+        except pygame.error as exc:
+            raise RenderError(f'no display available for a window ({exc}; is DISPLAY set?)'
+                              ) from None
+        driver = pygame.display.get_driver()
+        if driver not in NO_SCREEN_DRIVERS:
+            return
+        pygame.display.quit()
+    where = ', '.join(
+        f'{name}={os.environ[name]!r}' for name in ('DISPLAY', 'WAYLAND_DISPLAY')
+        if os.environ.get(name)
+    ) or 'neither DISPLAY nor WAYLAND_DISPLAY set'
+    tries = '' if chosen else f' in {SCREEN_ATTEMPTS} tries {SCREEN_RETRY_S:g} s apart'
+    raise RenderError(
+        f'no display available for a window: SDL gave its {driver!r} video driver, which shows '
+        f'no screen{tries} ({where})'
+    )
+
+
 def screen_problem() -> str | None:
     """Return why no window can be opened here (no X server, no Wayland), or None if one can.
 
@@ -102,14 +144,11 @@ def screen_problem() -> str | None:
         return 'no display available for a window (neither DISPLAY nor WAYLAND_DISPLAY is set)'
     pygame = _pygame()
     try:
-        pygame.display.init()
-        driver = pygame.display.get_driver()
-    except pygame.error as exc:
-        return f'no display available for a window ({exc}; is DISPLAY set?)'
+        init_screen_video(pygame)
+    except RenderError as exc:
+        return str(exc)
     finally:
         pygame.display.quit()
-    if driver in NO_SCREEN_DRIVERS:
-        return f'no display available for a window (SDL video driver {driver!r})'
     return None
 
 
@@ -174,7 +213,10 @@ class Renderer:
             # screen cannot change its mode (Xvfb, a fixed panel) it only centres a window.
             flags |= pygame.FULLSCREEN | pygame.SCALED
         try:
-            pygame.display.init()
+            if mode == 'headless':
+                pygame.display.init()
+            else:
+                init_screen_video(pygame)
             self.surface = pygame.display.set_mode(
                 (config.width_px, config.height_px),
                 flags,
@@ -182,6 +224,7 @@ class Renderer:
             )
         except pygame.error as exc:
             raise RenderError(f'cannot open a {mode} display: {exc}') from None
+        self.driver = pygame.display.get_driver()
         pygame.display.set_caption(caption)
         if mode != 'headless':
             # The mouse pilot pulls the handle towards the pointer, so must see it.

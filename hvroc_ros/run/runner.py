@@ -21,6 +21,7 @@ otherwise (``discovery``, or ``$HVROC_DISCOVERY_RANGE``), on a DDS domain of the
 
 import json
 import os
+import re
 import signal
 import threading
 import time
@@ -48,6 +49,7 @@ from hvroc_ros.run.spec import (
 from hvroc_ros.run.summary import summarise, telemetry
 
 DRAIN_S = 0.5  # after the sim's last step, before the recorder is stopped
+TRACEBACK_LAST_LINE = re.compile(r'^[A-Za-z_][\w.]*(Error|Exception): ')
 
 
 @dataclass(frozen=True)
@@ -121,11 +123,21 @@ def _start(spec: SessionSpec, processes: NodeProcesses, mode: graph.Mode) -> Non
 
 
 def last_error(log: Path) -> str:
-    """Return the text of the last error a node logged (rclpy's ``[ERROR] [t] [node]: text``)."""
+    """Return the text of the last error a node logged (rclpy's ``[ERROR] [t] [node]: text``).
+
+    A node that failed while it was being built logged nothing yet: then the exception line
+    that ends its traceback (``package.module.SomeError: text``).
+    """
     if not log.exists():
         return ''
-    errors = [line for line in log.read_text(errors='replace').splitlines() if '[ERROR]' in line]
-    return errors[-1].partition(']: ')[2].strip() if errors else ''
+    lines = log.read_text(errors='replace').splitlines()
+    errors = [line for line in lines if '[ERROR]' in line]
+    if errors:
+        return errors[-1].partition(']: ')[2].strip()
+    if 'Traceback (most recent call last):' in lines:
+        raised = [line for line in lines if TRACEBACK_LAST_LINE.match(line)]
+        return raised[-1].strip() if raised else ''
+    return ''
 
 
 def _early_exit(processes: NodeProcesses, early: dict[str, int]) -> str:

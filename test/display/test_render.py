@@ -2,7 +2,11 @@
 
 import os
 import struct
+import subprocess
+import sys
+import time
 import zlib
+from pathlib import Path
 
 os.environ['SDL_VIDEODRIVER'] = 'dummy'
 os.environ.setdefault('SDL_AUDIODRIVER', 'disk')
@@ -13,7 +17,7 @@ from PIL import Image  # Pillow comes with matplotlib
 from hvroc_ros.display.render import Renderer, RenderError, render_png
 from hvroc_ros.display.scene import Block, SceneConfig, build_scene
 
-CONFIG = SceneConfig(
+CONFIG_FIELDS = dict(
     width_px=480,
     height_px=270,
     span_m=0.36,
@@ -23,7 +27,9 @@ CONFIG = SceneConfig(
     axis_from_bottom_px=60,
     block_height_px=20,
 )
+CONFIG = SceneConfig(**CONFIG_FIELDS)
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _chunks(data):
@@ -128,3 +134,31 @@ def test_bad_mode_and_path_refused(tmp_path):
             renderer.save_png(tmp_path / 'missing' / 'frame.png')
     finally:
         renderer.close()
+
+
+def test_a_window_on_a_driver_that_shows_no_screen_is_refused():
+    # This module chose SDL's dummy driver: a window there would be drawn for nobody.
+    with pytest.raises(RenderError, match="its 'dummy' video driver, which shows no screen"):
+        Renderer(CONFIG, mode='windowed')
+
+
+def test_a_window_where_sdl_falls_back_to_offscreen_is_refused_after_three_tries():
+    # No driver chosen and no X server at DISPLAY: SDL falls back to its offscreen driver (seen
+    # in CI: a session ran its display at 60 frames/s with no window on the screen).
+    env = dict(os.environ, DISPLAY=':64999', PYTHONPATH=str(REPO))
+    for name in ('SDL_VIDEODRIVER', 'WAYLAND_DISPLAY'):
+        env.pop(name, None)
+    script = (
+        'from hvroc_ros.display.render import Renderer, RenderError\n'
+        'from hvroc_ros.display.scene import SceneConfig\n'
+        'try:\n'
+        f"    Renderer(SceneConfig(**{CONFIG_FIELDS!r}), mode='windowed')\n"
+        'except RenderError as exc:\n'
+        '    print(exc)\n'
+    )
+    started = time.monotonic()
+    shown = subprocess.run([sys.executable, '-c', script], env=env, capture_output=True,
+                           text=True, timeout=60, check=True).stdout
+    assert "its 'offscreen' video driver, which shows no screen in 3 tries 1 s apart" in shown
+    assert "DISPLAY=':64999'" in shown
+    assert time.monotonic() - started > 2.0  # two waits between the three tries

@@ -94,13 +94,14 @@ def test_a_fullscreen_keyboard_pilot_fills_the_screen_and_the_keys_make_the_docu
     xdotool(env, 'windowactivate', '--sync', window)
     xdotool(env, 'key', 'space')  # any key but Escape starts the block
     time.sleep(1.0)
-    held = []  # (key, wall time pressed, wall time released) [ns]
-    for key in ('Right', 'Left'):
-        xdotool(env, 'keydown', key)
+    held = []  # (key, wall time pressed, wall time released) [ns], each taken before xdotool
+    for key in ('Right', 'Left'):  # sends it, so no sample can show it earlier
         pressed = time.time_ns()
+        xdotool(env, 'keydown', key)
         time.sleep(KEY_HOLD_S)
+        released = time.time_ns()
         xdotool(env, 'keyup', key)
-        held.append((key, pressed, time.time_ns()))
+        held.append((key, pressed, released))
         time.sleep(KEY_HOLD_S)
     shot = tmp_path / 'fullscreen.png'
     subprocess.run(['import', '-window', window, str(shot)], env=env, check=True)
@@ -126,12 +127,18 @@ def test_a_fullscreen_keyboard_pilot_fills_the_screen_and_the_keys_make_the_docu
         (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, msg.wrench.force.x)
         for _, _, msg in read_messages(bag, ['/hvroc/human/wrench'])
     ])
+    times, values = forces[:, 0], forces[:, 1]
+    settled_ns = (ramp_s + 2 * settings['dt']) * 1e9  # a ramp's length, and a sample either side
+    pushes, let_gos = [], []
     for (key, pressed, released), sign in zip(held, (1.0, -1.0), strict=True):
-        # From the press's wall time after xdotool returned: X, SDL and the 10 ms input timer
-        # add some tens of ms on a loaded machine.
-        at_full = forces[(forces[:, 0] > pressed + (ramp_s + 0.2) * 1e9)
-                         & (forces[:, 0] < released - 0.03e9), 1]
+        # X, SDL and a loaded machine delay a key by tens to hundreds of ms (0.2 s seen in a
+        # loaded run): each ramp is timed from its first changed sample.
+        push = times[(times > pressed) & (sign * values > 0)][0]
+        let_go = times[(times > push + settled_ns) & (values != sign * full)][0]
+        assert push - pressed < 1e9 and released < let_go < released + 1e9, (key, push, let_go)
+        at_full = values[(times > push + settled_ns) & (times < let_go)]
         assert len(at_full) > 8 and np.all(at_full == pytest.approx(sign * full)), (key, at_full)
-    quiet = forces[(forces[:, 0] > held[0][2] + (ramp_s + 0.2) * 1e9)
-                   & (forces[:, 0] < held[1][1] - 0.03e9), 1]
+        pushes.append(push)
+        let_gos.append(let_go)
+    quiet = values[(times > let_gos[0] + settled_ns) & (times < pushes[1])]
     assert len(quiet) > 8 and np.all(quiet == 0.0)  # released: back to 0 N

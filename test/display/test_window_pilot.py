@@ -108,11 +108,18 @@ def _column(x_m: float) -> int:
 
 
 @pytest.fixture(scope='module')
-def pilot(x_display, tmp_path_factory):
+def script():
+    """The pilot's node, closed even when the session fails (or it would hear later tests)."""
+    pilot = Pilot()
+    yield pilot
+    pilot.close()
+
+
+@pytest.fixture(scope='module')
+def pilot(x_display, script, tmp_path_factory):
     """Run the pilot session while moving the pointer; return its files and the moves made."""
     out = tmp_path_factory.mktemp('pilot')
     env = screen_env(x_display, PYTHONPATH=str(REPO))
-    script = Pilot()
     session = subprocess.Popen(
         [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P90',
          '--condition', 'human', '--input', 'mouse', '--trials', str(TRIALS), '--out',
@@ -145,7 +152,6 @@ def pilot(x_display, tmp_path_factory):
             next_shot += SHOT_EVERY_S
         time.sleep(max(MOVE_PERIOD_S - (time.monotonic() - started - elapsed), 0.0))
     stdout, stderr = session.communicate()
-    script.close()
     assert session.returncode in (0, 1), stderr[-3000:]  # 1: a node logged errors (below)
     session_dir = out / 'sub-P90' / 'ses-01'
     return {

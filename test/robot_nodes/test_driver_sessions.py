@@ -43,9 +43,14 @@ def kuka(tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def ideal(tmp_path_factory):
-    """The kuka session's participant, seed and trials through the ideal chain (iiwa_sim)."""
+    """The kuka session's participant, seed and trials through the ideal chain (iiwa_sim).
+
+    In lockstep: the reference has no timing non-idealities of its own, and no input can go
+    stale in it. In CI, a realtime reference on a stalled VM once had too few valid reaches
+    for the comparison (a stale input invalidates its trial).
+    """
     return run_session(SessionSpec('P01', 'human', tmp_path_factory.mktemp('ideal'),
-                                   trials=TRIALS, seed=3, lockstep=False, timeout_s=240))
+                                   trials=TRIALS, seed=3, timeout_s=240))
 
 
 @pytest.fixture(scope='module')
@@ -207,8 +212,8 @@ def test_parity_against_the_ideal_chain_compares_the_variance_profiles(kuka, ide
     from hvroc_ros.cli import main
 
     document = tmp_path / 'parity.json'
-    assert main(['parity', str(kuka.bag), '--ideal', str(ideal.bag), '--json',
-                 str(document)]) == 0
+    code = main(['parity', str(kuka.bag), '--ideal', str(ideal.bag), '--json', str(document)])
+    assert code == 0, capsys.readouterr().err
     figures = json.loads(document.read_text())['bags'][0]['against_ideal']
     driver, reference = analysed_positions(kuka.bag), analysed_positions(ideal.bag)
     assert (figures['trials'], figures['ideal_trials']) == (len(driver), len(reference))

@@ -1,6 +1,9 @@
 """The run file, the spec checks and the `hvroc session` parser, without starting a graph."""
 
 import argparse
+import os
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -9,9 +12,11 @@ import pytest
 from hvroc_ros.commands.session import add_parser, configure_parser, run, spec_from_args
 from hvroc_ros.io.gains_file import GainsFileError
 from hvroc_ros.run.run_file import run_parameters
-from hvroc_ros.run.runner import node_environment
+from hvroc_ros.run.runner import last_error, node_environment
 from hvroc_ros.run.spec import SessionError, SessionSpec, check_spec
 from test.session.helpers import SUBJECT_FILE, other_subject, paper_subject, write_test_gains
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def parse(*argv):
@@ -160,3 +165,23 @@ def test_discovery_range(tmp_path, monkeypatch):
     assert node_environment(lab)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     monkeypatch.setenv('HVROC_DISCOVERY_RANGE', 'subnet')
     assert node_environment(sim)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+
+
+def test_a_node_that_fails_while_it_is_built_is_named_by_its_exception(tmp_path):
+    # A windowed display without a screen to reach fails in its constructor, before it can log.
+    env = dict(os.environ, DISPLAY=':64999', PYTHONPATH=str(REPO))
+    for name in ('SDL_VIDEODRIVER', 'WAYLAND_DISPLAY'):
+        env.pop(name, None)
+    log = tmp_path / 'display.log'
+    with log.open('w') as out:
+        code = subprocess.run(
+            [sys.executable, '-m', 'hvroc_ros.display.node', '--ros-args', '-p',
+             'mode:=windowed'], env=env, stdout=out, stderr=subprocess.STDOUT, timeout=120,
+        ).returncode
+    assert code == 1
+    assert last_error(log).startswith(
+        "hvroc_ros.display.render.RenderError: no display available for a window: SDL gave its "
+        "'offscreen' video driver"
+    )
+    log.write_text(log.read_text() + '[ERROR] [1.0] [display]: a later logged error\n')
+    assert last_error(log) == 'a later logged error'
