@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
+import scipy  # its subpackages load on first use: the CLI starts without them
 
 from hvroc_ros import contract
 from hvroc_ros.analysis.segment import segment
@@ -347,7 +347,7 @@ def variance_parity(bag: str | Path, ideal: str | Path) -> dict:
         )
     var, var_ideal = driver.var(axis=0, ddof=1), reference.var(axis=0, ddof=1)
     ratio = float(var.max() / var_ideal.max())
-    low, high = stats.f.ppf([0.025, 0.975], len(driver) - 1, len(reference) - 1)
+    low, high = scipy.stats.f.ppf([0.025, 0.975], len(driver) - 1, len(reference) - 1)
     positive = var_ideal > 0
     relative = (var[positive] - var_ideal[positive]) / var_ideal[positive]
     return {

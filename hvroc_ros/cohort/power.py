@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.stats
+import scipy  # its subpackages load on first use: the CLI starts without them
 
 from hvroc_ros.cohort.cluster import run_tasks
 from hvroc_ros.cohort.cohort import CohortError, check_participants

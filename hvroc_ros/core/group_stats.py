@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.stats
+import scipy  # its subpackages load on first use: the CLI starts without them
 
 from hvroc_ros.core.exceptions import ParameterError
 

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
+import scipy  # its subpackages load on first use: the CLI starts without them
 
 from hvroc_ros.core._validate import as_array
 from hvroc_ros.core.automation import (

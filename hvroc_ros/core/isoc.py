@@ -19,9 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
-import scipy.stats
+import scipy  # its subpackages load on first use: the CLI starts without them
 
 from hvroc_ros.core._validate import as_array
 from hvroc_ros.core.exceptions import ParameterError
