@@ -7,6 +7,7 @@ first step (:func:`foreign_endpoints`), so a second session or another robot on 
 stops a session before it records. No rclpy here.
 """
 
+import itertools
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -139,7 +140,8 @@ class NodeSpec:
         only with a person at the screen, who starts the block from its instructions and, as a
         pilot, whose force it carries: elsewhere a late display only misses frames, never data).
     stop_rank : int
-        Stop order after the sim: lower first (the recorder last, after the drain).
+        Stop order after the sim: lower first (the recorder last, after the drain); nodes of
+        one rank are stopped together.
     """
 
     name: str
@@ -202,13 +204,13 @@ NODES = (
         'task_scheduler', 'task_scheduler', 'hvroc_ros.nodes.task_scheduler', _always,
         publishes=lambda m: (contract.TARGET, contract.EVENTS, contract.PROGRESS),
         subscribes=lambda m: (contract.STATE,),
-        node_class='TaskScheduler', stop_rank=3,
+        node_class='TaskScheduler', stop_rank=1,
     ),
     NodeSpec(
         'hvroc_automation', 'hvroc_automation', 'hvroc_ros.nodes.hvroc_automation', _always,
         publishes=lambda m: (contract.AUTOMATION_WRENCH, contract.EVENTS),
         subscribes=lambda m: (contract.STATE, contract.EVENTS),
-        node_class='HvrocAutomation', stop_rank=2,
+        node_class='HvrocAutomation', stop_rank=1,
     ),
     NodeSpec(
         'sim_human', 'sim_human', 'hvroc_ros.nodes.sim_human', lambda m: m.sim_human,
@@ -270,9 +272,22 @@ def node(name: str) -> NodeSpec:
     raise GraphError(f'no node {name!r} in the session graph')
 
 
+def stop_groups(mode: Mode) -> list[tuple[str, ...]]:
+    """Return the node names to stop after the sim, in groups stopped one after the other.
+
+    The nodes of a group are stopped together (each takes a few hundred ms to end, most of it
+    the middleware's shutdown): the participant, the automation and the scheduler, which
+    only answer the sim and announce the trials, then the robot chain from the bridge to the
+    arm, the recorder last.
+    """
+    ranked = sorted((n for n in nodes(mode) if n.name != SIM), key=lambda n: n.stop_rank)
+    return [tuple(n.name for n in group)
+            for _, group in itertools.groupby(ranked, key=lambda n: n.stop_rank)]
+
+
 def stop_order(mode: Mode) -> list[str]:
     """Return the node names to stop after the sim, in order (the recorder last)."""
-    return [n.name for n in sorted(nodes(mode), key=lambda n: n.stop_rank) if n.name != SIM]
+    return [name for group in stop_groups(mode) for name in group]
 
 
 def external_topics(mode: Mode) -> tuple[contract.Topic, ...]:

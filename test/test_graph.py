@@ -44,7 +44,14 @@ def test_each_mode_starts_its_nodes_recorder_first_sim_last():
     assert 'iiwa_sim' not in names(MODES[5]) and 'iiwa_admittance_bridge' in names(MODES[5])
     for mode in MODES:
         assert graph.stop_order(mode)[-1] == 'recorder'
+        assert graph.stop_groups(mode)[-1] == ('recorder',)
         assert graph.SIM not in graph.stop_order(mode)
+    # Those that only answer the sim or announce trials stop together; the bridge before the arm.
+    robot = MODES[0]
+    assert graph.stop_groups(robot) == [
+        ('task_scheduler', 'hvroc_automation', 'sim_human'), ('iiwa_admittance_bridge',),
+        ('iiwa_sim',), ('recorder',),
+    ]
 
 
 # The counts the session config held by hand before they were derived (config/session.yaml and

@@ -189,8 +189,8 @@ def _supervise(
             failure = 'the sim did not finish (see its log)'
         processes.stop([sim])
         time.sleep(0 if failure or sim == recorder else DRAIN_S)
-        for name in graph.stop_order(mode):
-            processes.stop([name])
+        for group in graph.stop_groups(mode):
+            processes.stop(list(group))
     finally:
         processes.stop(list(processes.procs))
         processes.close()
