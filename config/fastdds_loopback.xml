@@ -13,6 +13,10 @@
     a graph of more participants (seen: 8 processes, 4 of them saw only each other), a session has
     about 10 with the probe, so 32. At domain 101 the highest port is 7400+250*101+10+2*31 = 32722,
     below Linux's ephemeral range.
+  - A participant announces itself every 0.5 s, not Fast DDS's 3 s: another participant learns
+    of it from these announcements only, so a session's domain probe (hvroc_ros.run.domain) sees
+    a running session's nodes in 1.5 s instead of 3.5 s. Ten of ten 1 s probes saw all five
+    nodes and 21 endpoints of a running session; with 3 s, one of six saw none.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -40,6 +44,9 @@
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
         <builtin>
+          <discovery_config>
+            <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+          </discovery_config>
           <metatrafficUnicastLocatorList>
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
           </metatrafficUnicastLocatorList>

@@ -78,6 +78,12 @@ def lab_interface(env: Mapping[str, str], config: Path | None = None) -> str:
     return check_interface(document.get('lab_interface'), f'{path}: lab_interface')
 
 
+def uses_loopback_profile(env: Mapping[str, str]) -> bool:
+    """Whether ``env`` gives Fast DDS the shipped loopback profile (every socket on 127.0.0.1)."""
+    path = str(config_file(LOOPBACK_PROFILE))
+    return any(env.get(name) == path for name in PROFILE_ENVS)
+
+
 def dds_environment(
     simulated: bool, env: Mapping[str, str], *, config: Path | None = None
 ) -> dict[str, str]:

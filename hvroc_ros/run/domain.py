@@ -19,13 +19,16 @@ from pathlib import Path
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.graph import NODE_NAMES, Mode, foreign_endpoints, problem_summary
 from hvroc_ros.io.files import open_private
+from hvroc_ros.run.dds_profile import uses_loopback_profile
 
 DOMAIN_ENV = 'ROS_DOMAIN_ID'
 # 0 is every lab's default; above 101 Fast DDS's ports reach Linux's ephemeral range.
 FREE_DOMAINS = range(1, 102)
-# Over the loopback profile a participant learns of the others from their periodic announcements
-# (every 3 s in Fast DDS): a 1 s probe saw a random subset of a running session's nodes.
+# A participant learns of the others from their periodic announcements: every 3 s by Fast DDS's
+# default (a 1 s probe saw a random subset of a running session's nodes), every 0.5 s under the
+# shipped loopback profile, which every simulated session on this machine uses (three periods).
 PROBE_WAIT_S = 3.5
+LOOPBACK_PROBE_WAIT_S = 1.5
 PROBE_TIMEOUT_S = 30.0
 
 
@@ -33,8 +36,14 @@ class DomainError(HvrocError, RuntimeError):
     """The domain holds another session's endpoints, or no domain is free."""
 
 
-def probe(domain: str | None, env: dict[str, str], wait_s: float = PROBE_WAIT_S) -> dict:
-    """Return what ``domain`` holds (:mod:`hvroc_ros.run.probe`'s JSON)."""
+def probe(domain: str | None, env: dict[str, str]) -> dict:
+    """Return what ``domain`` holds (:mod:`hvroc_ros.run.probe`'s JSON).
+
+    Looks for :data:`LOOPBACK_PROBE_WAIT_S` under the shipped loopback profile, else for
+    :data:`PROBE_WAIT_S`. A graph the probe missed still meets the sim's own start-up check,
+    which refuses a foreign endpoint on a contract topic before the first step.
+    """
+    wait_s = LOOPBACK_PROBE_WAIT_S if uses_loopback_profile(env) else PROBE_WAIT_S
     probe_env = dict(env)
     if domain is not None:
         probe_env[DOMAIN_ENV] = domain

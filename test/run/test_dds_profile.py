@@ -16,6 +16,7 @@ from hvroc_ros.run.dds_profile import (
     DdsConfigError,
     dds_environment,
     lab_interface,
+    uses_loopback_profile,
 )
 
 NS = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
@@ -112,6 +113,18 @@ def test_the_loopback_profile_binds_127_0_0_1_only():
     addresses = {a.text for a in participant.findall('.//f:locator/f:udpv4/f:address', NS)}
     assert addresses == {'127.0.0.1'}
     assert participant.find('.//f:metatrafficMulticastLocatorList', NS) is None
+    # Announced every 0.5 s, which the domain probe's 1.5 s wait counts on (three periods).
+    period = participant.find('f:rtps/f:builtin/f:discovery_config/f:leaseAnnouncement', NS)
+    seconds = int(period.find('f:sec', NS).text) + int(period.find('f:nanosec', NS).text) / 1e9
+    assert seconds == 0.5
+
+
+def test_the_domain_probe_looks_shorter_only_under_the_loopback_profile(lab, unset):
+    assert uses_loopback_profile(dds_environment(True, {RANGE_ENV: 'LOCALHOST'}, config=unset))
+    lab_env = dds_environment(False, {}, config=lab)
+    assert lab_env and not uses_loopback_profile(lab_env)
+    assert not uses_loopback_profile({'FASTRTPS_DEFAULT_PROFILES_FILE': '/etc/lab.xml'})
+    assert not uses_loopback_profile({})
 
 
 def test_the_lab_profile_reads_the_interface_from_the_environment():
