@@ -38,8 +38,8 @@ Run with ``ros2 run hvroc_ros hvroc_display --ros-args -p mode:=windowed`` (or
 """
 
 import math
-import signal
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -65,7 +65,13 @@ from hvroc_ros.display.scene import (
 from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.io.node_config import read_instructions
 from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
-from hvroc_ros.nodes._ros import EVENTS_QOS, qos_profile, run_node, wrench_message
+from hvroc_ros.nodes._ros import (
+    EVENTS_QOS,
+    qos_profile,
+    run_node,
+    stop_on_signals,
+    wrench_message,
+)
 from hvroc_ros.session.timing import DurationRecorder, LoopTimer
 
 NODE_NAME = 'display'
@@ -153,7 +159,7 @@ class DisplayNode(Node):
         self._state_received_s: float | None = None  # time.monotonic() of the newest state
         self._warned: set[str] = set()
         self._ignored_events = 0
-        self._stop = False
+        self._closed = False  # the participant closed the window
         self._instructions = instructions_for(
             read_instructions(params['instructions_file'] or None), params['condition']
         )
@@ -252,16 +258,19 @@ class DisplayNode(Node):
             self._renderer.save_png(self._png_dir / f'frame_{timing.frame:06d}.png')
         if self._renderer.quit_requested():
             self.get_logger().info('display window closed')
-            self._stop = True
+            self._closed = True
         if self._state_sub is None and self._renderer.key_pressed:
             self.get_logger().info('key pressed on the instructions screen: starting the block')
             self._subscribe_state()
 
-    def run(self, executor: Executor) -> None:
-        """Render until the context shuts down or a stop is requested; log the summary."""
+    def run(self, executor: Executor, stop_asked: Callable[[], bool] = lambda: False) -> None:
+        """Render until the context shuts down, the window closes or ``stop_asked()`` is true.
+
+        Logs the frame summary and writes the flip report either way.
+        """
         try:
             self._pacer.start(time.monotonic())
-            while self.context.ok() and not self._stop:
+            while self.context.ok() and not self._closed and not stop_asked():
                 wait_s = self._pacer.wait_time(time.monotonic())
                 if wait_s > 0.0:
                     executor.spin_once(timeout_sec=wait_s)
@@ -272,15 +281,6 @@ class DisplayNode(Node):
             self.log_summary()
             if self._report_file:
                 write_json(self._report_file, self.flip_report(), indent=2)
-
-    @property
-    def stop_requested(self) -> bool:
-        """Whether :meth:`request_stop` was called or the window was closed."""
-        return self._stop
-
-    def request_stop(self) -> None:
-        """Ask :meth:`run` to return after the current frame (safe from a signal handler)."""
-        self._stop = True
 
     def summary(self) -> dict[str, float]:
         """Frame statistics so far (see :meth:`FramePacer.summary`) plus ignored events."""
@@ -323,19 +323,12 @@ class DisplayNode(Node):
 def _render(node: Node, executor: Executor) -> bool:
     """Drive the display: SIGINT/SIGTERM end the loop between frames; a second one interrupts.
 
-    These handlers replace rclpy's, so the context is still valid when the frame summary is
-    logged and no ``KeyboardInterrupt`` lands inside rclpy's message conversion.
+    :func:`~hvroc_ros.nodes._ros.stop_on_signals` replaces rclpy's handlers, so the context is
+    still valid when the frame summary is logged and no ``KeyboardInterrupt`` lands inside
+    rclpy's message conversion.
     """
     assert isinstance(node, DisplayNode)
-
-    def handler(signum: int, frame: Any) -> None:
-        if node.stop_requested:
-            raise KeyboardInterrupt
-        node.request_stop()
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    node.run(executor)
+    node.run(executor, stop_on_signals())
     return True
 
 

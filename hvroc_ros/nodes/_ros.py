@@ -321,7 +321,7 @@ def stop_on_signals() -> Callable[[], bool]:
     Returns whether a stop was asked. rclpy's handler raises KeyboardInterrupt wherever the node
     is, also inside a callback, where the executor logs it as an error (in CI the bridge's
     "Exception in 'subscriptions' callback" reached /rosout and the bag), and shuts the context
-    down before the node's last log lines. The display node does the same between frames.
+    down before the node's last log lines. The display node uses it between frames too.
     """
     asked: list[int] = []
 

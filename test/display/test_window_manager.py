@@ -120,7 +120,8 @@ def test_a_fullscreen_keyboard_pilot_fills_the_screen_and_the_keys_make_the_docu
     for role in ('cursor', 'target', 'pilot'):
         assert np.all(seen == getattr(palette, role), axis=2).sum() > 50, role
     # The recorded force against the ramp of config/session.yaml: from a key press, full force
-    # after key_ramp_s, held until the release (stamps are the wall clock in realtime).
+    # after key_ramp_s / dt samples of the input timer, held until the release, then back to 0 N
+    # as fast (stamps are the wall clock in realtime).
     settings = node_defaults('display')
     full, ramp_s = settings['key_force'], settings['key_ramp_s']
     forces = np.array([
@@ -128,17 +129,23 @@ def test_a_fullscreen_keyboard_pilot_fills_the_screen_and_the_keys_make_the_docu
         for _, _, msg in read_messages(bag, ['/hvroc/human/wrench'])
     ])
     times, values = forces[:, 0], forces[:, 1]
-    settled_ns = (ramp_s + 2 * settings['dt']) * 1e9  # a ramp's length, and a sample either side
-    pushes, let_gos = [], []
+    step = full * settings['dt'] / ramp_s  # N per sample: the ramp counts the input timer's dt
+    ramp = round(full / step)  # samples from 0 to full force
+    ends = []  # (first sample of the ramp up, first sample after the ramp down) per key
     for (key, pressed, released), sign in zip(held, (1.0, -1.0), strict=True):
         # X, SDL and a loaded machine delay a key by tens to hundreds of ms (0.2 s seen in a
-        # loaded run): each ramp is timed from its first changed sample.
-        push = times[(times > pressed) & (sign * values > 0)][0]
-        let_go = times[(times > push + settled_ns) & (values != sign * full)][0]
-        assert push - pressed < 1e9 and released < let_go < released + 1e9, (key, push, let_go)
-        at_full = values[(times > push + settled_ns) & (times < let_go)]
-        assert len(at_full) > 8 and np.all(at_full == pytest.approx(sign * full)), (key, at_full)
-        pushes.append(push)
-        let_gos.append(let_go)
-    quiet = values[(times > let_gos[0] + settled_ns) & (times < pushes[1])]
+        # loaded run): each ramp starts at its first changed sample, then goes sample by sample.
+        after = np.flatnonzero(times > pressed)
+        up = after[np.flatnonzero(sign * values[after] > 0)[0]]
+        rising = sign * np.minimum(full, step * np.arange(1, ramp + 1))
+        assert values[up:up + ramp] == pytest.approx(rising), (key, values[up:up + ramp])
+        held_from = up + ramp
+        down = held_from + np.flatnonzero(values[held_from:] != sign * full)[0]
+        assert down - held_from > 8, (key, values[held_from:held_from + 20])  # held at full
+        assert released < times[down] < released + 1e9, (key, times[down], released)
+        falling = sign * np.maximum(0.0, full - step * np.arange(1, ramp + 1))
+        assert values[down:down + ramp] == pytest.approx(falling), (key, values[down:down + ramp])
+        assert times[up] - pressed < 1e9
+        ends.append((up, down + ramp))
+    quiet = values[ends[0][1]:ends[1][0]]
     assert len(quiet) > 8 and np.all(quiet == 0.0)  # released: back to 0 N

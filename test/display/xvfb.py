@@ -75,29 +75,33 @@ def x_server(*, window_manager: bool = False) -> Iterator[str]:
             raise AssertionError(f'Xvfb :{number} does not answer: {errors.read()[-2000:]!r}')
         time.sleep(0.1)
     display = f':{number}'
-    manager = None
-    for _attempt in range(3 if window_manager else 0):
-        manager = subprocess.Popen([found['openbox']], env=screen_env(display),
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        deadline = time.monotonic() + 20
-        while not _window_manager_runs(found['xprop'], display) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        if _window_manager_runs(found['xprop'], display):
-            break
-        manager.kill()
-        manager.wait()
-    else:
-        if window_manager:
-            # Seen once on a fresh clone here (openbox ran by hand on the same screen): the
-            # README says so. Skipping names it; the fullscreen checks then did not run.
-            server.kill()
-            server.wait()
-            pytest.skip(f'openbox did not take the screen {display} in three tries')
+    manager = _start_window_manager(found, display) if window_manager else None
+    if window_manager and manager is None:
+        # Seen once on a fresh clone here (openbox ran by hand on the same screen): the README
+        # says so. Skipping names it; the fullscreen checks then did not run.
+        server.kill()
+        server.wait()
+        pytest.skip(f'openbox did not take the screen {display} in three tries')
     yield display
     for process in (manager, server):
         if process is not None:
             process.terminate()
             process.wait(timeout=10)
+
+
+def _start_window_manager(found: dict[str, str], display: str) -> subprocess.Popen | None:
+    """Start openbox on ``display``; return it once it runs, or None after three tries."""
+    for _attempt in range(3):
+        manager = subprocess.Popen([found['openbox']], env=screen_env(display),
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            if _window_manager_runs(found['xprop'], display):
+                return manager
+            time.sleep(0.1)
+        manager.kill()
+        manager.wait()
+    return None
 
 
 def _window_manager_runs(xprop: str, display: str) -> bool:
