@@ -58,9 +58,11 @@ def run_record(out, participant):
 
 def test_a_second_session_on_the_same_domain_is_refused_before_recording(tmp_path):
     domain = int(os.environ['ROS_DOMAIN_ID'])
-    alone = run_alone('P01', tmp_path / 'alone', seed=3, trials=60, domain=domain)
+    # 40 trials, 6,000 steps: the first still steps for 7 s on a quiet day (846 steps/s), when
+    # the second has long been refused (started 1 s after the first's bag, about 3 s to refuse).
+    alone = run_alone('P01', tmp_path / 'alone', seed=3, trials=40, domain=domain)
     first = subprocess.Popen(
-        session_command('P01', tmp_path / 'first', 3, 60), env=environment(domain),
+        session_command('P01', tmp_path / 'first', 3, 40), env=environment(domain),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     bag = bag_dir(tmp_path / 'first', 'P01')

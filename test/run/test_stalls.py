@@ -58,7 +58,7 @@ def stalled_session(out: Path, module: str, *mode: str, trials: int = 12):
 
 def test_a_stalled_recorder_loses_nothing_in_lockstep(tmp_path):
     code, output, report, recording = stalled_session(
-        tmp_path, 'hvroc_ros.nodes.recorder', trials=60
+        tmp_path, 'hvroc_ros.nodes.recorder', trials=30  # 4,500 steps: still stepping at 4.5 s
     )
     assert code == 0, output
     assert report['follower_stalls'] >= 1  # the sim waited for it
@@ -68,7 +68,7 @@ def test_a_stalled_recorder_loses_nothing_in_lockstep(tmp_path):
 
 def test_a_stalled_recorder_in_realtime_is_reported_as_loss(tmp_path):
     code, output, report, recording = stalled_session(
-        tmp_path, 'hvroc_ros.nodes.recorder', '--realtime'
+        tmp_path, 'hvroc_ros.nodes.recorder', '--realtime', trials=6
     )
     lost = report['steps'] + 1 - len(recording.states)
     assert code == 1, output

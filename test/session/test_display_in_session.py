@@ -12,7 +12,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 def test_display_flips_are_recorded(tmp_path):
     result = subprocess.run(
         [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P03',
-         '--condition', 'human', '--sim-human', '--trials', '20', '--display', 'headless',
+         '--condition', 'human', '--sim-human', '--trials', '4', '--display', 'headless',
          '--out', str(tmp_path)],
         capture_output=True, text=True, timeout=300,
     )
