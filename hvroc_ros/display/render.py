@@ -181,6 +181,11 @@ class Renderer:
     pilot_input : {'mouse', 'gamepad', 'keyboard'}, optional
         The pilot's input device, read by :meth:`read_input` (the window owns its events).
 
+    Attributes
+    ----------
+    driver : str
+        SDL's video driver the display opened on (``x11``, ``wayland``; ``dummy`` headless).
+
     Raises
     ------
     RenderError
