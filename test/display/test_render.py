@@ -16,6 +16,7 @@ from PIL import Image  # Pillow comes with matplotlib
 
 from hvroc_ros.display.render import Renderer, RenderError, render_png
 from hvroc_ros.display.scene import Block, SceneConfig, build_scene
+from test.display.xvfb import NO_X_SERVER, screen_env
 
 CONFIG_FIELDS = dict(
     width_px=480,
@@ -145,9 +146,7 @@ def test_a_window_on_a_driver_that_shows_no_screen_is_refused():
 def test_a_window_where_sdl_falls_back_to_offscreen_is_refused_after_three_tries():
     # No driver chosen and no X server at DISPLAY: SDL falls back to its offscreen driver (seen
     # in CI: a session ran its display at 60 frames/s with no window on the screen).
-    env = dict(os.environ, DISPLAY=':64999', PYTHONPATH=str(REPO))
-    for name in ('SDL_VIDEODRIVER', 'WAYLAND_DISPLAY'):
-        env.pop(name, None)
+    env = screen_env(NO_X_SERVER, PYTHONPATH=str(REPO))
     script = (
         'from hvroc_ros.display.render import Renderer, RenderError\n'
         'from hvroc_ros.display.scene import SceneConfig\n'
@@ -160,5 +159,5 @@ def test_a_window_where_sdl_falls_back_to_offscreen_is_refused_after_three_tries
     shown = subprocess.run([sys.executable, '-c', script], env=env, capture_output=True,
                            text=True, timeout=60, check=True).stdout
     assert "its 'offscreen' video driver, which shows no screen in 3 tries 1 s apart" in shown
-    assert "DISPLAY=':64999'" in shown
+    assert f'DISPLAY={NO_X_SERVER!r}' in shown
     assert time.monotonic() - started > 2.0  # two waits between the three tries

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 SCREEN = (1600, 900)  # px, the virtual screen: larger than the display's 1280 x 720 window
+NO_X_SERVER = ':64999'  # a DISPLAY no X server takes: SDL falls back to its offscreen driver
 # What a realtime window session logs when this VM stalls, let be by name (README, issue 14): an
 # input older than the sim's input_timeout (0.1 s) or not heard at all yet. The pilot's force is
 # published by the display's one thread, which also draws (screenshots grab the X server), and a
@@ -112,9 +113,10 @@ def _window_manager_runs(xprop: str, display: str) -> bool:
 
 
 def screen_env(display: str, **extra: str) -> dict[str, str]:
-    """This process's environment with ``DISPLAY`` set and no headless SDL driver."""
+    """This process's environment with ``DISPLAY`` set, no headless SDL driver and no Wayland."""
     env = dict(os.environ, DISPLAY=display, **extra)
     env.pop('SDL_VIDEODRIVER', None)  # other tests' headless setting must not hide the window
+    env.pop('WAYLAND_DISPLAY', None)  # a desktop's compositor must not take it either
     return env
 
 

@@ -1,7 +1,6 @@
 """The run file, the spec checks and the `hvroc session` parser, without starting a graph."""
 
 import argparse
-import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -14,6 +13,7 @@ from hvroc_ros.io.gains_file import GainsFileError
 from hvroc_ros.run.run_file import run_parameters
 from hvroc_ros.run.runner import last_error, node_environment
 from hvroc_ros.run.spec import SessionError, SessionSpec, check_spec
+from test.display.xvfb import NO_X_SERVER, screen_env
 from test.session.helpers import SUBJECT_FILE, other_subject, paper_subject, write_test_gains
 
 REPO = Path(__file__).resolve().parents[2]
@@ -169,9 +169,7 @@ def test_discovery_range(tmp_path, monkeypatch):
 
 def test_a_node_that_fails_while_it_is_built_is_named_by_its_exception(tmp_path):
     # A windowed display without a screen to reach fails in its constructor, before it can log.
-    env = dict(os.environ, DISPLAY=':64999', PYTHONPATH=str(REPO))
-    for name in ('SDL_VIDEODRIVER', 'WAYLAND_DISPLAY'):
-        env.pop(name, None)
+    env = screen_env(NO_X_SERVER, PYTHONPATH=str(REPO))
     log = tmp_path / 'display.log'
     with log.open('w') as out:
         code = subprocess.run(
