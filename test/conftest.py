@@ -40,6 +40,9 @@ SERIAL = (
     'test/session/test_display_in_session.py',
     'test/session/test_timing.py',
     'test/session/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
+    # It compares the two transports' round trips, wall-clock medians: on a loaded worker the
+    # in-process one once came out slower (0.30 against 0.24 ms, session 8's last run).
+    'test/run/test_inprocess.py::test_metadata_sidecars_and_session_file_match',
     'test/nodes/test_bad_input.py',
     'test/io/test_bag.py',
     'test/io/test_session_layout.py',
