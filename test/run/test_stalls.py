@@ -85,6 +85,9 @@ def test_a_stalled_participant_marks_the_trials_it_could_not_act_on(tmp_path):
     invalid = recording.invalid
     assert report['finished'] and invalid, 'the stall hit no trial'
     assert code == 1 and 'invalid' in output, output
+    # The sim's telemetry shows the silent input aging over the stall, and the other one not.
+    ages = report['inputs']
+    assert ages['human']['max_ms'] > 0.5 * STALL_S * 1e3 > ages['automation']['max_ms'], ages
     kept, p = trial_positions(recording)
     assert not {trial.index for trial in kept} & invalid
     # The safety envelope's watchdog faded the participant's last force to 0 N, not a step.
@@ -121,10 +124,12 @@ def test_a_stalled_sim_in_realtime_ends_with_a_timing_warning_and_its_telemetry(
     assert f'{timing["misses"]} of {steps} deadlines missed' in report['timing_warning']
     assert 'timing warning: ' in output, output
     assert report['baseline']['steps'] == 100 and report['baseline']['period_ms'] == period_ms
+    # Every step's input ages are there. How old the held values got is not fixed: an age runs
+    # from the sim's own receipt, and an answer in flight at the stop is received at the resume
+    # (CI saw 124 ms); the stalled participant's test below checks an input aging over a stall.
     for name in ('human', 'automation'):
         age = report['inputs'][name]
         assert age['kind'] == 'age' and age['count'] >= steps - 1
-        assert age['max_ms'] > 0.5 * STALL_S * 1e3  # the values held over the stall aged
     session = json.loads((tmp_path / 'sub-P01' / 'ses-01' / 'session.json').read_text())
     telemetry = session['runs'][0]['telemetry']
     assert telemetry['timing'] == timing and telemetry['inputs'] == report['inputs']
