@@ -17,13 +17,16 @@ import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 from hvroc_ros import contract
 from hvroc_ros.nodes._ros import (
     HUMAN_WRENCH_TOPIC,
+    PROGRESS_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
     make_executor,
+    progress_message,
     read_state,
     read_wrench,
     spin_until,
@@ -34,13 +37,21 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 TRIALS = 4
 SESSION_TIMEOUT_S = 60.0
 TOLERANCE = 1e-9  # m, m/s, N
+PROBE = 'test_session_probe'
 
 
 class SessionProbe(Node):
+    """Records the states and human forces; a lockstep follower, as the recorder is.
+
+    Without the progress reports the sim would not wait for it, and on a loaded machine the
+    state stream's history could drop states it had not taken yet.
+    """
+
     def __init__(self) -> None:
-        super().__init__('test_session_probe')
+        super().__init__(PROBE)
         self.states: dict[int, tuple[float, float, float]] = {}
         self.forces: dict[int, float] = {}
+        self.progress_pub = self.create_publisher(Header, PROGRESS_TOPIC, STREAM_QOS)
         self.create_subscription(JointState, STATE_TOPIC, self._on_state, STREAM_QOS)
         self.force_sub = self.create_subscription(
             WrenchStamped, HUMAN_WRENCH_TOPIC, self._on_force, STREAM_QOS
@@ -49,6 +60,7 @@ class SessionProbe(Node):
     def _on_state(self, msg: JointState) -> None:
         stamp, *values = read_state(msg)
         self.states[stamp] = tuple(values)
+        self.progress_pub.publish(progress_message(stamp, PROBE))
 
     def _on_force(self, msg: WrenchStamped) -> None:
         stamp, force = read_wrench(msg)
@@ -61,7 +73,7 @@ def session_parameters(report: str, robot: bool) -> dict[str, dict]:
         '/**': {'dt': 0.01, 'seed': 3, 'condition': 'human'},
         '/**/mass_damper_sim': {
             'lockstep': True,
-            'lockstep_followers': ['task_scheduler'],
+            'lockstep_followers': ['task_scheduler', PROBE],
             'reset_at_trial_start': True,
             'noise_p': 1e-4,
             'noise_v': 1e-3,
