@@ -1,6 +1,8 @@
 """Benchmark of the live session graph over DDS (one process per node, this machine).
 
-0. The machine's baseline (a plain Python loop of 10 million additions), then lockstep steps
+0. The machine's baseline (a plain Python loop of 10 million additions); what a command costs
+   outside its steps (``hvroc --help``, a 2-trial DDS session from the command to its exit,
+   each as seconds and as baseline loops); then lockstep steps
    per second over DDS against the same nodes on the in-process transport, with the robot
    chain and on the direct path: the ratio DDS / in-process is what the graph costs.
 1. Lockstep: steps per second of a simulated session, with rclpy's EventsExecutor (default)
@@ -64,7 +66,9 @@ def session(
     executor: str = 'events',
     transport: str = 'dds',
     robot: bool = True,
+    failure_ok: bool = False,
 ) -> dict:
+    """Run one session; return the sim's report (a failed one only if ``failure_ok``)."""
     os.environ['HVROC_EXECUTOR'] = executor
     spec = SessionSpec(
         label,
@@ -82,8 +86,10 @@ def session(
     )
     result = run_session(spec)
     os.environ.pop('HVROC_EXECUTOR')
-    if not result.ok:
+    if not result.ok and not (failure_ok and result.report):
         raise SystemExit(f'session failed: {result.summary}')
+    if not result.ok:  # a realtime loop that could not keep up: its figures are the finding
+        print(f'\n(the session failed: {result.summary})')
     return result.report
 
 
@@ -122,6 +128,7 @@ def realtime(
         subject=subject,
         trials=trials,
         lockstep=False,
+        failure_ok=True,
     )
     during = json.loads(bare.communicate()[0])
     return report, during, alone
@@ -160,6 +167,32 @@ def python_loop_s(n: int = 10_000_000) -> float:
     return time.perf_counter() - started
 
 
+def command_s(*arguments: str) -> float:
+    """Seconds ``python -m hvroc_ros.cli ARGUMENTS`` takes, from its start to its exit."""
+    started = time.perf_counter()
+    subprocess.run(
+        [sys.executable, '-m', 'hvroc_ros.cli', *arguments], check=True, capture_output=True
+    )
+    return time.perf_counter() - started
+
+
+def startup_figures(root: Path, baseline_s: float) -> None:
+    """Print what a command costs before and after its steps: start-up and stop."""
+    print('\nstart-up and stop, from the command to its exit (best of 2):')
+
+    def short_session(k: int) -> list[str]:
+        return [
+            'session', '--participant', 'B01', '--condition', 'human', '--sim-human',
+            '--no-robot', '--trials', '2', '--out', str(root / f'startup{k}'),
+        ]
+
+    for label, arguments in (
+        ('hvroc --help', lambda k: ['--help']), ('2-trial DDS session', short_session)
+    ):
+        best = min(command_s(*arguments(k)) for k in range(2))
+        print(f'  {label:20s} {best:6.2f} s ({best / baseline_s:.2f} baseline loops)')
+
+
 def transport_ratios(root: Path, trials: int) -> None:
     """Print lockstep rates over DDS and in-process, with and without the robot chain."""
     print(f'\nlockstep, {trials} trials, condition human: DDS against in-process')
@@ -193,7 +226,9 @@ def main() -> None:
     fast_gains = make_gains(fast, root / 'low_1khz.npz')
     n_lock = 20 if args.quick else 60
     print(f'hvroc_ros session benchmark, {os.cpu_count()} CPUs, bags in {root}')
-    print(f'baseline: a plain Python loop of 10M additions takes {python_loop_s():.2f} s')
+    baseline_s = python_loop_s()
+    print(f'baseline: a plain Python loop of 10M additions takes {baseline_s:.2f} s')
+    startup_figures(root, baseline_s)
     transport_ratios(root, n_lock)
 
     print(f'\nlockstep, {n_lock} trials of N = {paper.horizon} (+ {HOLD} s hold), over DDS:')
