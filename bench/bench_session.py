@@ -86,9 +86,10 @@ def session(
     )
     result = run_session(spec)
     os.environ.pop('HVROC_EXECUTOR')
-    if not result.ok and not (failure_ok and result.report):
-        raise SystemExit(f'session failed: {result.summary}')
-    if not result.ok:  # a realtime loop that could not keep up: its figures are the finding
+    if not result.ok:
+        if not (failure_ok and result.report):
+            raise SystemExit(f'session failed: {result.summary}')
+        # A realtime loop that could not keep up: its figures are the finding.
         print(f'\n(the session failed: {result.summary})')
     return result.report
 
@@ -179,18 +180,18 @@ def command_s(*arguments: str) -> float:
 def startup_figures(root: Path, baseline_s: float) -> None:
     """Print what a command costs before and after its steps: start-up and stop."""
     print('\nstart-up and stop, from the command to its exit (best of 2):')
-
-    def short_session(k: int) -> list[str]:
-        return [
-            'session', '--participant', 'B01', '--condition', 'human', '--sim-human',
-            '--no-robot', '--trials', '2', '--out', str(root / f'startup{k}'),
-        ]
-
-    for label, arguments in (
-        ('hvroc --help', lambda k: ['--help']), ('2-trial DDS session', short_session)
-    ):
-        best = min(command_s(*arguments(k)) for k in range(2))
-        print(f'  {label:20s} {best:6.2f} s ({best / baseline_s:.2f} baseline loops)')
+    short_session = (
+        'session', '--participant', 'B01', '--condition', 'human', '--sim-human', '--no-robot',
+        '--trials', '2',
+    )
+    figures = {
+        'hvroc --help': min(command_s('--help') for _ in range(2)),
+        '2-trial DDS session': min(
+            command_s(*short_session, '--out', str(root / f'startup{k}')) for k in range(2)
+        ),
+    }
+    for label, seconds in figures.items():
+        print(f'  {label:20s} {seconds:6.2f} s ({seconds / baseline_s:.2f} baseline loops)')
 
 
 def transport_ratios(root: Path, trials: int) -> None:
