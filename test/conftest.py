@@ -41,7 +41,7 @@ SERIAL = (
     'test/session/test_timing.py',
     'test/session/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
     # It compares the two transports' round trips, wall-clock medians: on a loaded worker the
-    # in-process one once came out slower (0.30 against 0.24 ms, session 8's last run).
+    # in-process one can come out slower than the DDS one.
     'test/run/test_inprocess.py::test_metadata_sidecars_and_session_file_match',
     'test/nodes/test_bad_input.py',
     'test/io/test_bag.py',
@@ -49,7 +49,7 @@ SERIAL = (
 )
 # Tests that read the one shared study (test/shared_study.py) go to one worker, so it runs once.
 SHARED_STUDY_GROUP = 'shared_study'
-# The groups that take minutes, longest first (measured: README, issue 17): the workers take them
+# The groups that take minutes, longest first (by their measured durations): the workers take them
 # first, so the two finish together (tools/run_tests.sh keeps this order: --no-loadscope-reorder).
 LONGEST_GROUPS = (
     SHARED_STUDY_GROUP,

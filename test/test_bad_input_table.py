@@ -1,4 +1,4 @@
-"""Every bad input ends in one line before any work (issue 16): a table over the subcommands.
+"""Every bad input ends in one line before any work: a table over the subcommands.
 
 Each case runs ``hvroc_ros.cli`` as ``python -m hvroc_ros.cli`` would, in a process of its own,
 with its own copy of the inputs, and must end with exit code 2, exactly one stderr line
@@ -347,7 +347,7 @@ def cases() -> list[Case]:
         '--transport', 'inprocess', '--display', 'headless')
     add('study --transport inprocess without --sim-human', '--transport inprocess', 'study',
         '--participant', 'P07', '--out', '{d}/data', '--transport', 'inprocess')
-    # A pilot (issue 14): the table's drivers run without a screen (no DISPLAY) and, as on the CI
+    # A pilot: the table's drivers run without a screen (no DISPLAY) and, as on the CI
     # machine, without a gamepad.
     pilot = ('session', '--participant', 'P01', '--out', '{d}/data', '--condition', 'human')
     add('session --input with --sim-human', '--input|--sim-human', *pilot, '--sim-human',

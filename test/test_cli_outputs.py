@@ -1,4 +1,4 @@
-"""Output paths of every writing subcommand are checked before any work (issue 12).
+"""Output paths of every writing subcommand are checked before any work.
 
 Bad output paths end with exit code 2, one stderr line naming the option and the path, and no
 new file. Each case runs ``python -m hvroc_ros.cli`` in a process forked from a driver that

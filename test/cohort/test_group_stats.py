@@ -1,4 +1,4 @@
-"""Group statistics against values computed by hand (issue 15)."""
+"""Group statistics against values computed by hand."""
 
 import math
 

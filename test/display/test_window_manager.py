@@ -1,4 +1,4 @@
-"""Windows in a real X server with a window manager (issue 14): the break screen windowed and
+"""Windows in a real X server with a window manager: the break screen windowed and
 fullscreen, and a fullscreen pilot session driven with the keyboard.
 
 The break screen program is started as the study starts it (:func:`hvroc_ros.display.break_screen.

@@ -1,4 +1,4 @@
-"""A pilot session in a real X server: the window, the pointer, the force it makes (issue 14).
+"""A pilot session in a real X server: the window, the pointer, the force it makes.
 
 One module-scoped session: Xvfb (the Debian package; the module skips, saying so, only where
 Xvfb, xdotool or ImageMagick cannot be had), ``hvroc session --input mouse`` (so ``--display

@@ -1,4 +1,4 @@
-"""A fresh Xvfb screen and xdotool for the tests that open real windows (issue 14).
+"""A fresh Xvfb screen and xdotool for the tests that open real windows.
 
 Xvfb, xdotool, ImageMagick's ``import`` and the openbox window manager are Debian packages that
 ``.ci/run`` installs; a test that needs them skips, saying which is missing, only where they
@@ -20,7 +20,7 @@ import pytest
 
 SCREEN = (1600, 900)  # px, the virtual screen: larger than the display's 1280 x 720 window
 NO_X_SERVER = ':64999'  # a DISPLAY no X server takes: SDL falls back to its offscreen driver
-# What a realtime window session logs when this VM stalls, let be by name (README, issue 14): an
+# What a realtime window session logs when the machine stalls, tolerated by name and only these: an
 # input older than the sim's input_timeout (0.1 s) or not heard at all yet. The pilot's force is
 # published by the display's one thread, which also draws (screenshots grab the X server), and a
 # stall of the whole VM takes the automation's input with it (seen in CI, both at once).
@@ -78,8 +78,8 @@ def x_server(*, window_manager: bool = False) -> Iterator[str]:
     display = f':{number}'
     manager = _start_window_manager(found, display) if window_manager else None
     if window_manager and manager is None:
-        # Seen once on a fresh clone here (openbox ran by hand on the same screen): the README
-        # says so. Skipping names it; the fullscreen checks then did not run.
+        # openbox can fail to take a screen (seen with a second openbox on the same screen).
+        # Skipping names it, so that a run without the fullscreen checks says so.
         server.kill()
         server.wait()
         pytest.skip(f'openbox did not take the screen {display} in three tries')

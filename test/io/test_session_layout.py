@@ -232,7 +232,7 @@ def test_study_paths_name_every_file_of_a_participant(tmp_path):
 
 
 def test_a_run_recorded_by_a_live_process_is_never_marked_interrupted(session):
-    """Two sessions on one --out: the first, still recording, keeps 'recording' (issue 16)."""
+    """Two sessions on one --out: the first, still recording, keeps 'recording'."""
     import subprocess
     import sys
 

@@ -1,4 +1,4 @@
-"""The operator console (issue 14): the live panel in a real terminal (tmux), plain lines, --quiet.
+"""The operator console: the live panel in a real terminal (tmux), plain lines, --quiet.
 
 Every session here is a real ``hvroc session`` process; the totals the console ends with are
 checked against the bag read back independently (``mcap``'s reader and :func:`bag_info`).

@@ -1,4 +1,4 @@
-"""``--transport inprocess`` records what the DDS graph records (issue 17).
+"""``--transport inprocess`` records what the DDS graph records.
 
 The same seed through the DDS lockstep graph and through the in-process bus: every recorded
 topic holds the same decoded messages in the same order (read back by mcap_ros2, not our

@@ -1,4 +1,4 @@
-"""SIGKILL of each node of a session, and bags whose recorder was killed (issue 16).
+"""SIGKILL of each node of a session, and bags whose recorder was killed.
 
 The ROS part kills one node of a real lockstep session (direct path) about 1 s into stepping and
 checks what the user found wrong: the summary's counts must be the bag's (read here

@@ -1,7 +1,7 @@
 """A simulated session opens no socket to the network: every DDS socket is bound to loopback.
 
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` alone left every socket on 0.0.0.0 and one on the
-machine's external address (issue 16). This runs a real session and samples, every 50 ms, the
+machine's external address. This runs a real session and samples, every 50 ms, the
 sockets of its processes (the domain probe and the nodes) in /proc.
 """
 

@@ -99,7 +99,7 @@ def test_the_report_splits_the_gap_between_predicted_and_recorded_effects(finish
 
 
 def recording(out: Path, participant: str) -> bool:
-    """Whether the first assisted block (session 2) has a run being recorded."""
+    """Whether the first assisted block (ses-02) has a run being recorded."""
     sidecar = out / f'sub-{participant}' / 'ses-02' / 'session.json'
     try:
         runs = json.loads(sidecar.read_text())['runs']
