@@ -2,7 +2,7 @@
 # Respecting Optimal Control Affecting Human Interaction Experience", section "Numerical example").
 # The identified values only mean something together with the grid (dt, horizon) and the reach they
 # were identified on; the paper does not state dt and N, the project assumes 0.01 s and 100 samples
-# (algorithms.md section 6).
+# (docs/science.md, 'The human model (LQS)').
 dt: 0.01            # s, sample time
 horizon: 100        # state samples of one reach (N)
 reach: 0.24         # m, p_ref of the modelled reach: -0.12 m -> +0.12 m

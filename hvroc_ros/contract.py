@@ -5,7 +5,7 @@ runner and the node table) use the same names and values as the nodes. ``hvroc_r
 turns the QoS data into rclpy profiles.
 
 Topics (world coordinates, SI units; stamps are the nominal step times, see
-:mod:`hvroc_ros.session.events` and ``docs/session.md``):
+:mod:`hvroc_ros.session.events` and docs/architecture.md, 'The time base'):
 
 ``/hvroc/state`` sensor_msgs/JointState
     name ['x'], position [p], velocity [v], effort [f = f_H + f_A]; one per step.

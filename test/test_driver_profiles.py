@@ -7,7 +7,7 @@ from hvroc_ros.driver_profiles import DriverProfileError, load_profile, parse_pr
 from hvroc_ros.run.spec import SessionError, SessionSpec, check_spec
 
 # What the drivers' public sources say (read at kroshu/kuka_drivers and
-# lbr-stack/lbr_fri_ros2_stack, docs/driver_notes.md section 1.1):
+# lbr-stack/lbr_fri_ros2_stack):
 # kuka_sunrise_fri_driver/config/external_torque_broadcaster_config.yaml (use_local_topics,
 # joints joint_1..7); lbr_ros2_control/config/lbr_controllers.yaml (force_torque_broadcaster
 # frame_id lbr_link_ee, forward_position_controller), lbr_state_broadcaster.cpp ("state").

@@ -1,6 +1,6 @@
 """HVROC automation, lower level: time-variant control law, state estimator, coupled moments.
 
-Project conventions (docs/algorithms.md section 0, items 4-6): the automation acts through B_A =
+Conventions (docs/science.md, 'HVROC synthesis'): the automation acts through B_A =
 e_f, measures y_A = H_A x = [p, v] and runs its own time-variant estimator whose internal model
 predicts the human's input by certainty equivalence, u_H ~ -L_H,t xhat_A. The human's gains are the
 human-alone LQS solution and the human's internal model ignores u_A.
@@ -62,7 +62,7 @@ def automation_lqr(
     r_A: float = 1.0,
     human_gains: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Finite-horizon LQR of the automation on the plant (docs/algorithms.md section 5.2).
+    """Finite-horizon LQR of the automation on the plant (docs/science.md, 'HVROC synthesis').
 
     Cost sum_t (e_t' Q e_t + r_A u_A,t^2) + e_N' Q_N e_N on e = [p - p_ref, v], with
     Q = diag(running_weights) for t < N-1 and Q_N = diag(terminal_weights).

@@ -6,7 +6,7 @@ Wilcoxon signed-rank test and the paired t-test on the differences d = transform
 (mean / sd of d) and the matched-pairs rank-biserial correlation, each with a percentile bootstrap
 confidence interval over participants. p-values of a family are Holm-corrected per test kind.
 
-The findings (paper, Discussion; docs/algorithms.md section 0, item 8) as paired comparisons:
+The findings (paper, Discussion; docs/science.md, 'Group statistics') as paired comparisons:
 
 1. both assisted conditions lower the peak position variance below human-only
    (high < human, low < human; one-sided);

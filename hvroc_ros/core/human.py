@@ -1,4 +1,7 @@
-"""The study's LQS human: subject parameters and their LQS problem (docs/algorithms.md 6)."""
+"""The study's LQS human: subject parameters and their LQS problem.
+
+See docs/science.md, 'The human model (LQS)'; the subject is the paper's (Kille, Varga, Hohmann).
+"""
 
 from dataclasses import dataclass, field
 
@@ -30,7 +33,8 @@ class SubjectParameters:
     R : float
         Effort weight R_H on u_H.
     Q_N : (5,) ndarray
-        Terminal weights on [p - p_ref, v, f, g, p_ref] (error coordinates, section 0 item 3).
+        Terminal weights on [p - p_ref, v, f, g, p_ref] (error coordinates: docs/science.md,
+        'The plant').
     sigma : (9,) ndarray
         sigma_1..4 process std on p [m], v [m/s], f [N], g; sigma_5..7 sensory std on p, v, f;
         sigma_8 control-dependent (C_1 = sigma_8 B_H); sigma_9 state-dependent

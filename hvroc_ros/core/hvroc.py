@@ -1,7 +1,7 @@
-"""HVROC upper level: choose the automation's cost weights from the coupled moments (section 5).
+"""HVROC upper level: choose the automation's cost weights from the coupled moments.
 
-Proposition 1's structure, each term a squared deviation of a ratio to the human-only model
-(docs/algorithms.md section 0, item 8)::
+Proposition 1's structure (Kille et al., arXiv 2405.03502), each term a squared deviation of a
+ratio to the human-only model (docs/science.md, 'HVROC synthesis')::
 
     J = s_high ((O_mid - O_mid,h) / O_mid,h)^2 + s_low (O_mid / O_mid,h)^2
       + s_end (O_N / O_N,h - rho_end)^2 + s_ref (|E p_N - p_ref| / |E p_N,h - p_ref|)^2
@@ -318,7 +318,7 @@ def end_variance_floor(plant: Plant, Omega_xi: np.ndarray) -> float:
 
         floor = sum_{k=0}^{d-1} (A^k Omega_xi A^k')_pp
 
-    For B_A on the mass (d = 2) this is about 2 sigma_1^2 (docs/algorithms.md section 5.4).
+    For B_A on the mass (d = 2) this is about 2 sigma_1^2 (docs/science.md, 'HVROC synthesis').
 
     Parameters
     ----------

@@ -1,6 +1,7 @@
 """Inverse stochastic optimal control of the LQS human: bi-level identification from trials.
 
-A reconstruction of Karg et al.'s bi-level scheme (docs/algorithms.md section 4.2). The lower level
+A reconstruction of Karg et al.'s bi-level scheme (arXiv 2210.17265 and 2311.02014, whose code is
+not public; docs/science.md, 'Identification'). The lower level
 is the LQS solve and the exact moments; the upper level alternates a cost step (match the mean
 trajectories) and a noise step (match the variance trajectories, relative residuals), each in log10
 space inside a box, each started from the best of a quasi-random batch around the current estimate

@@ -1,6 +1,6 @@
 """Todorov's (2005) iterative solver of the linear-quadratic sensorimotor (LQS) problem.
 
-The model (docs/algorithms.md section 2.1, paper convention C_i in R^{n x m})::
+The model (Todorov 2005, Neural Computation 17(5); his convention C_i in R^{n x m})::
 
     x_{t+1} = A x_t + B u_t + xi_t + sum_i eps_i C_i u_t
     y_t     = H x_t + omega_t + sum_j eps_j D_j x_t
@@ -174,7 +174,7 @@ def _stack(problems: list[LQSProblem]) -> SimpleNamespace:
 
 
 def _controller_pass(P: SimpleNamespace, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Optimal control gains for fixed filters (docs/algorithms.md section 2.2), for a stack.
+    """Optimal control gains for fixed filters (Todorov 2005; his kalman_lqg.m), for a stack.
 
     Parameters
     ----------
@@ -229,7 +229,7 @@ def _controller_pass(P: SimpleNamespace, K: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def _filter_pass(P: SimpleNamespace, L: np.ndarray) -> np.ndarray:
-    """Optimal non-adaptive filter gains for fixed controls (docs/algorithms.md section 2.3).
+    """Optimal non-adaptive filter gains for fixed controls (Todorov 2005; his kalman_lqg.m).
 
     Parameters
     ----------
@@ -352,7 +352,7 @@ def solve_lqs(
     atol: float = 0.0,
     raise_on_failure: bool = True,
 ) -> LQSSolution:
-    """Alternate controller and filter passes to convergence (docs/algorithms.md section 2.4).
+    """Alternate controller and filter passes to convergence (as Todorov's kalman_lqg.m does).
 
     Starts from the LQG filter (the filter for L = 0, ``kalman_lqg.m``'s Init = 1) and stops when
     |cost_prev - cost| <= max(rtol * |cost|, atol).

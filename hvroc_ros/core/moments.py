@@ -1,4 +1,7 @@
-"""Exact mean and covariance of a closed loop with additive and multiplicative noise (section 3).
+"""Exact mean and covariance of a closed loop with additive and multiplicative noise.
+
+The recursion of the Lemma of Kille et al. (arXiv 2405.03502), for any gains; see docs/science.md,
+'HVROC synthesis'.
 
 Every closed loop of the project (human alone over z = [x, xhat_H]; human with automation over
 z = [x, xhat_H, xhat_A]) is written in one form::
@@ -145,7 +148,7 @@ def cross_covariance_batch(
 
 
 def human_loop(problem: LQSProblem, L: np.ndarray, K: np.ndarray) -> LinearStochasticSystem:
-    """Build the human-alone closed loop over z = [x, xhat] for any gains (section 3).
+    """Build the human-alone closed loop over z = [x, xhat] for any gains.
 
     Parameters
     ----------

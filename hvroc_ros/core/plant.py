@@ -1,7 +1,7 @@
 """The 1-D mass-damper with the human muscle filter (paper eqs. sys_p, sys_v, sys_f, sys_g).
 
 State x = [p, v, f, g, p_ref] in the displacement frame of one reach: p = 0 at the start target and
-p_ref = target - start (docs/algorithms.md section 0, items 1 and 2).
+p_ref = target - start (docs/science.md, 'The plant').
 """
 
 from dataclasses import dataclass
@@ -56,7 +56,7 @@ class Plant:
     B_H : (5, 1) ndarray
         Human input (neural activation u_H, enters g).
     B_A : (5, 1) ndarray
-        Automation input u_A [N], enters f directly: B_A = e_f (section 0, item 4).
+        Automation input u_A [N], enters f directly: B_A = e_f, as the paper writes it.
     H_H : (3, 5) ndarray
         Human perception of p, v, f.
     H_A : (2, 5) ndarray

@@ -4,7 +4,8 @@ The format layer shared by :class:`~hvroc_ros.io.bag_writer.BagWriter` (live rec
 :func:`~hvroc_ros.io.bag_repair.repair_bag` (rewriting a torn file). Written with
 ``mcap.writer.Writer`` (see :mod:`hvroc_ros.io.bag_writer` for why not rosbags' writer).
 
-What Jazzy's rosbag2 writes and this module reproduces (docs/ros_notes.md section 3.1):
+What Jazzy's rosbag2 writes and this module reproduces (ros2/rosbag2, branch jazzy:
+rosbag2_storage/bag_metadata.hpp and rosbag2_storage_mcap/src/mcap_storage.cpp):
 
 - ``metadata.yaml`` with ``rosbag2_bagfile_information``: version 9, ``storage_identifier: mcap``,
   duration / starting_time in ns, message_count, topics_with_message_count (name, type, cdr,

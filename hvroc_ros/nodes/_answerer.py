@@ -80,7 +80,7 @@ class StateAnswerer(Node):
         """Subscribe to the state once the force has its subscribers and the events a publisher.
 
         Without the events matched first, a state could be answered for a trial this node has
-        not been told of yet (see docs/session.md).
+        not been told of yet (docs/architecture.md, 'Lockstep and realtime').
         """
         return connect_when_matched(
             executor,

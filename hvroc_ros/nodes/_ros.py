@@ -131,7 +131,7 @@ def wait_for_subscribers(
     timeout_s: float,
     inputs: Iterable[tuple[object, str]] = (),
 ) -> str | None:
-    """Spin until every output has its minimum of subscribers (see docs/session.md, start-up).
+    """Spin until every output has its minimum of subscribers (the start-up order).
 
     Parameters
     ----------
@@ -219,8 +219,8 @@ def connect_when_matched(
 ) -> bool:
     """Call ``subscribe`` once the outputs (and inputs) have matched, or after the timeout.
 
-    A node's inputs wait for its outputs so that nothing it answers is lost (docs/session.md,
-    "Lockstep protocol", start-up order); on timeout ``complain`` gets what is missing and the
+    A node's inputs wait for its outputs so that nothing it answers is lost (docs/architecture.md,
+    'Lockstep and realtime'); on timeout ``complain`` gets what is missing and the
     node goes on. Before it subscribes, ``node`` checks the live graph against ``graph_nodes``
     (:func:`refuse_foreign`). Returns whether everything matched.
     """

@@ -36,7 +36,7 @@ When the command is sent (``command_on``):
     arm, so the joint state of step k shows the flange at p_k or p_(k-1) depending on the run.
 
 What the robot chain costs in latency and lockstep speed is measured by bench/bench_bridge.py
-and bench/bench_bridge_latency.py (figures in the README, "Robot in the loop"); in realtime a
+and bench/bench_bridge_latency.py (figures on docs/performance.md); in realtime a
 force that misses its step is held over to the next by the sim.
 
 Facing a driver (``input_kind``, set from a profile of ``config/drivers.yaml``): the joint
@@ -48,10 +48,10 @@ force_torque_broadcaster, rotated into base axes and projected onto the axis) or
 The driver's joint names (``driver_joint_names``) are mapped onto the model's. If the driver's
 topics have no publisher after ``startup_timeout`` the bridge logs which and exits with
 :data:`DRIVER_MISSING_EXIT`, which ends the session. Base ``lbr_link_0`` and flange
-``lbr_link_ee`` are named as here (docs/ros_notes.md section 1.1). The slew starts from s = 0,
-the start pose, so a real arm must be at the start pose when the bridge starts.
+``lbr_link_ee`` are named as lbr_fri_ros2_stack's lbr_description names them. The slew starts
+from s = 0, the start pose, so a real arm must be at the start pose when the bridge starts.
 
-Startup order (docs/session.md, "Lockstep protocol"): ``/hvroc/state`` and then the joint
+Startup order (docs/architecture.md, 'Lockstep and realtime'): ``/hvroc/state`` and then the joint
 states are subscribed to only once the force has ``min_wrench_subscribers`` (mass_damper_sim,
 recorder) and the command ``min_command_subscribers`` (iiwa_sim, recorder); iiwa_sim waits for
 the bridge's joint state subscription before it takes forces, so nothing is lost and nothing

@@ -19,8 +19,8 @@ components in the task frame, not finite) counts as no wrench (zero torques) but
 answered, so a lockstep sim keeps stepping; both are logged (throttled), never a crash. A
 singular start pose is refused at startup.
 
-Startup order (docs/session.md, "Lockstep protocol"): the command subscription exists from the
-start; the applied wrench is subscribed to only once ``joint_states_topic`` has
+Startup order (docs/architecture.md, 'Lockstep and realtime'): the command subscription
+exists from the start; the applied wrench is subscribed to only once ``joint_states_topic`` has
 ``min_subscribers`` (the bridge and the recorder), so no joint state is lost. Creating the
 command subscription first also makes a backlog of callbacks run commands before wrenches
 (rclpy takes ready subscriptions in creation order), so the command a joint state answered is

@@ -128,7 +128,7 @@ class TaskScheduler(Node):
         self.state_sub = None
 
     def connect(self, executor: Executor) -> bool:
-        """Follow the state once the events have their subscribers (see docs/session.md)."""
+        """Follow the state once the events have their subscribers (the start-up order)."""
         problem = wait_for_subscribers(
             executor,
             [(self.events_pub, self.params['min_subscribers'], EVENTS_TOPIC)],

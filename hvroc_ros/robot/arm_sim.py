@@ -4,8 +4,8 @@ It stands in for a driver with the ros2_control forward command convention, so t
 face it or a real arm alike. Each joint position command is one control cycle ``dt``: the arm
 moves towards it no faster than its joint velocity limits (`clip_joint_step`) and holds there
 (zero-order hold). Its external joint torques, what FRI reports as ``external_torque``
-(docs/ros_notes.md section 2.1), are tau = J(q)^T F for the wrench F the person applies to the
-flange, plus optional seeded noise.
+(KUKA's model-based estimate, lbr_fri_idl's LBRState), are tau = J(q)^T F for the wrench F the
+person applies to the flange, plus optional seeded noise.
 
 Frames: F is in the robot's base frame (`hvroc_ros.robot.model.base_frame`), moment about the
 flange origin. The participant's force arrives in the 1-D hvroc task frame instead, force.x along

@@ -2,7 +2,7 @@
 
 Not an ideal stand-in like `hvroc_ros.robot.arm_sim.RobotSim`: one `EmulatedArm.cycle` per
 driver period (its own clock, asynchronous to the session's sim) does what kuka_drivers and
-lbr_fri_ros2_stack do to the data (docs/driver_notes.md section 1.1):
+lbr_fri_ros2_stack do to the data (from their sources; docs/real_robot.md, 'The driver emulator'):
 
 - the position command is smoothed by a first-order filter (time constant
   ``command_time_constant``; lbr's command EMA);

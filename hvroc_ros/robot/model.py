@@ -23,13 +23,13 @@ from hvroc_ros.io.paths import ament_share_directory, shipped_file
 IIWA14_URDF = 'iiwa14.urdf'
 IIWA14_EE_FRAME = 'lbr_link_ee'
 
-# Start pose of the iiwa for the study [deg], joints A1..A7 (docs/ros_notes.md section 1.5, third
-# row). q = 0 is fully singular (A1, A3, A5, A7 collinear), so no wrench can be estimated there.
+# Start pose of the iiwa for the study [deg], joints A1..A7. q = 0 is fully singular (A1, A3, A5,
+# A7 collinear), so no wrench can be estimated there.
 # A2 = 45 and A4 = -90 put a right angle at the elbow, 30 deg inside the A4 limit; A6 = 180 - A2 +
 # A4 = 45 points the flange straight down; A3 = A5 = A7 = 0 keep the arm in the x-z plane. The
 # task axis runs along world y through the flange, so moving across the front is mostly an A1
 # rotation and the elbow stays bent: the Jacobian stays well conditioned over the whole axis
-# (test/robot/test_tracking.py; the figures are in the README, "Robot in the loop"). Of the bent
+# (test/robot/test_tracking.py). Of the bent
 # poses scanned (A2 10..60, A4 -120..-35, flange down) this is the best condition that keeps a
 # 30 deg margin to the limits.
 IIWA14_START_POSE_DEG = (0.0, 45.0, 0.0, -90.0, 0.0, 45.0, 0.0)
@@ -57,8 +57,9 @@ ROBOT_CHOICES = (IIWA14, *EXAMPLE_ROBOT_ARMS)
 # Smallest singular value of the flange Jacobian J (6, nv) at or below which a pose counts as
 # singular: no wrench is estimated there and no session starts there. J mixes units (m/rad in
 # the linear rows, 1 in the angular ones), so the value only suits arms of the iiwa's size: q = 0
-# has 0 and the bent poses of docs/ros_notes.md section 1.5 have 0.16 and 0.23; libfranka
-# reportedly zeroes its estimate at about 0.08 (same section).
+# has 0, the bent pose (0, 30, 0, -60, 0, 90, 0) 0.16 and the start pose 0.23
+# (test/robot/test_urdf.py); libfranka reportedly zeroes its estimate at about 0.08
+# (frankarobotics/libfranka issue #76).
 DEFAULT_SIGMA_MIN = 0.05
 
 

@@ -67,7 +67,7 @@ def apply_dead_band(wrench: object, threshold: object) -> np.ndarray:
     """Shrink each component of a (6,) wrench towards zero by its threshold, continuously.
 
     f = 0 where |f_raw| <= th, else sign(f_raw) (|f_raw| - th): the dead band of lbr_fri_ros2's
-    FTEstimator (docs/ros_notes.md section 2.1, step 4). ``threshold`` is a scalar or (6,)
+    FTEstimator (lbr_fri_ros2/src/ft_estimator.cpp). ``threshold`` is a scalar or (6,)
     [N for 0-2, Nm for 3-5], >= 0; 0 leaves the wrench unchanged.
 
     Raises
@@ -102,7 +102,7 @@ def estimate_wrench(
 
     Plain least squares, F = argmin ||J^T F - tau_ext|| through the SVD of J, because it is
     unbiased: the damped inverse of lbr_fri_ros2 (lambda = 0.2) shrinks the estimate heavily at
-    the study's poses (docs/ros_notes.md section 1.5), which would bias identification. The
+    the study's poses (test/robot/test_wrench.py), which would bias identification. The
     singularity guard (``sigma_min_threshold``, >= 0) replaces the damping; the ``dead_band``
     (`apply_dead_band`) defaults to 0 for the same reason and is for "feel" only. ``data`` is
     overwritten.

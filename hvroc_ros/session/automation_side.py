@@ -2,7 +2,7 @@
 
 Per state of a trial (t = 0 .. N-2) it runs :class:`hvroc_ros.core.automation.AutomationAgent` in
 the reach's displacement frame: the origin is the measured p of the trial's first state, so p = 0
-at the start and p_ref = target - start (docs/algorithms.md section 0, item 2). The command is
+at the start and p_ref = target - start (docs/science.md, 'The plant'). The command is
 ``u_A = command(t)``, clipped to +-``force_limit``; the estimator is then advanced with the clipped
 value, because that is what acts on the plant. Outside trials, without gains (condition ``human``)
 or after a refused gains file, the output is 0 N.

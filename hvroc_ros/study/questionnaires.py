@@ -1,7 +1,7 @@
 """Post-condition questionnaires as data: item tables, validation and scoring (pure, no I/O).
 
-Three instruments are given after each condition block, in this fixed order
-(docs/study_notes.md §1):
+Three instruments are given after each condition block, in this fixed order (docs/lab_day.md,
+'Questionnaires'):
 
 ``rtlx``
     Raw NASA-TLX: 6 subscale ratings 0-100 in steps of 5; score = unweighted mean.
@@ -14,11 +14,11 @@ Three instruments are given after each condition block, in this fixed order
 
 Every raw response is stored as given; scores are always recomputed from the raw responses by
 :func:`score_answers`, which validates first. The reverse-keyed items are the ``reverse`` column of
-the tables below (docs/study_notes.md §1.2 asks for the table as data, with unit tests).
+the tables below: data, so that the scoring is unit-tested against hand-computed answers.
 
 Item wording was written down from the published English versions, not copied from the official
-sources; docs/study_notes.md §1.2 asks that the wording be checked against those sources (NASA for
-the TLX, D. de Waard's HFES-Europe page for Van der Laan, Jian et al. 2000) before the study. The
+sources; check the wording against those sources (NASA for the TLX, D. de Waard's HFES-Europe
+page for Van der Laan, Jian et al. 2000) before the study. The
 scoring does not depend on the wording.
 """
 
@@ -123,7 +123,7 @@ RAW_TLX = Questionnaire(
     title='NASA Task Load Index, raw (unweighted)',
     version='1',
     source=(
-        'Hart & Staveland 1988, raw TLX (RTLX) as in docs/study_notes.md §1.2: '
+        'Hart & Staveland 1988, raw TLX (RTLX) as in the '
         'TimDomino/nasa-tlx README '
         '(0-100 in steps of 5); colleyRstats vignette "Scoring questionnaires"'
     ),
@@ -148,7 +148,7 @@ RAW_TLX = Questionnaire(
             ('very low', 'very high'),
         ),
         # The Performance scale runs from "perfect" (0) to "failure" (100), so high is bad on
-        # every subscale and no item is reversed (docs/study_notes.md §1.2).
+        # every subscale and no item is reversed (Hart & Staveland 1988).
         _tlx_item(
             4,
             'performance',
@@ -196,7 +196,7 @@ VAN_DER_LAAN = Questionnaire(
     version='1',
     source=(
         'Van der Laan, Heino & de Waard 1997, with the corrected scoring key of the HFES-Europe '
-        'page "Acceptance Scale" (D. de Waard), as in docs/study_notes.md §1.2'
+        'page "Acceptance Scale" (D. de Waard)'
     ),
     scales=('usefulness', 'satisfying'),
     items=(
@@ -233,7 +233,7 @@ JIAN_TRUST = Questionnaire(
     source=(
         'Jian, Bisantz & Drury 2000; item polarity from the PMC table "questions of the '
         'automation trust scale (Jian et al., 2000)"; 7-point "not at all" .. "extremely" format '
-        'UNVERIFIED (docs/study_notes.md §1.2)'
+        'UNVERIFIED'
     ),
     scales=('trust', 'distrust'),
     items=(
@@ -403,7 +403,7 @@ def score_answers(questionnaire: Questionnaire, answers: Mapping[str, int]) -> d
     Raw TLX is the unweighted mean of the six ratings; no subscale is dropped. Van der Laan
     mirrored items 3, 6 and 8 are reversed before averaging (the corrected key). Jian et al. trust
     and distrust are reported apart, without the combined 12-item score, because they load on
-    distinct factors; the 7-point format is unverified (docs/study_notes.md §1.2).
+    distinct factors; the 7-point format is unverified.
     """
     checked = validate_answers(questionnaire, answers)
     scores = {}

@@ -1,4 +1,7 @@
-"""Reference values from docs/algorithms.md section 7, in the units printed there.
+"""Reference values computed independently of this package, in the units they were printed in.
+
+They come from a direct numpy implementation of Todorov's (2005) recursions and of the exact
+moments, cross-checked by Monte Carlo (40 000 trials), under the conventions of docs/science.md.
 
 Each table entry keeps the value as printed; ``printed_tolerance`` turns the number of printed
 digits into an absolute tolerance (half a unit in the last place), because several values are
@@ -12,7 +15,7 @@ import numpy as np
 from hvroc_ros.core.human import SubjectParameters, human_problem
 from hvroc_ros.core.lqs import LQSProblem
 
-# Section 7.1, Todorov's reaching example (section 2.5).
+# Todorov's (2005) reaching example.
 TODOROV = {
     'iterations': 7,
     'first_costs': (2.79427e-3, 1.21287e-3, 1.20359e-3),
@@ -23,7 +26,7 @@ TODOROV = {
     'peak_mean_v_sample': 15,
 }
 
-# Section 7.2, study subject, human alone, error-coordinate Q_N. Keyed by horizon N.
+# The paper's subject, human alone, error-coordinate Q_N. Keyed by horizon N.
 # (iterations are left out: they depend on the stopping rule, which the table does not state.)
 SUBJECT_TABLE = {
     50: {'E_J': '0.058046', 'E_pN': '0.1133', 'sd_pN_cm': '2.135', 'max_sd_cm': '2.135',
@@ -58,7 +61,7 @@ def printed_tolerance(printed: str) -> float:
 
 
 def todorov_problem(*, control_noise: float = 0.5) -> LQSProblem:
-    """Todorov's example (docs/algorithms.md 2.5): m = 1, b = 0, T = 30, R = 1e-5/T."""
+    """Todorov's (2005) reaching example: m = 1, b = 0, T = 30, R = 1e-5/T."""
     dt, tau, horizon = 0.01, 0.04, 30
     A = np.array([
         [1, dt, 0, 0, 0],

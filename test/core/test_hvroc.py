@@ -25,7 +25,8 @@ from hvroc_ros.io.hvroc_config import load_hvroc_settings
 from hvroc_ros.io.paths import config_file
 from test.core.reference import PAPER_SUBJECT, SUBJECT_N100
 
-HUMAN_TIME_TO_TARGET = 0.97  # s, issue 3 (N = 100)
+# s, the human-alone model's time to target (N = 100), the bar both variants must beat.
+HUMAN_TIME_TO_TARGET = 0.97
 
 
 @pytest.fixture(scope='module')
@@ -108,7 +109,8 @@ def test_end_variance_floor_for_force_input_and_for_mass_input(model):
     B_A[1, 0] = dt / mass
     on_mass = replace(model.plant, B_A=B_A)
     floor = end_variance_floor(on_mass, model.problem.Omega_xi)
-    # docs/algorithms.md section 5.4: 2 sigma_1^2 / Omega_N,human = 0.0263 for the subject.
+    # For the paper's subject, 2 sigma_1^2 / Omega_N,human = 0.0263 (docs/science.md,
+    # 'HVROC synthesis').
     assert floor / SUBJECT_N100['var_p_end'] == pytest.approx(0.0263, abs=5e-4)
 
 

@@ -1,4 +1,7 @@
-"""Synthetic recovery of the identification (docs/algorithms.md 4.4) from Monte-Carlo trials."""
+"""Synthetic recovery of the identification from Monte-Carlo trials.
+
+See docs/science.md, 'Identification'.
+"""
 
 from dataclasses import replace
 
@@ -22,9 +25,11 @@ from test.core.reference import PAPER_SUBJECT
 # error 2.3 mm at the peak), so no estimator could be held to 25 % and 1 mm there. From 5000
 # trials those are 4-9 % and 0.55 mm (README, "Identification").
 N_TRIALS = 5000
-# Perturbed start: every parameter x3 or /3 (issue 7).
+# Perturbed start: every parameter x3 or /3, far enough that a local search alone would not do.
 PERTURBATION = np.log10(3.0) * np.array([1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1])
-# docs/algorithms.md 4.4 lists these as identifiable (R stands for R / Q_N[p], Q_N[p] being 1).
+# The identifiable parameters (R stands for R / Q_N[p], Q_N[p] being 1): the cost scale is fixed,
+# and sigma_9's share of a 24 cm reach is too small to tell apart (docs/science.md,
+# 'Identification').
 IDENTIFIABLE = ('Q_N[v]', 'Q_N[f]', 'R', 'sigma_1', 'sigma_5', 'sigma_8')
 
 SUBJECTS = {

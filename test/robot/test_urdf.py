@@ -1,5 +1,4 @@
-"""The shipped iiwa14 URDF against the KUKA datasheet and the Pinocchio checks of
-docs/ros_notes.md 1.5.
+"""The shipped iiwa14 URDF against the KUKA datasheet and reference values computed with Pinocchio.
 
 lbr_description style: the published numbers are data in their source units (kg, m, degrees,
 deg/s, Nm), converted only at comparison time; every failure states expected, found, unit, joint.
@@ -45,7 +44,8 @@ class LBRSpecification:
 
 # KUKA LBR iiwa 14 R820, KUKA id AR7607 (xpert.kuka.com via lbr_description/test/
 # lbr_model_specifications.py; torques from the KUKA brochure table in the drake
-# iiwa_description README; flange height = 0.36 + 0.42 + 0.40 + 0.126 m, docs/ros_notes.md 1.1).
+# iiwa_description README; flange height = 0.36 + 0.42 + 0.40 + 0.126 m, the DH d-values of
+# KST-Kuka-Sunrise-Toolbox's constDhDataOf14R820.m).
 IIWA14 = LBRSpecification(
     name='iiwa14',
     kuka_id='AR7607',
@@ -57,7 +57,8 @@ IIWA14 = LBRSpecification(
 )
 JOINTS = tuple(range(7))
 
-# docs/ros_notes.md 1.5, checked there with Pinocchio on a URDF generated from the same tables:
+# Computed with Pinocchio 4.1 (frame lbr_link_ee, LOCAL_WORLD_ALIGNED) on a URDF generated from
+# lbr_description's iiwa14 tables, independently of this package:
 # pose [deg] -> flange position [m], singular values of J, gravity torques A2 and A4 [Nm].
 NOTES_POSES = (
     (
@@ -161,7 +162,9 @@ def test_effort_limits_are_the_datasheet_torques(robot, joint):
 
 
 @pytest.mark.parametrize(('q_deg', 'position', 'singular_values', 'gravity'), NOTES_POSES)
-def test_kinematics_and_gravity_match_ros_notes(robot, q_deg, position, singular_values, gravity):
+def test_kinematics_and_gravity_match_pinocchio_reference(
+    robot, q_deg, position, singular_values, gravity
+):
     data = robot.create_data()
     q = np.radians(q_deg)
     found_sv = np.linalg.svd(flange_jacobian(robot, data, q), compute_uv=False)

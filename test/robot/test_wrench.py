@@ -15,15 +15,15 @@ from hvroc_ros.robot.wrench import (
     joint_torques_from_wrench,
 )
 
-# Bent poses [deg]: the study's start pose, the two poses of docs/ros_notes.md 1.5 and an
-# arbitrary one.
+# Bent poses [deg]: the study's start pose, the Pinocchio reference pose of test/robot/test_urdf.py
+# and two arbitrary ones.
 WELL_CONDITIONED_POSES_DEG = (
     (0, 45, 0, -90, 0, 45, 0),
     (0, 30, 0, -60, 0, 90, 0),
     (20, 40, -30, -70, 15, 50, -40),
     (-60, -35, 45, 80, -30, -60, 120),
 )
-NOTES_WRENCH = (5.0, -3.0, 10.0, 0.2, 0.0, -0.1)  # N, Nm (docs/ros_notes.md 1.5)
+NOTES_WRENCH = (5.0, -3.0, 10.0, 0.2, 0.0, -0.1)  # N, Nm, the wrench of the Pinocchio reference
 LBR_DEAD_BAND = (2.0, 2.0, 2.0, 0.5, 0.5, 0.5)  # N, Nm (lbr FTEstimator defaults)
 
 
@@ -58,8 +58,7 @@ def test_least_squares_is_unbiased_where_lbr_damping_is_not(robot, data):
     np.testing.assert_allclose(
         estimate_wrench(robot, data, q, tau).wrench, NOTES_WRENCH, rtol=0, atol=1e-9
     )
-    # lbr_fri_ros2's damped inverse, lambda = 0.2: the biased figures quoted in
-    # docs/ros_notes.md 1.5.
+    # lbr_fri_ros2's damped inverse, lambda = 0.2: the biased estimate Pinocchio gives there.
     jacobian = flange_jacobian(robot, data, q)
     u, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
     damped = u @ ((sigma / (sigma**2 + 0.2**2)) * (vt @ tau))
