@@ -17,6 +17,7 @@ from typing import Any, NoReturn, TypeVar
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.graph import PILOT_INPUTS
 from hvroc_ros.io.hvroc_config import MAX_SEED
+from hvroc_ros.io.params_file import ParamsFileError, load_params_file
 from hvroc_ros.io.session_layout import LayoutError, validate_pseudonym
 from hvroc_ros.io.subject_file import MAX_HORIZON, check_horizon
 from hvroc_ros.run.spec import TRANSPORTS
@@ -90,6 +91,15 @@ def existing_file(value: str) -> Path:
     if not path.is_file():
         raise argparse.ArgumentTypeError(f'no such file: {value}')
     return path
+
+
+def params_file(value: str) -> Path:
+    """Argparse type: a ROS 2 parameter file whose every value the nodes' tables accept."""
+    try:
+        load_params_file(value)
+    except ParamsFileError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    return Path(value)
 
 
 def positive_int(value: str) -> int:
@@ -259,6 +269,13 @@ COMMON: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
     'out_file': (('--out',), {'required': True, 'type': output_file, 'metavar': 'FILE'}),
     'out_dir': (('--out',), {'required': True, 'type': output_dir, 'metavar': 'DIR'}),
     'plot': (('--plot',), {'type': output_file, 'default': None, 'metavar': 'PNG'}),
+    'params_file': (('--params-file',), {
+        'type': params_file, 'default': None, 'metavar': 'FILE',
+        'help': 'ROS 2 parameter file (the format of config/session.yaml: /**/NODE, NODE or /** '
+        'blocks of ros__parameters) laid over the shipped defaults and, with --robot-driver, '
+        'the person profile config/person_safety.yaml; checked against the nodes\' parameter '
+        'ranges before anything starts; recorded in session.json',
+    }),
 }
 
 
@@ -287,8 +304,9 @@ def add_driver_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         '--emulate-driver', action='store_true',
-        help='with --robot-driver, --sim-human and --realtime: the driver emulator stands in for '
-        'the driver (own cycle, smoothing, velocity-limit cut, noisy filtered estimate, delay)',
+        help='with --robot-driver: the driver emulator stands in for the driver (own cycle, '
+        'smoothing, velocity-limit cut, noisy filtered estimate, delay); it keeps its own '
+        'clock, so its sessions run in real time (hvroc session: with --sim-human --realtime)',
     )
     parser.add_argument(
         '--driver-profiles', type=existing_file, default=None, metavar='FILE',

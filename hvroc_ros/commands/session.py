@@ -108,6 +108,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
         'iiwa and the admittance bridge (for debugging)',
     )
     add_driver_options(parser)
+    add_option(parser, 'params_file')
     parser.add_argument(
         '--display',
         choices=DISPLAY_MODES,

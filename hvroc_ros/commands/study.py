@@ -47,6 +47,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help='start the falling-block display in every block')
     add_option(parser, 'transport')
     add_driver_options(parser)
+    add_option(parser, 'params_file')
     add_option(parser, 'pilot_input')
     add_option(parser, 'quiet')
     parser.add_argument('--allow-pilot-mix', action='store_true',

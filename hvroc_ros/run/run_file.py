@@ -2,6 +2,13 @@
 
 Every count a node waits for and every topic the recorder records beyond the contract's comes
 from the node table (:mod:`hvroc_ros.graph`), so adding a node or a topic is one edit there.
+
+The layers, each over the ones before: the shipped defaults (``config/*.yaml``, which the
+nodes load themselves; the emulator's and its driver cycle are written out), the person profile
+``config/person_safety.yaml`` in every robot-driver session, a lab's ``--params-file``, then
+what the session sets itself (the subject, the options, the wiring of the graph), then the
+spec's ``overrides``. A parameter file may not set what the session sets: that is refused
+before anything starts rather than silently overwritten.
 """
 
 from pathlib import Path
@@ -12,12 +19,20 @@ import yaml
 from hvroc_ros import contract, graph
 from hvroc_ros.driver_profiles import DriverProfile
 from hvroc_ros.io.files import write_text
-from hvroc_ros.io.node_config import node_defaults
+from hvroc_ros.io.node_config import SHARED_KEY, node_defaults
+from hvroc_ros.io.params_file import ParamsFileError, load_params_file
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, model_path
 
 PERSON_STARTUP_TIMEOUT_S = 600.0  # a person reads the instructions before pressing a key
+PERSON_SAFETY = 'person_safety.yaml'
+# The sim's envelope (hvroc_ros.session.safety.SafetyLimits) and the bridge's flange limits.
+SAFETY_PARAMETERS = {
+    graph.SIM: ('max_human_force', 'max_automation_force', 'max_speed', 'workspace_limit',
+                'watchdog_ramp'),
+    'iiwa_admittance_bridge': ('max_axis_speed', 'driver_max_axis_speed', 'axis_limit'),
+}
 
 
 def node_report_path(report: Path, node: str) -> Path:
@@ -53,8 +68,51 @@ def driver_parameters(profile: DriverProfile) -> dict[str, Any]:
     }
 
 
+def person_safety_path(spec: SessionSpec) -> Path | None:
+    """Return the person profile a session's envelope takes, or None (the simulation's caps)."""
+    return config_file(PERSON_SAFETY) if spec.robot_driver is not None else None
+
+
+def _laid_under(spec: SessionSpec, names: list[str]) -> dict[str, dict[str, Any]]:
+    """Return the layers under the session's own values: the person profile, the params file.
+
+    Only for the session's nodes ``names`` (a lab's file may hold blocks of nodes it does not
+    start, such as the display's or preflight's).
+    """
+    layers: dict[str, dict[str, Any]] = {}
+    for path in (person_safety_path(spec), spec.params_file):
+        if path is not None:
+            for node, values in load_params_file(path).items():
+                if node in names:
+                    layers.setdefault(f'/**/{node}', {}).update(values)
+    return layers
+
+
+def _refuse_set_twice(
+    spec: SessionSpec, names: list[str], session: dict[str, dict[str, Any]]
+) -> None:
+    """Raise ParamsFileError for a params file value the session sets itself."""
+    if spec.params_file is None:
+        return
+    for node, values in load_params_file(spec.params_file).items():
+        for name in values if node in names else ():
+            ours = session.get(f'/**/{node}', {})
+            if name in ours or name in session[SHARED_KEY]:
+                value = ours.get(name, session[SHARED_KEY].get(name))
+                raise ParamsFileError(
+                    f'{spec.params_file}: {node}.{name}: set by the session itself (to '
+                    f'{value!r}, from its options, subject and graph); drop it from the file'
+                )
+
+
 def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Path) -> dict:
-    """Return the run's parameter file content (``{"/**/<node>": {"ros__parameters": ...}}``)."""
+    """Return the run's parameter file content (``{"/**/<node>": {"ros__parameters": ...}}``).
+
+    Raises
+    ------
+    ParamsFileError
+        The params file is bad, or sets a parameter the session sets itself.
+    """
     subject = load_subject(subject_path).subject
     plant = subject.plant
     mode = spec.mode
@@ -144,15 +202,23 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
         params['/**/iiwa_admittance_bridge'].update(
             driver_parameters(driver), command_on='state'
         )
+    shipped: dict[str, dict[str, Any]] = {}
     if graph.EMULATOR in names:
-        # Every emulator parameter, so that the run file (and session.json) records them all.
-        params[f'/**/{graph.EMULATOR}'] = {
+        # Every emulator parameter, so that the run file (and session.json) records them all;
+        # the profile's cycle is a default a params file may change (a slow driver's fault).
+        shipped[f'/**/{graph.EMULATOR}'] = {
             **node_defaults(graph.EMULATOR, str(config_file(ROBOT_CONFIG))),
-            **driver_parameters(driver),
             'period': driver.period,
+        }
+        params[f'/**/{graph.EMULATOR}'] = {
+            **driver_parameters(driver),
             'min_joint_state_subscribers': waits(graph.EMULATOR, driver.joint_states),
             'min_input_subscribers': waits(graph.EMULATOR, driver.force_input),
         }
+    _refuse_set_twice(spec, names, params)
+    laid = _laid_under(spec, names)
+    for key in [*params, *(key for key in [*shipped, *laid] if key not in params)]:
+        params[key] = {**shipped.get(key, {}), **laid.get(key, {}), **params.get(key, {})}
     for node, values in spec.overrides.items():
         key = node if node.startswith('/') else f'/**/{node}'
         params.setdefault(key, {}).update(values)
@@ -169,6 +235,71 @@ def driver_record(spec: SessionSpec, parameters: dict) -> dict[str, Any] | None:
         return None
     emulator = parameters.get(f'/**/{graph.EMULATOR}', {}).get('ros__parameters')
     return {'profile': driver.as_record(), 'emulated': spec.emulate_driver, 'emulator': emulator}
+
+
+def safety_limits(spec: SessionSpec, parameters: dict) -> dict[str, Any]:
+    """Return the safety limits in force: the profile they come from and each node's values.
+
+    ``profile`` is the person profile's path in a robot-driver session, else ``simulation``
+    (config/session.yaml's caps); a params file or the overrides may have changed values.
+    """
+    shipped = {graph.SIM: node_defaults(graph.SIM),
+               'iiwa_admittance_bridge': node_defaults(
+                   'iiwa_admittance_bridge', str(config_file(ROBOT_CONFIG)))}
+    profile = person_safety_path(spec)
+    limits: dict[str, Any] = {'profile': str(profile) if profile else 'simulation'}
+    for node, names in SAFETY_PARAMETERS.items():
+        key = f'/**/{node}'
+        if key in parameters:
+            laid = {**shipped[node], **parameters[key]['ros__parameters']}
+            limits[node] = {name: laid[name] for name in names}
+    bridge = limits.get('iiwa_admittance_bridge')
+    if bridge is not None:
+        # The bridge's own choice (hvroc_ros/nodes/iiwa_admittance_bridge.py): a driver with a
+        # force input of its own gets driver_max_axis_speed.
+        input_kind = parameters['/**/iiwa_admittance_bridge']['ros__parameters'].get(
+            'input_kind', shipped['iiwa_admittance_bridge']['input_kind'])
+        bridge['flange_speed'] = bridge[
+            'max_axis_speed' if input_kind == 'joint_states' else 'driver_max_axis_speed']
+    return limits
+
+
+def safety_line(limits: dict[str, Any]) -> str:
+    """Return the one line that says the limits in force (the session's first line)."""
+    sim = limits[graph.SIM]
+    line = (
+        f'safety limits ({limits["profile"]}): automation force {sim["max_automation_force"]:g} '
+        f'N, human force {sim["max_human_force"]:g} N, mass speed {sim["max_speed"]:g} m/s, '
+        f'workspace {sim["workspace_limit"]:g} m'
+    )
+    bridge = limits.get('iiwa_admittance_bridge')
+    if bridge is not None:
+        line += (f', flange speed {bridge["flange_speed"]:g} m/s, '
+                 f'axis limit {bridge["axis_limit"]:g} m')
+    return line
+
+
+def params_file_record(spec: SessionSpec) -> dict[str, Any] | None:
+    """Return what ``session.json`` records of the params file: its path and content, or None."""
+    if spec.params_file is None:
+        return None
+    path = Path(spec.params_file).resolve()
+    return {'path': str(path), 'content': path.read_text(encoding='utf-8')}
+
+
+def run_record(spec: SessionSpec, parameters: dict) -> dict[str, Any]:
+    """Return what ``session.json`` records of a run's set-up (``parameters``: the run file's).
+
+    ``safety_limits`` always; ``robot_driver`` and ``params_file`` where the run has them.
+    """
+    record: dict[str, Any] = {'safety_limits': safety_limits(spec, parameters)}
+    driver = driver_record(spec, parameters)
+    if driver is not None:
+        record['robot_driver'] = driver
+    params_file = params_file_record(spec)
+    if params_file is not None:
+        record['params_file'] = params_file
+    return record
 
 
 def write_run_parameters(

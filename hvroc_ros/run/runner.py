@@ -38,7 +38,12 @@ from hvroc_ros.run.console import OperatorConsole, RunLabel
 from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
-from hvroc_ros.run.run_file import display_report_path, driver_record, write_run_parameters
+from hvroc_ros.run.run_file import (
+    display_report_path,
+    run_record,
+    safety_line,
+    write_run_parameters,
+)
 from hvroc_ros.run.spec import (
     DISCOVERY_ENV,
     DISCOVERY_RANGES,
@@ -248,12 +253,13 @@ def _run(
     report_file = paths.report
     parameters = write_run_parameters(spec, subject_path, paths.params, bag, report_file)
     processes = NodeProcesses(paths.params, private_dir(paths.logs), env)
-    driver = driver_record(spec, parameters)
+    record = run_record(spec, parameters)
     update_run(
         session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport,
-        pilot=spec.pilot, pilot_input=spec.pilot_input,
-        **({'robot_driver': driver} if driver else {}),
+        pilot=spec.pilot, pilot_input=spec.pilot_input, **record,
     )
+    if console and console.mode != 'quiet':
+        console.say(safety_line(record['safety_limits']))
     label = f'{session_dir.parent.name}/{session_dir.name}/run-{run:02d}'
     pace = 'lockstep' if spec.lockstep else 'realtime'
     transport = ' in-process' if spec.transport == 'inprocess' else ''

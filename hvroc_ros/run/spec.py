@@ -87,6 +87,10 @@ class SessionSpec:
         A pilot session: a person drives the mass with ``mouse``, ``gamepad`` or ``keyboard``
         through the display window, realtime, no robot (:mod:`hvroc_ros.display.pilot_input`).
         Marked as pilot in ``session.json``, the bag's metadata and the summary line.
+    params_file : Path, optional
+        A lab's ROS 2 parameter file (``--params-file``), laid over the shipped defaults and the
+        person profile, under what the session sets itself (:mod:`hvroc_ros.run.run_file`);
+        recorded in ``session.json``.
     """
 
     participant: str
@@ -111,6 +115,7 @@ class SessionSpec:
     display: str | None = None
     transport: str = 'dds'
     pilot_input: str | None = None
+    params_file: Path | None = None
 
     @property
     def driver(self) -> DriverProfile | None:
@@ -186,6 +191,8 @@ def check_spec(spec: SessionSpec) -> Path:
         lockstep without the simulated participant, contradictory graph options, the
         in-process transport with realtime, a display or a robot driver, a window without a
         screen, a gamepad pilot without a gamepad.
+    ParamsFileError
+        A bad params file, or one that sets what the session sets itself.
     """
     if spec.condition not in contract.CONDITIONS:
         raise SessionError(
@@ -238,4 +245,8 @@ def check_spec(spec: SessionSpec) -> Path:
             raise SessionError(
                 f'{spec.gains}: made for variability {variability!r}, not {spec.condition!r}'
             )
+    if spec.params_file is not None:
+        from hvroc_ros.run.run_file import run_parameters  # run_file imports this module
+
+        run_parameters(spec, path, Path('bag'), Path('report.json'))
     return path

@@ -94,6 +94,7 @@ SETTING_USERS: dict[str, tuple[str, ...]] = {
     'emulate_driver': _BLOCKS,
     'driver_profiles': _BLOCKS,
     'pilot_input': _BLOCKS,
+    'params_file': _BLOCKS,
     'allow_pilot_mix': (),  # only checked before a block starts
 }
 
@@ -138,6 +139,9 @@ class StudySpec:
     allow_pilot_mix : bool
         Let this study add blocks to a participant whose sessions are pilot when it is not, or
         the other way round (refused otherwise, so pilot data never joins real data unasked).
+    params_file : Path, optional
+        A lab's ROS 2 parameter file for every block (``--params-file``), as
+        :class:`hvroc_ros.run.spec.SessionSpec` takes it.
     """
 
     participant: str
@@ -156,6 +160,7 @@ class StudySpec:
     driver_profiles: Path | None = None
     pilot_input: str | None = None
     allow_pilot_mix: bool = False
+    params_file: Path | None = None
 
     @property
     def lockstep(self) -> bool:
@@ -180,6 +185,7 @@ class StudySpec:
             emulate_driver=self.emulate_driver,
             driver_profiles=self.driver_profiles,
             pilot_input=self.pilot_input,
+            params_file=self.params_file,
             **values,
         )
 
@@ -219,8 +225,10 @@ def check_study_spec(spec: StudySpec) -> None:
             '--transport inprocess needs --sim-human and runs no display (a person and a '
             'screen need the DDS graph)'
         )
-    if spec.robot_driver is not None or spec.emulate_driver or spec.pilot_input is not None:
-        # The blocks' own check (driver options, graph options, a screen, a gamepad).
+    if (spec.robot_driver is not None or spec.emulate_driver or spec.pilot_input is not None
+            or spec.params_file is not None):
+        # The blocks' own check (driver options, graph options, a screen, a gamepad, a params
+        # file setting what a block sets itself).
         check_spec(spec.block_spec('human'))
     if not spec.allow_pilot_mix:
         _refuse_pilot_mix(spec)
@@ -316,7 +324,7 @@ class Study:
     def _settings(self) -> dict[str, Any]:
         settings = asdict(self.spec)
         settings['out'] = str(self.spec.out)
-        for name in ('subject', 'driver_profiles'):
+        for name in ('subject', 'driver_profiles', 'params_file'):
             value = getattr(self.spec, name)
             settings[name] = None if value is None else str(value)
         return settings
