@@ -10,13 +10,12 @@
   - Unicast locators on 127.0.0.1 only, so no multicast socket on 0.0.0.0:7400+250*domain;
     discovery goes to the initial peers on 127.0.0.1 instead. A peer without a port means the
     well-known ports of participant ids 0 .. maxInitialPeersRange-1: Fast DDS's default of 4 splits
-    a graph of more participants (seen: 8 processes, 4 of them saw only each other), a session has
+    a graph of more participants into groups that see only each other; a session has
     about 10 with the probe, so 32. At domain 101 the highest port is 7400+250*101+10+2*31 = 32722,
     below Linux's ephemeral range.
   - A participant announces itself every 0.5 s, not Fast DDS's 3 s: another participant learns
     of it from these announcements only, so a session's domain probe (hvroc_ros.run.domain) sees
-    a running session's nodes in 1.5 s instead of 3.5 s. Ten of ten 1 s probes saw all five
-    nodes and 21 endpoints of a running session; with 3 s, one of six saw none.
+    a running session's nodes within a few periods, where with 3 s a 1 s probe can see none.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>

@@ -20,9 +20,9 @@ spread:
   sigma_8: 0.2                # control-dependent noise
   sigma_9: 0.2                # state-dependent noise
 # How each virtual participant is identified and synthesised. The identification here is cheaper
-# than `hvroc identify` (fewer alternations, start points and scoring iterations: about 5-10 s
-# instead of 20-45 s) and the synthesis uses a smaller differential evolution (popsize 6, 25
-# generations instead of 10 and 60); README "Group, cohort and power" says what that costs.
+# than `hvroc identify` (fewer alternations, start points and scoring iterations) and the
+# synthesis uses a smaller differential evolution (popsize 6, 25 generations instead of 10 and
+# 60); docs/science.md, "Cohort and power", says what that costs.
 procedure:
   identification: {max_outer: 2, global_points: 8, local_iterations: 4}
   synthesis: {popsize: 6, maxiter: 25}

@@ -9,7 +9,7 @@ bash "$root/tools/setup_venv.sh"
 cd "$root"
 .venv/bin/ruff check .
 # The machine's speed moves from day to day and within minutes: print a baseline before and
-# after, to quote the suite's time against (README, "The two commands").
+# after, to quote the suite's time against (docs/performance.md).
 baseline() {
   .venv/bin/python -c 'import time
 t = time.perf_counter()

@@ -196,8 +196,8 @@ def quiet_parity(
     if difference.size < MIN_SAMPLES:
         return {'samples': int(difference.size), 'offset_n': float('nan'),
                 'noise_rms_n': float('nan'), 'noise_robust_n': float('nan')}
-    # In CI a stalled recorder once put 3 of 516 quiet samples 6-18 N off (a reach's end at a
-    # wrong receive time): the standard deviation went from 1.05 to 1.45 N, the MAD's stayed.
+    # A stalled recorder can put a few quiet samples many newtons off (a reach's end at a wrong
+    # receive time): they inflate the standard deviation, not the MAD.
     deviation = np.abs(difference - np.median(difference))
     return {
         'samples': int(difference.size),

@@ -6,7 +6,7 @@ the input age, a first-order fit (time constant, delay, gain, bias, noise) and, 
 applied force is steady, the offset and noise. With ``--ideal BAG`` (the same participant, seed
 and trials through the ideal chain), also what the mismatch does to the science: the recorded
 position variance profile against the ideal one. Check it on an emulated session before the
-first participant (README, "Running with the real robot").
+first participant (docs/real_robot.md, 'Parity').
 """
 
 import argparse

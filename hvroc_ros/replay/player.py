@@ -50,8 +50,8 @@ from hvroc_ros.replay.source import BagSource
 MATCH_POLL_S = 0.01  # period [s] of the matched-subscription check during the delay
 # Fast DDS matches the two ends of a topic one at a time: a subscriber can still be matching the
 # player for a while after the player's publisher matched it, and what is sent meanwhile arrives
-# later in one burst (reliable) or never (best effort). Seen on a slow day: a whole 0.5 s replay
-# received in bursts. So the replay starts this long after the last match.
+# later in one burst (reliable) or never (best effort); on a loaded machine a whole short replay
+# can arrive in bursts. So the replay starts this long after the last match.
 MATCH_SETTLE_S = 1.0
 ACK_TIMEOUT_S = 1.0  # longest wait [s] at the end for reliable subscribers to acknowledge
 CLOCK_QOS = QoSProfile(

@@ -23,7 +23,7 @@ from test.core.reference import PAPER_SUBJECT
 # The data must be able to tell: from 300 trials the sandwich standard error of Q_N[f] is 12-20 %
 # and the mean of the noisier subject's data is itself 1.1 mm RMSE from the model mean (standard
 # error 2.3 mm at the peak), so no estimator could be held to 25 % and 1 mm there. From 5000
-# trials those are 4-9 % and 0.55 mm (README, "Identification").
+# trials those are 4-9 % and 0.55 mm (docs/science.md, 'Identification').
 N_TRIALS = 5000
 # Perturbed start: every parameter x3 or /3, far enough that a local search alone would not do.
 PERTURBATION = np.log10(3.0) * np.array([1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1])

@@ -6,7 +6,7 @@ it moves the pointer as test_window_pilot.py's scripted pilot does (a minimum-je
 announced target, seeded jitter); it answers every questionnaire item on the study's standard
 input with a seeded value of the item's scale, and takes a screenshot of each block's
 instructions and of each break screen. It prints what the study printed and the files it took.
-Four minutes or so; the README quotes a run.
+It takes minutes.
 """
 
 import os

@@ -133,8 +133,8 @@ def test_a_fullscreen_keyboard_pilot_fills_the_screen_and_the_keys_make_the_docu
     ramp = round(full / step)  # samples from 0 to full force
     ends = []  # (first sample of the ramp up, first sample after the ramp down) per key
     for (key, pressed, released), sign in zip(held, (1.0, -1.0), strict=True):
-        # X, SDL and a loaded machine delay a key by tens to hundreds of ms (0.2 s seen in a
-        # loaded run): each ramp starts at its first changed sample, then goes sample by sample.
+        # X, SDL and a loaded machine delay a key by tens to hundreds of ms: each ramp starts at
+        # its first changed sample, then goes sample by sample.
         after = np.flatnonzero(times > pressed)
         up = after[np.flatnonzero(sign * values[after] > 0)[0]]
         rising = sign * np.minimum(full, step * np.arange(1, ramp + 1))

@@ -45,9 +45,9 @@ def x_server(*, window_manager: bool = False) -> Iterator[str]:
     """Start Xvfb on a free display number, and openbox on it if asked; yield its DISPLAY
     value, then stop them.
 
-    The number is drawn at random among the free ones from 100 on, not the lowest free one: in
-    one CI run a second screen started right after the first had stopped took the same number
-    (:0) and no client could connect to it, which did not happen again by hand. The server must
+    The number is drawn at random among the free ones from 100 on, not the lowest free one: a
+    second screen started right after the first had stopped can take the same number and refuse
+    every client. The server must
     answer a client (``xdotool getdisplaygeometry``) before it is handed out.
     """
     found = tools('openbox', 'xprop') if window_manager else tools()

@@ -11,12 +11,9 @@ received to scheduled (recorded / R) intervals over 10 messages within 5 % (a st
 a burst lengthens as many of those as it shortens, so their median is unbiased; the median of
 single intervals is not), the time scale (median slope over half-run baselines) within 2 %,
 and most (50 %) single intervals within +-(3 ms + 10 %). Printed as well: the single-interval
-median and the share of messages within 3 ms of the fitted time scale. Idle, every interval was
-in that band and every ratio within 0.1 % of 1; with one or both cores saturated by busy loops
-of other processes, the worst runs had 95 % of the intervals in the band, a single-interval
-median of 1.048 and a time scale of 0.999, while the 10-message median stayed within 0.5 %.
-(Callback times instead of reception timestamps did far worse under that load: 65 % in the
-band after one 100 ms stall of this process, and a single-interval median of 0.88.)
+median and the share of messages within 3 ms of the fitted time scale. The bounds hold with one
+or both cores saturated by other processes; judged by callback times instead of reception
+timestamps, one stall of this process would break them.
 """
 
 import itertools
@@ -244,9 +241,9 @@ def test_replay_re_emits_every_message_in_order_on_the_scaled_timing(
     assert int(total) == int(count) == sum(len(v) for v in written.values())
     assert f'{STATE} 200' in match.group(2) and f'{EVENTS} 4' in match.group(2)
     assert abs(float(achieved) / rate - 1.0) <= 0.02
-    # Idle, the child is late (> 1 ms) for a few of them at most; with busy loops of other
-    # processes on one or both cores, for up to a third (wake-up latency), with a median up to
-    # 0.8 ms. Only a systematically late loop fails this.
+    # Idle, the child is late (> 1 ms) for a few of them at most; with other processes busy on
+    # one or both cores, for many more (wake-up latency), but with a median well below 2 ms.
+    # Only a systematically late loop fails this.
     assert float(median) < 2.0, f'{late} of {count} late'
 
 

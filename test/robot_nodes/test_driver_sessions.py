@@ -46,7 +46,7 @@ def ideal(tmp_path_factory):
     """The kuka session's participant, seed and trials through the ideal chain (iiwa_sim).
 
     In lockstep: the reference has no timing non-idealities of its own, and no input can go
-    stale in it. In CI, a realtime reference on a stalled VM once had too few valid reaches
+    stale in it. A realtime reference on a stalled machine can have too few valid reaches
     for the comparison (a stale input invalidates its trial).
     """
     return run_session(SessionSpec('P01', 'human', tmp_path_factory.mktemp('ideal'),
@@ -155,7 +155,7 @@ def test_lbr_wrench_session_publishes_the_estimated_ft_sensor(lbr):
           f'without the dead band {min(noise):.3f} .. {max(noise):.3f} N')
     # The 2 N dead band takes up to 2 N off every force, a few per cent of the slope.
     assert min(gains) - 0.06 <= figures['first_order']['gain'] <= max(gains) + 0.01
-    # The 2 N dead band swallows most of the noise at rest (measured 0.18-0.60 N).
+    # The 2 N dead band swallows most of the noise at rest.
     assert figures['quiet']['noise_rms_n'] < 0.75 * min(noise)
 
 

@@ -10,8 +10,8 @@ on the reach that follows.
 
 Asserted: the forces pass unchanged (1e-6 N, over DDS) with every stamp preserved; the flange at
 joint state k sits where the command it executed put it (1e-8 m, rad), which in the default
-``command_on: joint_states`` is p_(k-1), one step behind the mass (achieved figures: ``pytest
--s`` and the README).
+``command_on: joint_states`` is p_(k-1), one step behind the mass (``pytest -s`` prints the
+achieved figures).
 """
 
 import json

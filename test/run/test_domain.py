@@ -58,8 +58,8 @@ def run_record(out, participant):
 
 def test_a_second_session_on_the_same_domain_is_refused_before_recording(tmp_path):
     domain = int(os.environ['ROS_DOMAIN_ID'])
-    # 40 trials, 6,000 steps: the first still steps for 7 s on a quiet day (846 steps/s), when
-    # the second has long been refused (started 1 s after the first's bag, about 3 s to refuse).
+    # 40 trials, 6,000 steps: the first is still stepping long after the second, started 1 s
+    # after the first's bag, has been refused (a few domain probe periods).
     alone = run_alone('P01', tmp_path / 'alone', seed=3, trials=40, domain=domain)
     first = subprocess.Popen(
         session_command('P01', tmp_path / 'first', 3, 40), env=environment(domain),

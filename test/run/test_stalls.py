@@ -125,8 +125,8 @@ def test_a_stalled_sim_in_realtime_ends_with_a_timing_warning_and_its_telemetry(
     assert 'timing warning: ' in output, output
     assert report['baseline']['steps'] == 100 and report['baseline']['period_ms'] == period_ms
     # Every step's input ages are there. How old the held values got is not fixed: an age runs
-    # from the sim's own receipt, and an answer in flight at the stop is received at the resume
-    # (CI saw 124 ms); the stalled participant's test above checks an input aging over a stall.
+    # from the sim's own receipt, and an answer in flight at the stop is received at the resume;
+    # the stalled participant's test above checks an input aging over a stall.
     for name in ('human', 'automation'):
         age = report['inputs'][name]
         assert age['kind'] == 'age' and age['count'] >= steps - 1
