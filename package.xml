@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>hvroc_ros</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>
     Human-Variability-Respecting Optimal Control (HVROC) haptic study: LQS human model, HVROC
     automation synthesis, identification from MCAP bags, and the ROS 2 node graph of the study.
@@ -28,7 +28,7 @@
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>example-robot-data</exec_depend>
   <!-- mcap, mcap-ros2-support, rosbags and pygame-ce (Debian's python3-pygame is the other
-       pygame) have no rosdep keys: pip install them (README, "Building in a real Jazzy install"). -->
+       pygame) have no rosdep keys: pip install them (docs/getting_started.md). -->
   <exec_depend>python3-pil</exec_depend>
   <!-- hvroc cohort / hvroc power: pip install "dask[distributed]==2026.8.0" (requirements.txt;
        Debian's python3-dask-distributed is older than the pinned version). -->

@@ -7,7 +7,7 @@ package_name = 'hvroc_ros'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test', 'test.*', 'bench']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
@@ -17,11 +17,24 @@ setup(
         (os.path.join('share', package_name, 'urdf'), glob('urdf/*.urdf')),
     ],
     install_requires=['setuptools'],
+    # The ROS 2 Jazzy wheels on PyPI exist for 3.11 to 3.13; Ubuntu 24.04 ships 3.12.
+    python_requires='>=3.11,<3.14',
     zip_safe=True,
     maintainer='hvroc_ros developers',
     maintainer_email='hvroc@example.org',
     description='HVROC haptic study: LQS human model, HVROC synthesis, ROS 2 node graph.',
     license='Apache-2.0',
+    classifiers=[
+        'Development Status :: 3 - Alpha',
+        'Intended Audience :: Science/Research',
+        'Operating System :: POSIX :: Linux',
+        'Programming Language :: Python :: 3',
+        'Programming Language :: Python :: 3 :: Only',
+        'Programming Language :: Python :: 3.11',
+        'Programming Language :: Python :: 3.12',
+        'Programming Language :: Python :: 3.13',
+        'Topic :: Scientific/Engineering',
+    ],
     entry_points={
         'console_scripts': [
             'hvroc = hvroc_ros.cli:main',

@@ -1,3 +1,3 @@
 """hvroc_ros: HVROC haptic study on ROS 2 Jazzy."""
 
-__version__ = '0.1.0'
+__version__ = '0.2.0'

@@ -4,6 +4,7 @@ import sys
 from collections.abc import Sequence
 from importlib import import_module
 
+from hvroc_ros import __version__
 from hvroc_ros.commands._args import Parser
 
 # The registration table: a subcommand is the module hvroc_ros/commands/<name>.py, whose
@@ -31,6 +32,7 @@ def build_parser() -> Parser:
     parser = Parser(
         prog='hvroc', description='HVROC haptic study: model, synthesis, sessions, analysis.'
     )
+    parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
     subparsers = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
     for name in SUBCOMMANDS:
         import_module(f'hvroc_ros.commands.{name}').add_parser(subparsers)

@@ -1,12 +1,16 @@
 """The ``hvroc`` command line, run as a real process."""
 
 import json
+import re
 import subprocess
 import sys
+from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 import pytest
 
+import hvroc_ros
 from hvroc_ros.io.paths import config_file
 from test.core.reference import SUBJECT_N100, SUBJECT_TABLE
 
@@ -20,6 +24,15 @@ def hvroc(*args, check=True):
     if check:
         assert result.returncode == 0, result.stderr
     return result
+
+
+def test_version_is_the_packages_in_every_place_that_states_it():
+    result = hvroc('--version')
+    assert result.stdout == f'hvroc {hvroc_ros.__version__}\n'
+    repo = Path(__file__).resolve().parents[1]
+    assert ElementTree.parse(repo / 'package.xml').findtext('version') == hvroc_ros.__version__
+    setup = re.search(r"version='([^']+)'", (repo / 'setup.py').read_text())
+    assert setup is not None and setup.group(1) == hvroc_ros.__version__
 
 
 def test_simulate_json_contract():

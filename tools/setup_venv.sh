@@ -1,12 +1,42 @@
 #!/usr/bin/env bash
 # Create (or reuse) .venv with the pinned requirements and the package in editable mode.
 # Re-installs only when requirements.txt or setup.py changed since the last run.
+# The ROS 2 Jazzy wheels on PyPI exist for Python 3.11 to 3.13 (Ubuntu 24.04 ships 3.12): a new
+# .venv is made with $PYTHON if set, else the first of python3.12, python3.11, python3.13 and
+# python3 that runs and is one of those versions.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 venv="$root/.venv"
-python=${PYTHON:-python3.11}
-command -v "$python" >/dev/null 2>&1 || python=python3
 stamp="$venv/.hvroc-installed"
+
+supported() {  # a name runs (pyenv shims exist for versions not installed) and is 3.11 .. 3.13
+  "$1" -c 'import sys; sys.exit(not (3, 11) <= sys.version_info[:2] <= (3, 13))' >/dev/null 2>&1
+}
+
+if [ -x "$venv/bin/python" ]; then
+  if ! supported "$venv/bin/python"; then
+    echo "setup_venv: $venv has Python $("$venv/bin/python" -c 'import platform; print(platform.python_version())'), not 3.11 to 3.13: remove it to make a new one" >&2
+    exit 1
+  fi
+else
+  if [ -n "${PYTHON:-}" ]; then
+    candidates=("$PYTHON")
+  else
+    candidates=(python3.12 python3.11 python3.13 python3)
+  fi
+  python=
+  for candidate in "${candidates[@]}"; do
+    if supported "$candidate"; then
+      python=$candidate
+      break
+    fi
+  done
+  if [ -z "$python" ]; then
+    echo "setup_venv: no Python 3.11 to 3.13 found (tried ${candidates[*]}); set PYTHON to one" >&2
+    exit 1
+  fi
+fi
+
 want=$(cat "$root/requirements.txt" "$root/setup.py" | sha256sum | cut -d' ' -f1)
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
   exit 0
