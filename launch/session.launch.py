@@ -10,7 +10,7 @@ Examples::
     ros2 launch hvroc_ros session.launch.py bag:=/data/sub-P07/ses-01/run-01 \\
         condition:=low gains:=/data/gains/P07_low.npz subject:=/data/subjects/P07.yaml \\
         robot_driver:=kuka_drivers
-    ros2 launch hvroc_ros session.launch.py bag:=/tmp/sim_run sim_human:=true lockstep:=true
+    ros2 launch hvroc_ros session.launch.py bag:=/tmp/sim_run sim_human:=true
 
 Discovery range and domain are the environment's (``ROS_AUTOMATIC_DISCOVERY_RANGE``,
 ``ROS_DOMAIN_ID``); set them before launching.

@@ -47,7 +47,7 @@ class Parser(argparse.ArgumentParser):
     The project's rule for bad input is one line on stderr, so :meth:`error` drops the usage
     text. argparse reads ``--transition -0.12:0.12`` as two options; such a value right after an
     option that takes one is joined to it (``--transition=-0.12:0.12``) before parsing, so the
-    form the README shows works.
+    form the docs show works.
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:

@@ -28,7 +28,8 @@ ARGUMENTS = {
     'emulate_driver': ('false', 'with robot_driver and sim_human: the driver emulator stands in'),
     'display': ('', 'headless, windowed or fullscreen (empty: no display)'),
     'input': ('', 'pilot input mouse, gamepad or keyboard (empty: none; needs a window)'),
-    'lockstep': ('false', 'lockstep (needs sim_human) instead of the wall clock'),
+    'lockstep': ('', 'true: lockstep (needs sim_human), false: the wall clock (empty: lockstep '
+                 'with sim_human, as hvroc session)'),
     'trials': ('', 'reaches of the alternating sequence (default: config/session.yaml)'),
     'seed': ('0', 'seed of the simulated participant and plant noise'),
 }
@@ -66,19 +67,20 @@ def spec_from_arguments(values: Mapping[str, str]) -> SessionSpec:
     if not value['bag']:
         raise SessionError('bag:=DIR is required')
     bag = Path(value['bag']).resolve()
+    sim_human = _flag('sim_human', value['sim_human'])
     return SessionSpec(
         participant=value['participant'],
         condition=value['condition'],
         out=bag.parent,
         gains=Path(value['gains']) if value['gains'] else None,
         subject=Path(value['subject']) if value['subject'] else None,
-        sim_human=_flag('sim_human', value['sim_human']),
+        sim_human=sim_human,
         robot=_flag('robot', value['robot']),
         robot_driver=value['robot_driver'] or None,
         emulate_driver=_flag('emulate_driver', value['emulate_driver']),
         display=graph.default_display(value['display'] or None, value['input'] or None),
         pilot_input=value['input'] or None,
-        lockstep=_flag('lockstep', value['lockstep']),
+        lockstep=_flag('lockstep', value['lockstep']) if value['lockstep'] else sim_human,
         trials=_integer('trials', value['trials']) if value['trials'] else None,
         seed=_integer('seed', value['seed']),
     )

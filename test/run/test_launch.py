@@ -7,6 +7,8 @@ import pytest
 import yaml
 
 from hvroc_ros import graph
+from hvroc_ros.cli import build_parser
+from hvroc_ros.commands.session import spec_from_args as session_spec
 from hvroc_ros.run.launch import ARGUMENTS, launch_plan, spec_from_arguments
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionError, SessionSpec
@@ -56,6 +58,19 @@ def test_launch_plan_refuses_bad_arguments_and_writes_nothing(tmp_path, values, 
 
 def test_every_argument_has_a_default_and_a_description():
     assert all(isinstance(default, str) and text for default, text in ARGUMENTS.values())
+
+
+@pytest.mark.parametrize('flags', [(), ('--sim-human',), ('--sim-human', '--realtime')])
+def test_lockstep_defaults_as_in_hvroc_session(tmp_path, flags):
+    # The launch file and `hvroc session` must start the same clock for the same choices.
+    args = build_parser().parse_args(
+        ['session', '--participant', 'P01', '--condition', 'human', '--out', str(tmp_path), *flags]
+    )
+    values = {'bag': str(tmp_path / 'run-01'), 'sim_human': str('--sim-human' in flags).lower()}
+    if '--realtime' in flags:
+        values['lockstep'] = 'false'
+    assert spec_from_arguments(values).lockstep == session_spec(args).lockstep
+    assert session_spec(args).lockstep == (flags == ('--sim-human',))
 
 
 @pytest.mark.ros
