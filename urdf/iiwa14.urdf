@@ -3,8 +3,8 @@
   KUKA LBR iiwa 14 R820 (KUKA id AR7607) for the hvroc_ros simulated haptic interface.
 
   Written by hand from the lbr_fri_ros2_stack values (lbr-stack/lbr_fri_ros2_stack,
-  lbr_description/urdf/iiwa14/iiwa14_description.xacro and joint_limits.yaml), as tabulated in
-  docs/ros_notes.md, sections 1.1 and 1.2:
+  lbr_description/urdf/iiwa14/iiwa14_description.xacro, inertials included, and
+  joint_limits.yaml):
   - frames: every joint origin has rpy = 0 0 0, axes in the parent frame; lbr names
     (lbr_A1..lbr_A7, lbr_link_0..lbr_link_7, lbr_link_ee = link_7 + 0.035 m, the media flange);
   - position and velocity limits: the lbr joint_limits.yaml degrees converted with
