@@ -37,6 +37,10 @@
     workspace_limit: 0.3          # m, no force pushes the mass beyond |p| (the bridge's axis_limit)
     watchdog_ramp: 0.1            # s, realtime: a stale or non-finite input fades to 0 N over this
     safety_log_throttle: 1.0      # s, a repeated safety message is logged at most once per period
+    # Per-trial data quality, realtime: a trial is marked invalid when more than this share of
+    # its ticks start a period or more late, or when two ticks lie further apart than the gap.
+    deadline_miss_budget: 0.02    # -, share of a trial's ticks
+    deadline_gap_max: 0.05        # s
 
 /**/sim_human:
   ros__parameters:
@@ -69,6 +73,8 @@
     analysed_target: 0.12         # m
     min_subscribers: 4            # subscribers of the events (run file: from the node table)
     startup_timeout: 60.0         # s
+    top_up_fraction: 0.2          # -, at most this share of the planned analysed reaches is appended for invalid ones
+    min_valid_fraction: 0.8       # -, a block with fewer valid analysed reaches than this share of the planned is refused
 
 /**/recorder:
   ros__parameters:

@@ -203,7 +203,7 @@ NODES = (
     NodeSpec(
         'task_scheduler', 'task_scheduler', 'hvroc_ros.nodes.task_scheduler', _always,
         publishes=lambda m: (contract.TARGET, contract.EVENTS, contract.PROGRESS),
-        subscribes=lambda m: (contract.STATE,),
+        subscribes=lambda m: (contract.STATE, contract.EVENTS),
         node_class='TaskScheduler', stop_rank=1,
     ),
     NodeSpec(

@@ -147,10 +147,11 @@ def spec_from_args(args: argparse.Namespace) -> SessionSpec:
 def run(args: argparse.Namespace) -> int:
     """Run the session of parsed arguments; print the summary; return the exit code.
 
-    0: finished and recorded, and no node logged an error; 1: the session failed or a node
-    logged errors (the summary says how many and whose); 2: bad arguments or files, or a DDS
-    domain holding another graph (one ``hvroc session: error:`` line, nothing started, no
-    folder left behind).
+    0: finished and recorded with enough valid analysed reaches (``ok``, or ``degraded`` when
+    trials were spoiled: the summary names them and why); 1: the session failed, a node logged
+    an error that belongs to no trial, or too few valid analysed reaches were left
+    (``refused``); 2: bad arguments or files, or a DDS domain holding another graph (one
+    ``hvroc session: error:`` line, nothing started, no folder left behind).
     """
     with output_root(args.out):
         result = run_graph(

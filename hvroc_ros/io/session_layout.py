@@ -54,7 +54,7 @@ _LABEL_RE = re.compile(r'[A-Za-z0-9]{1,16}')  # fullmatch: '$' would let a trail
 _RUN_RE = re.compile(r'^run-(\d+)')
 _DIGIT_RUN_RE = re.compile(r'\d{6,}')
 _DATE_FORMATS = ('%Y%m%d', '%d%m%Y', '%y%m%d', '%d%m%y')
-RUN_STATES = ('allocated', 'recording', 'complete', 'interrupted', 'repaired')
+RUN_STATES = ('allocated', 'recording', 'complete', 'refused', 'interrupted', 'repaired')
 
 
 class LayoutError(HvrocError, ValueError):
@@ -483,7 +483,7 @@ def update_run(directory: str | os.PathLike, run: int, **fields: Any) -> dict[st
         if entry is None:
             raise LayoutError(f'{directory}: run {run} was never allocated')
         entry.update(fields)
-        if fields.get('status') == 'complete' and 'stop_time' not in fields:
+        if fields.get('status') in ('complete', 'refused') and 'stop_time' not in fields:
             entry['stop_time'] = _utc_now()
 
     return update_session(directory, change)

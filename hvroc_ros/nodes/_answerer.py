@@ -31,6 +31,7 @@ from hvroc_ros.nodes._ros import (
 )
 from hvroc_ros.session.events import take_event
 from hvroc_ros.session.guards import all_finite
+from hvroc_ros.session.quality import NON_FINITE_STATE
 
 
 class StateAnswerer(Node):
@@ -39,7 +40,8 @@ class StateAnswerer(Node):
     A subclass passes its parameter specs (with ``subject_file``, ``min_subscribers`` and
     ``startup_timeout``), sets
     ``self.side`` (with a ``clock``, ``on_state(stamp, *measured)``, ``abandon(stamp)``,
-    ``issues`` and ``warnings``) and calls :meth:`open_ports`.
+    ``issues``, ``warnings`` and ``spoiled``) and calls :meth:`open_ports`. An issue is logged
+    as an error; a spoiled trial is logged as a warning and marked invalid.
 
     Attributes
     ----------
@@ -104,11 +106,13 @@ class StateAnswerer(Node):
 
     def _on_event(self, msg: String) -> None:
         problem = take_event(self.side.clock, msg.data)
-        if problem:
-            self._error(problem)
         refused, self.side.clock.refused = self.side.clock.refused, []
+        if problem and refused:  # a trial-bound fault: the trial is marked
+            self.get_logger().warning(problem)
+        elif problem:
+            self._error(problem)
         for trial in refused:
-            self.invalid.mark(trial, problem or 'announcement refused')
+            self.invalid.mark(trial, f'announcement refused: {problem}')
 
     def _on_state(self, msg: JointState) -> None:
         try:
@@ -119,12 +123,16 @@ class StateAnswerer(Node):
         values = state[: self.measured]
         valid = all_finite(*values)
         force = self.side.on_state(stamp_ns, *values) if valid else self.side.abandon(stamp_ns)
+        if not valid and (where := self.side.clock.locate(stamp_ns)) is not None:
+            self.side.spoiled.append(
+                (where.trial.index, f'{NON_FINITE_STATE}: at t = {where.t}; {self.on_invalid}')
+            )
         if valid != self._valid_state:
             self._valid_state = valid
             if valid:
                 self.get_logger().info(f'state finite again at {stamp_ns} ns')
             else:
-                self._error(
+                self.get_logger().warning(
                     f'state stamped {stamp_ns} ns is not finite {tuple(values)}; '
                     f'{self.on_invalid}'
                 )
@@ -132,6 +140,10 @@ class StateAnswerer(Node):
             self._error(issue)
         for warning in self.side.warnings:
             self.get_logger().warning(warning)
+        for trial, reason in self.side.spoiled:  # a trial-bound fault: the trial is marked
+            self.get_logger().warning(f'trial {trial}: {reason}')
+            self.invalid.mark(trial, reason)
         self.side.issues.clear()
         self.side.warnings.clear()
+        self.side.spoiled.clear()
         self.pub.publish(wrench_message(stamp_ns, force))

@@ -11,17 +11,21 @@ Modes
 lockstep
     The state stamped k+1 is published only after every input in ``lockstep_inputs`` has
     answered the state stamped k (matched by stamp); same seed, same recording; faster than real
-    time. An answer missing for ``lockstep_timeout`` counts as 0 N and is logged as an error.
+    time. An answer missing for ``lockstep_timeout`` counts as 0 N.
     Flow control: the sim never runs more than ``follower_window`` steps ahead of the
     ``lockstep_followers`` (task scheduler, recorder), which report their progress on
     ``/hvroc/session/progress``; so announcements stay ahead of their steps and the recorder's
     queue stays short.
 realtime
     Steps on the wall clock every dt with the newest inputs (zero-order hold), as with a person.
-    An input older than ``input_timeout`` counts as 0 N and is logged as an error. The loop is
-    the only Python thread of this process; late steps are caught up back to back and counted.
+    An input older than ``input_timeout`` counts as 0 N. The loop is the only Python thread of
+    this process; late steps are caught up back to back and counted, and a trial whose ticks
+    miss more deadlines than ``deadline_miss_budget`` allows, or that holds a gap between two
+    ticks over ``deadline_gap_max``, is marked invalid.
 
-A NaN or infinite force is never integrated: it counts as 0 N for that step, with an error log.
+A NaN or infinite force is never integrated: it counts as 0 N for that step. A bad input, a
+safety intervention or late ticks inside a trial mark that trial invalid (an ``invalid`` event
+and a warning: :mod:`hvroc_ros.session.quality`); the same outside any trial is a warning.
 The node stops after the step the scheduler announced as ``finished``.
 """
 
@@ -63,6 +67,12 @@ from hvroc_ros.nodes._ros import (
 from hvroc_ros.session.events import Location, TrialClock, take_event
 from hvroc_ros.session.guards import FollowerWindow, InputGuard, Reading
 from hvroc_ros.session.plant_side import SplitForcePlant
+from hvroc_ros.session.quality import (
+    SAFETY_CLAMP,
+    WATCHDOG,
+    TrialDeadlines,
+    input_reason,
+)
 from hvroc_ros.session.safety import Intervention, SafetyEnvelope, SafetyLimits
 from hvroc_ros.session.timing import DurationRecorder, LoopTimer, bare_loop, timing_warning
 
@@ -147,6 +157,14 @@ PARAMETERS = (
     ),
     Param('safety_log_throttle', 'A repeated safety message is logged at most once per period [s]',
           0.0, 600.0),
+    Param(
+        'deadline_miss_budget',
+        "Realtime: a trial is invalid when more than this share of its ticks miss [-]", 0.0, 1.0,
+    ),
+    Param(
+        'deadline_gap_max',
+        'Realtime: a trial is invalid when two of its ticks lie further apart [s]', 1e-3, 10.0,
+    ),
     GRAPH_NODES,
 )
 
@@ -186,6 +204,9 @@ class MassDamperSim(Node):
         self.step_index = 0
         self.epoch_ns = 0
         self.loop_timer = LoopTimer(self.dt_ns)
+        self.deadlines = TrialDeadlines(
+            self.dt_ns, prm['deadline_miss_budget'], round(prm['deadline_gap_max'] * 1e9)
+        )
         # Per input: lockstep, the round trip from a state's publication to its answer;
         # realtime, the age of the value each step holds.
         self.delays = {name: DurationRecorder() for name in INPUTS}
@@ -261,16 +282,18 @@ class MassDamperSim(Node):
             report = self.inputs[name].report(reading)
             if report and reading.ok:
                 self.get_logger().info(report)
-            elif report:
-                self._error(report)
+            elif report:  # the trial it spoils is marked below
+                self.get_logger().warning(report)
         where = self.trial_clock.locate(self.stamp_ns)
         if where is not None:
             self.current_trial = where
         bad = [name for name, reading in readings.items() if not reading.ok]
         if where is not None and bad:
+            status = readings[bad[0]].status.value
             self.invalid.mark(
                 where.trial.index,
-                f'{", ".join(bad)} input {readings[bad[0]].status.value} at t = {where.t}',
+                f'{input_reason(bad[0], status)}: from t = {where.t}'
+                + (f' (also {", ".join(bad[1:])})' if bad[1:] else ''),
             )
         noisy = self.noisy and where is not None and where.t < where.trial.samples - 1
         human, automation = self._enveloped(readings)
@@ -306,6 +329,14 @@ class MassDamperSim(Node):
 
     def _report_safety(self, interventions: list[Intervention]) -> None:
         for intervention in interventions:
+            where = self.trial_clock.locate(intervention.stamp_ns)
+            if where is not None:
+                kind = WATCHDOG if intervention.limit == 'watchdog' else SAFETY_CLAMP
+                self.invalid.mark(
+                    where.trial.index,
+                    f'{kind}: {intervention.limit} {intervention.value:.4g} held to '
+                    f'{intervention.bound:.4g} at t = {where.t}',
+                )
             self.invalid.publish(encode_event('safety', {
                 'node': NODE_NAME, 'limit': intervention.limit, 'stamp_ns': intervention.stamp_ns,
                 'value': intervention.value, 'bound': intervention.bound,
@@ -492,6 +523,10 @@ class MassDamperSim(Node):
                 executor.spin_once(timeout_sec=(deadline - now) / 1e9)
                 continue
             self.loop_timer.record(now, deadline)
+            where = self.trial_clock.locate(self.stamp_ns)
+            late = self.deadlines.tick(where.trial if where else None, now, deadline)
+            if late is not None:
+                self.invalid.mark(where.trial.index, late)
             for name, guard in self.inputs.items():  # not the answer to the newest state
                 self.late_inputs[name] += guard.stamp_ns != self.stamp_ns
                 if guard.received_ns is not None:

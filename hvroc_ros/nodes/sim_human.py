@@ -7,7 +7,8 @@ perception noise, estimator, controller and muscle filter with their noise, is
 :class:`hvroc_ros.session.human_side.HumanSide`; the random stream is seeded.
 
 A state with a non-finite value is not answered from: the participant relaxes its force
-(0 N), an error is logged, and the trial in progress is abandoned (passive until the next).
+(0 N), a warning is logged, and the trial in progress is abandoned (passive until the next)
+and marked invalid.
 """
 
 import numpy as np

@@ -12,7 +12,17 @@ The sequence is set by ``sequence_mode``: ``alternate`` (-0.12 <-> +0.12, ``tria
 the simulation default), ``paper`` (75 reaches, 17 of them -0.12 -> +0.12) or ``explicit`` (the
 world targets in ``sequence``). Reaches from ``analysed_start`` to ``analysed_target`` are
 marked analysed.
+
+Top-up trials. The node hears the ``invalid`` events of every node. When the last trial has
+ended and analysed reaches were marked invalid, it appends analysed reaches (each with its way
+back, so the alternation holds), at most ``top_up_fraction`` of the planned analysed count,
+before it announces ``finished``; the ``finished`` event carries the plan (``planned``,
+``planned_analysed``, ``top_up``) and ``min_valid_analysed``, the fewest valid analysed reaches
+that leave the block usable (``min_valid_fraction`` of the planned). An invalid mark that
+arrives after the finish was announced is counted by the run's summary but topped up no more.
 """
+
+import math
 
 from geometry_msgs.msg import PointStamped
 from rclpy.executors import Executor
@@ -20,7 +30,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from hvroc_ros.contract import CONDITIONS, encode_event
+from hvroc_ros.contract import CONDITIONS, EventError, decode_event, encode_event
 from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     EVENTS_QOS,
@@ -76,6 +86,19 @@ PARAMETERS = (
         100,
     ),
     Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
+    Param(
+        'top_up_fraction',
+        'Top-up trials: at most this fraction of the planned analysed reaches is appended for '
+        'invalid ones [-]',
+        0.0,
+        1.0,
+    ),
+    Param(
+        'min_valid_fraction',
+        'A block needs at least this fraction of its planned analysed reaches valid [-]',
+        0.0,
+        1.0,
+    ),
     GRAPH_NODES,
 )
 
@@ -121,6 +144,10 @@ class TaskScheduler(Node):
         )
         self.cursor: EventCursor | None = None
         self.finished = False
+        self.invalid: set[int] = set()  # trials some node marked invalid
+        planned = self.schedule.planned_analysed
+        self.top_up_cap = math.ceil(self.params['top_up_fraction'] * planned - 1e-9)
+        self.min_valid_analysed = math.ceil(self.params['min_valid_fraction'] * planned - 1e-9)
         self.events_pub = self.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
         self.target_pub = self.create_publisher(PointStamped, TARGET_TOPIC, LATCHED_QOS)
         self.progress_pub = self.create_publisher(Header, PROGRESS_TOPIC, STREAM_QOS)
@@ -137,10 +164,33 @@ class TaskScheduler(Node):
         if problem:
             self.get_logger().error(f'{problem}; starting anyway')
         refuse_foreign(self, executor, self.params['graph_nodes'])
+        self.events_sub = self.create_subscription(
+            String, EVENTS_TOPIC, self._on_event, EVENTS_QOS
+        )
         self.state_sub = self.create_subscription(
             JointState, STATE_TOPIC, self._on_state, STREAM_QOS
         )
         return problem is None
+
+    def _on_event(self, msg: String) -> None:
+        try:
+            event = decode_event(msg.data)
+        except EventError:
+            return  # the nodes that act on events say so; here only invalid trials count
+        if event['phase'] == 'invalid':
+            self.invalid.add(int(event['trial']))
+
+    def _top_up(self, schedule: TaskSchedule) -> None:
+        """Append analysed reaches for the invalid ones, up to the cap, before the finish."""
+        valid = sum(t.analysed and t.index not in self.invalid for t in schedule.trials())
+        added = schedule.n_analysed - schedule.planned_analysed
+        count = min(schedule.planned_analysed - valid, self.top_up_cap - added)
+        if count > 0:
+            trials = schedule.add_analysed_reaches(count)
+            self.get_logger().info(
+                f'{valid}/{schedule.planned_analysed} analysed reaches valid: {trials} top-up '
+                f'trial{"s" if trials != 1 else ""} appended'
+            )
 
     def _on_state(self, msg: JointState) -> None:
         try:
@@ -149,11 +199,13 @@ class TaskScheduler(Node):
             self.get_logger().error(f'state ignored: {error}')
             return
         if self.cursor is None:
-            self.cursor = EventCursor(self.schedule, stamp_ns)
+            self.cursor = EventCursor(self.schedule, stamp_ns, self._top_up)
             self.target_pub.publish(target_message(stamp_ns, self.params['initial_position']))
         for phase, fields in self.cursor.due(self.cursor.step_of(stamp_ns)):
             if phase in ('start', 'end'):
                 fields = {**fields, 'position': p, 'stamp': stamp_ns / 1e9}
+            elif phase == 'finished':
+                fields = {**fields, 'min_valid_analysed': self.min_valid_analysed}
             self.events_pub.publish(event_message(encode_event(phase, fields)))
             if phase == 'start':
                 self.target_pub.publish(target_message(stamp_ns, fields['target']))

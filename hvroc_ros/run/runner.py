@@ -52,6 +52,7 @@ from hvroc_ros.run.spec import (
     check_spec,
 )
 from hvroc_ros.run.summary import summarise, telemetry
+from hvroc_ros.session.quality import RunQuality
 
 DRAIN_S = 0.5  # after the sim's last step, before the recorder is stopped
 TRACEBACK_LAST_LINE = re.compile(r'^[A-Za-z_][\w.]*(Error|Exception): ')
@@ -64,7 +65,9 @@ class SessionResult:
     Attributes
     ----------
     ok : bool
-        The sim finished the schedule, the bag was closed and no node logged an error.
+        The run serves its block: the sim finished the schedule, the bag was closed, no node
+        logged an error outside the trials and enough analysed reaches are valid
+        (:class:`hvroc_ros.run.summary.RunSummary`).
     bag : Path
     session_dir : Path
     run : int
@@ -75,6 +78,10 @@ class SessionResult:
     exit_codes : dict of str to int
     domain : str
         The ROS_DOMAIN_ID the graph ran on.
+    status : str
+        The summary's status (``ok``, ``degraded``, ``refused``, ...).
+    quality : RunQuality or None
+        The per-trial data quality (None if the bag is unreadable).
     """
 
     ok: bool
@@ -85,6 +92,8 @@ class SessionResult:
     summary: str
     exit_codes: dict[str, int]
     domain: str
+    status: str = 'FAILED'
+    quality: RunQuality | None = None
 
 
 def node_environment(spec: SessionSpec) -> dict[str, str]:
@@ -281,16 +290,21 @@ def _run(
     # reader see what it holds.
     killed = processes.procs[process_names(spec)[1]].returncode != 0
     summary = summarise(head, bag, report, failure, repair_if_needed(bag) if killed else None)
+    finished = not failure and report.get('finished')
     update_run(
         session_dir,
         run,
-        status='complete' if not failure and report.get('finished') else 'interrupted',
+        status=('refused' if summary.status == 'refused' else 'complete') if finished
+        else 'interrupted',
+        accepted=summary.ok,
         message_count=summary.message_count,
         errors=summary.errors,
         summary=summary.line,
+        **(summary.quality.as_record() if summary.quality else {}),
         telemetry=telemetry(report, _read_report(display_report_path(report_file))),
     )
     codes = {name: proc.returncode for name, proc in processes.procs.items()}
     return SessionResult(
-        summary.ok, bag, session_dir, run, report, summary.line, codes, domain
+        summary.ok, bag, session_dir, run, report, summary.line, codes, domain, summary.status,
+        summary.quality,
     )

@@ -1,7 +1,8 @@
 """The one-line summary of a run, from one reading of its bag and the sim's report.
 
-The counts (trials, steps, messages, errors) are the bag's, never the report's: after a kill the
-sim may have written no report, and what the summary promises must be what the bag holds.
+The counts (trials, steps, messages, errors, invalid trials) are the bag's, never the report's:
+after a kill the sim may have written no report, and what the summary promises must be what the
+bag holds. The per-trial data quality is :mod:`hvroc_ros.session.quality`'s.
 """
 
 from collections import Counter
@@ -10,6 +11,7 @@ from pathlib import Path
 
 from hvroc_ros.io.bag import BagError, bag_info
 from hvroc_ros.session.analysis import load_recording, trial_positions
+from hvroc_ros.session.quality import RunQuality, assess
 
 
 @dataclass(frozen=True)
@@ -21,7 +23,12 @@ class RunSummary:
     line : str
         The summary line.
     ok : bool
-        Finished, bag readable, no error logged and no state lost.
+        The run serves its block: finished, bag readable, no error logged outside the trials,
+        and enough valid analysed reaches (it may be ``degraded``).
+    status : str
+        ``ok``, ``degraded`` (trials spoiled, the block still usable), ``refused`` (too few
+        valid analysed reaches left), ``finished with errors`` (an error logged that belongs to
+        no trial) or ``FAILED``.
     message_count : int
         Messages in the bag (0 if unreadable).
     errors : dict of str to int
@@ -31,7 +38,9 @@ class RunSummary:
     trials : int
         Trials announced in the bag.
     complete_trials : int
-        Trials with every state recorded.
+        Trials with every state recorded and not marked invalid.
+    quality : RunQuality or None
+        The per-trial data quality (None if the bag is unreadable).
     """
 
     line: str
@@ -41,6 +50,8 @@ class RunSummary:
     steps: int = 0
     trials: int = 0
     complete_trials: int = 0
+    status: str = 'FAILED'
+    quality: RunQuality | None = None
 
 
 def summarise(
@@ -69,20 +80,27 @@ def summarise(
     pace = f' in {wall:.1f} s ({steps / wall:,.0f} steps/s{late})' if wall else ''
     # The sim publishes one state per step plus the initial one; what the bag lacks was lost.
     lost = max(report['steps'] + 1 - steps, 0) if 'steps' in report else 0
+    quality = assess(recording.trials, recording.events, recording.states, lost)
     invalid = len(recording.invalid)
-    ok = not failure and bool(report.get('finished')) and not errors and not lost
-    if ok:
-        status = 'ok'
-    elif failure or not report.get('finished'):
+    finished = not failure and bool(report.get('finished'))
+    if not finished:
         status = 'FAILED'
-    else:
+    elif errors:
         status = 'finished with errors'
+    elif not quality.enough:
+        status = 'refused'
+    else:
+        status = quality.status
     logged = ', '.join(f'{node} {n}' for node, n in sorted(errors.items()))
     warning = report.get('timing_warning')
     safety = ', '.join(f'{limit} {n}' for limit, n in recording.safety.items())
+    refusal = (
+        f' (at least {quality.min_valid_analysed} needed)' if status == 'refused' else ''
+    )
     line = (
         f'{head}: {status}, {len(complete)}/{len(recording.trials)} trials recorded '
         f'({analysed} analysed{f", {invalid} marked invalid" if invalid else ""}), '
+        f'{quality.phrase()}{refusal}, '
         f'{steps:,} steps recorded{pace}{f", {lost:,} states lost" if lost else ""}, '
         f'{count:,} messages in {bag}, {sum(errors.values())} errors logged'
         + (f' ({logged})' if logged else '')
@@ -90,7 +108,10 @@ def summarise(
         + (f', timing warning: {warning}' if warning else '')
         + tail
     )
-    return RunSummary(line, ok, count, errors, steps, len(recording.trials), len(complete))
+    return RunSummary(
+        line, status in ('ok', 'degraded'), count, errors, steps, len(recording.trials),
+        len(complete), status, quality,
+    )
 
 
 TELEMETRY_KEYS = ('steps_per_s', 'timing', 'baseline', 'inputs', 'timing_warning')

@@ -15,6 +15,7 @@ from hvroc_ros.core.human import initial_state
 from hvroc_ros.core.plant import Plant
 from hvroc_ros.session.events import TrialClock
 from hvroc_ros.session.guards import finite_or_none, saturate
+from hvroc_ros.session.quality import FIRST_STATE_NOT_SEEN
 
 
 class TrialAutomation:
@@ -49,6 +50,7 @@ class TrialAutomation:
         self.clipping = False  # the last command was clipped
         self.issues: list[str] = []  # errors for the node to log
         self.warnings: list[str] = []
+        self.spoiled: list[tuple[int, str]] = []  # (trial, reason): the node marks them invalid
 
     def abandon(self, stamp_ns: int) -> float:
         """Bad input for the state stamped ``stamp_ns``: output 0 N and drop its trial."""
@@ -73,16 +75,16 @@ class TrialAutomation:
             self.agent.reset(initial_state(trial.target - p))
         elif self._active_trial != trial.index:
             self._skipped.add(trial.index)
-            self.issues.append(
-                f'trial {trial.index}: its first state was not seen (first at t = {t}); '
-                'no assistance in this trial'
-            )
+            self.spoiled.append((
+                trial.index,
+                f'{FIRST_STATE_NOT_SEEN}: first at t = {t}; no assistance in this trial',
+            ))
             return 0.0
         if t >= self.gains.horizon - 1:
             return 0.0
         raw = finite_or_none(self.agent.command(t)[0, 0])
         if raw is None:
-            self.issues.append(f'trial {trial.index}, t = {t}: u_A is not finite; using 0 N')
+            self.spoiled.append((trial.index, f'non-finite command: u_A at t = {t}; using 0 N'))
             raw = 0.0
         u_A, clipped = saturate(raw, self.force_limit)
         if clipped and not self.clipping:

@@ -22,6 +22,7 @@ from hvroc_ros.core.human import HumanModel, initial_state
 from hvroc_ros.core.montecarlo import LQSAgent, process_noise
 from hvroc_ros.core.plant import F, G
 from hvroc_ros.session.events import Location, TrialClock
+from hvroc_ros.session.quality import FIRST_STATE_NOT_SEEN
 
 
 class SimulatedParticipant:
@@ -106,6 +107,7 @@ class HumanSide:
         self._skipped: set[int] = set()
         self.issues: list[str] = []  # errors for the node to log
         self.warnings: list[str] = []
+        self.spoiled: list[tuple[int, str]] = []  # (trial, reason): the node marks them invalid
 
     def on_state(self, stamp_ns: int, p: float, v: float, f: float) -> float:
         """Return f_H [N] for the step after the state stamped ``stamp_ns`` (world p, v, f)."""
@@ -150,9 +152,9 @@ class HumanSide:
             return True
         if self._active_trial != trial.index:
             self._skipped.add(trial.index)
-            self.issues.append(
-                f'trial {trial.index}: its first state was not seen (first at t = {where.t}); '
-                'staying passive in this trial'
-            )
+            self.spoiled.append((
+                trial.index,
+                f'{FIRST_STATE_NOT_SEEN}: first at t = {where.t}; staying passive in this trial',
+            ))
             return False
         return True

@@ -10,7 +10,7 @@ starts where the previous one's target was (the first at ``initial_position``). 
 at ``finished_step = s_last + N - 1 + hold``, announced like a trial.
 """
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -109,18 +109,45 @@ class TaskSchedule:
         self.dt_ns = dt_to_ns(config.dt)
         self.hold_steps = max(1, _steps(config.hold, config.dt))
         self.lead_steps = max(1, _steps(config.announce_lead, config.dt))
-        step = _steps(config.start_delay, config.dt)
-        start = config.initial_position
-        plans = []
-        for index, target in enumerate(config.targets):
-            analysed = bool(
-                np.isclose(start, config.analysed[0]) and np.isclose(target, config.analysed[1])
-            )
-            plans.append((index, float(start), float(target), step, analysed))
-            start = float(target)
-            step += config.samples - 1 + self.hold_steps
-        self._plans = plans
-        self.finished_step = plans[-1][3] + config.samples - 1 + self.hold_steps
+        self._plans: list[tuple[int, float, float, int, bool]] = []
+        self._next_step = _steps(config.start_delay, config.dt)
+        self._position = float(config.initial_position)
+        for target in config.targets:
+            self._append(target)
+        self.planned = len(self._plans)
+        self.planned_analysed = self.n_analysed
+
+    def _append(self, target: float) -> None:
+        start, analysed = self._position, self.config.analysed
+        is_analysed = bool(np.isclose(start, analysed[0]) and np.isclose(target, analysed[1]))
+        self._plans.append((len(self._plans), start, float(target), self._next_step, is_analysed))
+        self._position = float(target)
+        self._next_step += self.config.samples - 1 + self.hold_steps
+
+    @property
+    def finished_step(self) -> int:
+        """The session's last step: one hold after the last trial's last sample."""
+        return self._next_step
+
+    @property
+    def top_up(self) -> int:
+        """Trials appended after the planned ones (:meth:`add_analysed_reaches`)."""
+        return len(self._plans) - self.planned
+
+    def add_analysed_reaches(self, count: int) -> int:
+        """Append ``count`` analysed reaches after the last trial; return the trials added.
+
+        Each is preceded by a reach back to the analysed start when the last trial ends
+        elsewhere, so an alternating sequence stays alternating. The new trials start where
+        the session would have finished, which is also when that was to be announced.
+        """
+        before = len(self._plans)
+        start, target = self.config.analysed
+        for _ in range(count):
+            if not np.isclose(self._position, start):
+                self._append(start)
+            self._append(target)
+        return len(self._plans) - before
 
     def trials(self, anchor_ns: int = 0) -> list[Trial]:
         """Return every trial, with stamps relative to the stamp ``anchor_ns`` of step 0."""
@@ -166,6 +193,9 @@ class TaskSchedule:
                 'finished',
                 {
                     'trial': len(self._plans),
+                    'planned': self.planned,
+                    'planned_analysed': self.planned_analysed,
+                    'top_up': self.top_up,
                     'condition': self.config.condition,
                     'step': last,
                     'due': (anchor_ns + last * self.dt_ns) / 1e9,
@@ -186,13 +216,23 @@ class EventCursor:
     schedule : TaskSchedule
     anchor_ns : int
         Stamp [ns] of step 0 (the first state the scheduler sees).
+    before_finish : callable, optional
+        Called with the schedule just before ``finished`` would be handed out; it may append
+        trials to the schedule (top-up trials), and then their events come instead.
     """
 
-    def __init__(self, schedule: TaskSchedule, anchor_ns: int) -> None:
+    def __init__(
+        self,
+        schedule: TaskSchedule,
+        anchor_ns: int,
+        before_finish: Callable[[TaskSchedule], None] | None = None,
+    ) -> None:
+        self.schedule = schedule
         self._timeline = schedule.timeline(anchor_ns)
         self._next = 0
         self.dt_ns = schedule.dt_ns
         self.anchor_ns = anchor_ns
+        self._before_finish = before_finish
 
     def step_of(self, stamp_ns: int) -> int:
         """Return the step index of a state stamp."""
@@ -203,9 +243,26 @@ class EventCursor:
         out = []
         while self._next < len(self._timeline) and self._timeline[self._next][0] <= step:
             _, phase, fields = self._timeline[self._next]
+            if phase == 'finished' and self._extended():
+                continue
             out.append((phase, fields))
             self._next += 1
         return out
+
+    def _extended(self) -> bool:
+        """Let ``before_finish`` append trials; if it did, take their events in."""
+        if self._before_finish is None:
+            return False
+        trials = len(self.schedule.trials())
+        self._before_finish(self.schedule)
+        if len(self.schedule.trials()) == trials:
+            return False
+        # Everything handed out so far stays; the new trials' events replace the finish.
+        self._timeline = self._timeline[:self._next] + [
+            entry for entry in self.schedule.timeline(self.anchor_ns)
+            if entry[1] == 'finished' or entry[2]['trial'] >= trials
+        ]
+        return True
 
     @property
     def done(self) -> bool:

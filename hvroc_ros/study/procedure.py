@@ -271,6 +271,14 @@ def _refuse_pilot_mix(spec: StudySpec) -> None:
         )
 
 
+def _accepted(run: dict[str, Any]) -> bool:
+    """Return whether a run of ``session.json`` serves its block (complete, maybe degraded).
+
+    A run written before the per-trial quality was recorded is accepted only without errors.
+    """
+    return run.get('status') == 'complete' and run.get('accepted', not run.get('errors'))
+
+
 def _with_defaults(settings: dict[str, Any]) -> dict[str, Any]:
     """Return recorded settings with the default of any setting added since they were written."""
     defaults = {
@@ -413,7 +421,7 @@ class Study:
         """Return the done steps, in order, with the outputs the files on disk show.
 
         A step counts only if every earlier one does and its outputs are there: a block needs a
-        run its session's sidecar marks complete without errors (an assisted one with the gains
+        run its session's sidecar marks complete and accepted (an assisted one with the gains
         the synthesis wrote), the other steps their files (all written atomically).
         """
         steps: dict[str, dict[str, Any]] = {}
@@ -463,8 +471,7 @@ class Study:
             return None
         if (content.get('condition'), content.get('gains_sha256')) != (condition, gains_sha256):
             return None
-        good = [run['run'] for run in content.get('runs', [])
-                if run.get('status') == 'complete' and not run.get('errors')]
+        good = [run['run'] for run in content.get('runs', []) if _accepted(run)]
         if not good:
             return None
         return {'bag': str(run_paths(directory, good[-1]).bag), 'run': good[-1]}
@@ -501,6 +508,15 @@ class Study:
             seed=self.spec.seed + session,
         ), self.console)
         self.say(result.summary)
+        quality = result.quality
+        if result.status == 'refused' and quality is not None:
+            raise StudyError(
+                f'the {condition} block was refused: {quality.valid_analysed}/'
+                f'{quality.planned_analysed} valid analysed reaches, at least '
+                f'{quality.min_valid_analysed} needed, after {quality.top_up} top-up trials '
+                f'({len(quality.invalid)} invalid: {quality.reason_phrase(3)}); running the '
+                'study again records this block again'
+            )
         if not result.ok:
             raise StudyError(f'the {condition} block did not finish: {result.summary}')
         return {'bag': str(result.bag), 'run': result.run}

@@ -1,4 +1,5 @@
-"""Stalled nodes (SIGSTOP) on real sessions: nothing lost in lockstep, loss and bad trials said."""
+"""Stalled nodes (SIGSTOP) on real sessions: nothing lost in lockstep; in realtime the spoiled
+trials are marked, topped up and left out, and the block goes on."""
 
 import json
 import os
@@ -66,35 +67,56 @@ def test_a_stalled_recorder_loses_nothing_in_lockstep(tmp_path):
     assert ' ok, ' in output
 
 
-def test_a_stalled_recorder_in_realtime_is_reported_as_loss(tmp_path):
+def test_a_stalled_recorder_in_realtime_marks_the_trials_it_lost(tmp_path):
     code, output, report, recording = stalled_session(
         tmp_path, 'hvroc_ros.nodes.recorder', '--realtime', trials=6
     )
     lost = report['steps'] + 1 - len(recording.states)
-    assert code == 1, output
-    if lost:
-        assert f'{lost:,} states lost' in output, output
-    else:  # the reliable stream's history carried the stall: then nothing may be missing
-        assert ' ok, ' in output, output
+    run = json.loads((tmp_path / 'sub-P01' / 'ses-01' / 'session.json').read_text())['runs'][0]
+    # session.json, the summary line and the exit code tell one story.
+    assert run['lost_states'] == lost, run
+    if not lost:  # the reliable stream's history carried the stall: then nothing may be missing
+        assert code == 0 and ' ok, ' in output and run['quality'] == 'ok', output
+        return
+    assert f'{lost:,} states lost' in output, output
+    assert run['status'] in ('complete', 'refused') and run['quality'] == 'degraded', run
+    spoiled = {fault['trial'] for fault in run['invalid']}
+    gaps = {t.index for t in recording.trials
+            if any(t.due_ns + k * round(t.dt * 1e9) not in recording.states
+                   for k in range(t.samples))}
+    assert gaps <= spoiled, (gaps, run['invalid'])
+    assert code == (0 if run['accepted'] else 1), output
 
 
-def test_a_stalled_participant_marks_the_trials_it_could_not_act_on(tmp_path):
+def test_a_stalled_participant_spoils_trials_not_the_block(tmp_path):
+    """A 2.5 s stop of the participant mid-block: its trials are marked, topped up, left out."""
     code, output, report, recording = stalled_session(
         tmp_path, 'hvroc_ros.nodes.sim_human', '--realtime'
     )
     invalid = recording.invalid
     assert report['finished'] and invalid, 'the stall hit no trial'
-    assert code == 1 and 'invalid' in output, output
+    assert code == 0 and ': degraded, ' in output, output
+    # Every invalid event says who and why; the summary names the reasons.
+    marks = [e for e in recording.events if e['phase'] == 'invalid']
+    assert all(e['node'] and e['reason'] for e in marks), marks
+    assert 'stale human force' in output, output
+    # The top-up trials restore the planned 6 valid analysed reaches (12 reaches planned).
+    finished = next(e for e in recording.events if e['phase'] == 'finished')
+    assert finished['planned'] == 12 and finished['planned_analysed'] == 6, finished
+    kept, p = trial_positions(recording)
+    spoiled_analysed = sum(t.analysed for t in recording.trials if t.index in invalid)
+    assert finished['top_up'] >= 1 if spoiled_analysed else finished['top_up'] == 0
+    assert len(kept) >= 6, (len(kept), finished)
+    assert f'{len(kept)}/6 valid analysed reaches' in output, output
     # The sim's telemetry shows the silent input aging over the stall, and the other one not.
     ages = report['inputs']
     assert ages['human']['max_ms'] > 0.5 * STALL_S * 1e3 > ages['automation']['max_ms'], ages
-    kept, p = trial_positions(recording)
     assert not {trial.index for trial in kept} & invalid
     # The safety envelope's watchdog faded the participant's last force to 0 N, not a step.
     faded = [e for e in recording.events if e['phase'] == 'safety' and e['limit'] == 'watchdog']
     assert faded and report['safety']['episodes']['watchdog'] == len(faded), report['safety']
     # Every analysed trial kept is a real reach of about 0.24 m, none a participant standing still.
-    assert len(kept) >= 2 and np.all(p[:, -1] > 0.15), p[:, -1]
+    assert np.all(p[:, -1] > 0.15), p[:, -1]
     # hvroc analyze leaves them out too, and says how many.
     analysed = subprocess.run(
         [sys.executable, '-m', 'hvroc_ros.cli', 'analyze', str(tmp_path / 'sub-P01' / 'ses-01' /
@@ -115,7 +137,6 @@ def test_a_stalled_sim_in_realtime_ends_with_a_timing_warning_and_its_telemetry(
     code, output, report, _ = stalled_session(
         tmp_path, 'hvroc_ros.nodes.mass_damper_sim', '--realtime', trials=6
     )
-    assert code == 1, output  # the inputs went stale over the stall: errors logged
     timing, steps = report['timing'], report['steps']
     period_ms = report['dt'] * 1e3
     # The stopped loop released the stalled steps back to back: about STALL_S / dt misses.
@@ -134,3 +155,7 @@ def test_a_stalled_sim_in_realtime_ends_with_a_timing_warning_and_its_telemetry(
     telemetry = session['runs'][0]['telemetry']
     assert telemetry['timing'] == timing and telemetry['inputs'] == report['inputs']
     assert telemetry['timing_warning'] == report['timing_warning']
+    # The trials the stall hit are marked late, not the block: it ends degraded or refused.
+    reasons = [fault['reason'] for fault in session['runs'][0]['invalid']]
+    assert any(reason.startswith('deadline misses') for reason in reasons), reasons
+    assert code == (0 if session['runs'][0]['accepted'] else 1), output

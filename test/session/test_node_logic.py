@@ -112,4 +112,8 @@ def test_automation_skips_a_trial_whose_start_it_missed(model):
         model.plant, fixed_weight_gains(model), _clock_with_trial(), 500.0
     )
     assert automation.on_state(5 * 10_000_000, -0.12, 0.0) == 0.0
-    assert 'first state was not seen' in automation.issues[0]
+    # A trial-bound fault: the trial is spoiled (the node marks it invalid), no error is logged.
+    assert automation.spoiled == [
+        (0, 'first state not seen: first at t = 5; no assistance in this trial')
+    ]
+    assert automation.issues == []

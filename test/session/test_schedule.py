@@ -75,3 +75,41 @@ def test_config_rejects(kwargs, match):
     values = {'targets': [0.12], 'initial_position': -0.12, 'samples': 100, 'dt': 0.01, **kwargs}
     with pytest.raises(ParameterError, match=match):
         ScheduleConfig(**values)
+
+
+def test_top_up_reaches_keep_the_alternation_and_replace_the_finish():
+    """Appended analysed reaches follow the last trial seamlessly, and the finish moves on."""
+    config = ScheduleConfig(alternating_targets(4), -0.12, 10, 0.01, start_delay=0.1,
+                            hold=0.05, announce_lead=0.05)
+    schedule = TaskSchedule(config)
+    planned_finish = schedule.finished_step
+    asked = []
+
+    def top_up(s: TaskSchedule) -> None:
+        if not asked:  # once: two analysed reaches for two invalid ones
+            asked.append(s.add_analysed_reaches(2))
+
+    cursor = EventCursor(schedule, anchor_ns=0, before_finish=top_up)
+    events = [event for step in range(1000) for event in cursor.due(step)]
+    assert asked == [3]  # the block ended at -0.12: +0.12, back, +0.12
+    trials = schedule.trials()
+    assert [t.target for t in trials] == [0.12, -0.12, 0.12, -0.12, 0.12, -0.12, 0.12]
+    assert all(a.target == b.start for a, b in itertools.pairwise(trials))
+    assert trials[4].step == planned_finish  # where the block would have finished
+    assert (schedule.planned, schedule.planned_analysed, schedule.top_up) == (4, 2, 3)
+    assert schedule.n_analysed == 4
+    phases = [phase for phase, _ in events]
+    assert phases.count('finished') == 1 and phases[-1] == 'finished'
+    assert phases.count('announce') == 7 and phases.count('end') == 7
+    finished = events[-1][1]
+    assert (finished['planned'], finished['planned_analysed'], finished['top_up']) == (4, 2, 3)
+    assert finished['step'] == schedule.finished_step > planned_finish
+    # Each trial's events come once, in order, each announced before it starts.
+    announced = [fields['trial'] for phase, fields in events if phase == 'announce']
+    assert announced == list(range(7))
+
+
+def test_top_up_from_the_analysed_target_goes_back_first():
+    schedule = TaskSchedule(ScheduleConfig(alternating_targets(3), -0.12, 10, 0.01))
+    assert schedule.add_analysed_reaches(1) == 2  # ended at +0.12: back to -0.12, then the reach
+    assert [t.analysed for t in schedule.trials()[3:]] == [False, True]
