@@ -96,9 +96,9 @@ def init_screen_video(pygame: Any) -> None:
 
     Where SDL cannot reach the X server or the Wayland compositor and no driver was chosen, it
     falls back to its offscreen driver, which draws into memory: a window there is shown to
-    nobody. In CI a display node once did so while its session's own check, seconds before,
-    had reached the same X server: the block ran at 60 frames/s with no window on the screen.
-    So a fallback is tried again :data:`SCREEN_ATTEMPTS` times, a second apart, then refused.
+    nobody. A display node can fall back even when its session's own check, seconds before,
+    reached the same X server, and the block then runs with no window on the screen. So a
+    fallback is tried again :data:`SCREEN_ATTEMPTS` times, a second apart, then refused.
 
     Raises
     ------

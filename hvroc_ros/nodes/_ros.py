@@ -319,8 +319,8 @@ def stop_on_signals() -> Callable[[], bool]:
     """Replace rclpy's SIGINT and SIGTERM handlers: the first signal asks, a second interrupts.
 
     Returns whether a stop was asked. rclpy's handler raises KeyboardInterrupt wherever the node
-    is, also inside a callback, where the executor logs it as an error (in CI the bridge's
-    "Exception in 'subscriptions' callback" reached /rosout and the bag), and shuts the context
+    is, also inside a callback, where the executor logs it as an error (an "Exception in
+    'subscriptions' callback" line that reaches /rosout and the bag), and shuts the context
     down before the node's last log lines. The display node uses it between frames too.
     """
     asked: list[int] = []

@@ -144,8 +144,8 @@ def test_a_window_on_a_driver_that_shows_no_screen_is_refused():
 
 
 def test_a_window_where_sdl_falls_back_to_offscreen_is_refused_after_three_tries():
-    # No driver chosen and no X server at DISPLAY: SDL falls back to its offscreen driver (seen
-    # in CI: a session ran its display at 60 frames/s with no window on the screen).
+    # No driver chosen and no X server at DISPLAY: SDL falls back to its offscreen driver, and
+    # a session would run its display with no window on the screen.
     env = screen_env(NO_X_SERVER, PYTHONPATH=str(REPO))
     script = (
         'from hvroc_ros.display.render import Renderer, RenderError\n'

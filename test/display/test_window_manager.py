@@ -111,7 +111,7 @@ def test_a_fullscreen_keyboard_pilot_fills_the_screen_and_the_keys_make_the_docu
     errors = load_recording(bag).errors
     assert set(errors) <= STALL_ERRORS, errors  # a stalled VM's input errors are let be
     assert session.returncode == (1 if errors else 0), stdout + stderr[-3000:]
-    # A stall's input error marks its trial invalid: 3/4 trials recorded, once, in CI.
+    # A stall's input error marks its trial invalid, so fewer than 4 may be recorded whole.
     assert ' PILOT (keyboard): ' in stdout and '/4 trials recorded' in stdout, stdout
     assert geometry_now == (0, 0, *SCREEN)
     seen = np.asarray(Image.open(shot).convert('RGB'))

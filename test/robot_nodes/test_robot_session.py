@@ -157,7 +157,7 @@ def complete(run: dict) -> bool:
 def test_the_robot_in_the_loop_passes_the_participant_unchanged(tmp_path):
     # A follower can miss the first states when the machine is loaded: the sim's publisher
     # counts a subscriber before that subscriber has matched the publisher (DDS discovery is
-    # not symmetric), and volatile messages sent in between are lost (seen at load average 7).
+    # not symmetric), and volatile messages sent in between are lost.
     # That is the session graph's startup, not the robot chain; such a pair of runs is
     # repeated once.
     for attempt in range(2):
