@@ -163,12 +163,61 @@ def write_inputs(root: Path) -> None:
     save_gains(gains / 'other subject.npz',
                AutomationGains(*(np.zeros((49, *s[1:])) for s in GOOD_SHAPES)), other)
     write_session_bag(root / 'bag')  # a readable bag without task trials
+    shutil.copytree(root / 'bag', root / 'bag_copy')
+    write_ideal_chain_bag(root / 'iiwa_bag')
+    (root / 'subject_dt.yaml').write_text(PAPER_YAML.replace('dt: 0.01 ', 'dt: 0.02 '))
+    (root / 'torn').mkdir()  # a recorder killed after 100 bytes: header, no complete message
+    (root / 'torn' / 'torn_0.mcap').write_bytes((root / 'bag' / 'bag_0.mcap').read_bytes()[:100])
     (root / 'not_a_bag').mkdir()
     (root / 'a_file').write_text('x')
     (root / 'model.png').mkdir()  # the default figure of identify --out model.yaml
     (root / 'drivers.yaml').write_text(DRIVER_PROFILES)
     open_session(root / 'piloted', 'P07', 1, condition='human', order='human',
                  extra={'pilot': True})  # a participant who has a pilot session
+
+
+def write_ideal_chain_bag(path: Path) -> None:
+    """A session through the simulated iiwa (no robot driver): two human-only reaches.
+
+    Both ends of the force path are recorded (applied at the flange, published to the mass) and
+    the arm's joint states are the sim's ``/iiwa/joint_states``; dt 0.01 s, N = 100.
+    """
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from hvroc_ros.contract import encode_event
+    from hvroc_ros.io.bag import BagWriter
+    from hvroc_ros.session.events import Trial
+
+    t0, dt_ns, samples = 1_700_000_000_000_000_000, 10_000_000, 100
+    trials = [Trial(i, start, -start, 'human', i * samples, t0 + i * samples * dt_ns, samples,
+                    0.01, analysed=start < 0) for i, start in enumerate((-0.12, 0.12))]
+    topics = {'/hvroc/state': 'sensor_msgs/msg/JointState',
+              '/iiwa/joint_states': 'sensor_msgs/msg/JointState',
+              '/iiwa/ee_wrench_applied': 'geometry_msgs/msg/WrenchStamped',
+              '/hvroc/human/wrench': 'geometry_msgs/msg/WrenchStamped',
+              '/hvroc/task/events': 'std_msgs/msg/String'}
+    with BagWriter(path, fsync=False, custom_data={'participant': 'P01'}) as bag:
+        for topic, msgtype in topics.items():
+            bag.add_connection(topic, msgtype)
+        for trial in trials:
+            text = encode_event('announce', trial.fields())
+            bag.write('/hvroc/task/events', trial.due_ns - 1, serialize_message(String(data=text)))
+            for t in range(samples):
+                stamp = trial.due_ns + t * dt_ns
+                p = trial.start + trial.reach * t / (samples - 1)
+                state = JointState(name=['x'], position=[p], velocity=[0.0], effort=[1.0])
+                state.header.stamp.sec, state.header.stamp.nanosec = divmod(stamp, 10**9)
+                arm = JointState(name=[f'j{j}' for j in range(7)], position=[0.0] * 7)
+                force = WrenchStamped()
+                force.header.stamp = state.header.stamp
+                force.wrench.force.x = 1.0 + 0.01 * t
+                bag.write('/hvroc/state', stamp, serialize_message(state))
+                bag.write('/iiwa/joint_states', stamp + 1, serialize_message(arm))
+                for topic in ('/iiwa/ee_wrench_applied', '/hvroc/human/wrench'):
+                    bag.write(topic, stamp + 2, serialize_message(force))
 
 
 DRIVER_PROFILES = '''
@@ -213,6 +262,8 @@ STUDY = ('study', '--participant', 'P01', '--sim-human', '--out', '{d}/data')
 SYNTH = ('synthesize', '--subject', str(REPO / 'config' / 'subject_paper.yaml'),
          '--variability', 'high', '--out', '{d}/gains.npz')
 REPLAY = ('replay', '{d}/bag')
+POWER = ('--out', '{d}/power')
+COHORT = ('--participants', '4', '--out', '{d}/cohort')
 
 
 def cases() -> list[Case]:
@@ -278,6 +329,15 @@ def cases() -> list[Case]:
         ('replay', '--clock', ['1e6', '-1', 'nan', 'inf'], REPLAY[1:]),
         ('replay', '--start-offset', ['-1', '1e300', 'nan', '5'], REPLAY[1:]),
         ('replay', '--delay', ['1e9', '-1', 'nan'], REPLAY[1:]),
+        # Counts of a planned study: refused before a Dask cluster starts.
+        ('power', '--repeats', ['1000000000', '10001', '0', 'many'], POWER),
+        ('power', '--participants', ['100000000', '8,1001', '1', '8,8', '8,x'], POWER),
+        ('power', '--reaches', ['1000000', '50,0', '150,150'], POWER),
+        ('power', '--workers', ['100000000', '0'], POWER),
+        ('cohort', '--participants', ['100000000', '1001', '1', 'x'], COHORT[2:]),
+        ('cohort', '--reaches', ['100000000', '1001', '0'], COHORT),
+        ('cohort', '--assisted-reaches', ['50001', '0'], COHORT),
+        ('cohort', '--workers', ['100000000'], COHORT),
     ]
     words = {'--start-offset': 'start offset', '--rate': 'rate', '--clock': 'clock rate',
              '--delay': 'delay'}
@@ -329,8 +389,24 @@ def cases() -> list[Case]:
     add('session --emulate-driver lockstep', '--realtime', *SESSION, '--condition', 'human',
         '--robot-driver', 'kuka_drivers', '--emulate-driver')
     add('graph --robot-driver unknown', "profile 'ur5'", 'graph', '--robot-driver', 'ur5')
-    add('parity a bag without a driver', '/iiwa/ee_wrench_applied', 'parity', '{d}/bag',
-        '--json', '{d}/parity.json')
+    add('parity a bag without an arm', '{d}/bag has no robot driver topics|without an arm',
+        'parity', '{d}/bag', '--json', '{d}/parity.json')
+    add('parity a bag through the simulated iiwa',
+        '{d}/iiwa_bag has no robot driver topics|simulated iiwa', 'parity', '{d}/iiwa_bag',
+        '--json', '{d}/parity.json', '--plot', '{d}/parity.png')
+    # One bag counted twice: the same path, the same folder by another path, a copy.
+    twice = ': its trials would count twice'
+    add('analyze the same bag twice', f'{{d}}/bag is given twice{twice}', 'analyze', '{d}/bag',
+        '{d}/bag/', '--out', '{d}/analysis')
+    add('analyze one bag by two paths', f'are the same bag{twice}|{{d}}/not_a_bag/../bag',
+        'analyze', '{d}/bag', '{d}/not_a_bag/../bag', '--out', '{d}/analysis')
+    add('analyze a bag and its copy',
+        f'{{d}}/bag and {{d}}/bag_copy are copies of one recording{twice}',
+        'analyze', '{d}/iiwa_bag', '{d}/bag', '{d}/bag_copy', '--out', '{d}/analysis')
+    add('analyze --subject of another dt', '{d}/subject_dt.yaml|dt 0.02 s|dt 0.01 s',
+        'analyze', '{d}/iiwa_bag', '--subject', '{d}/subject_dt.yaml', '--out', '{d}/analysis')
+    add('bag repair of 100 bytes', '{d}/torn: nothing recoverable|torn_0.mcap (100 bytes)',
+        'bag', 'repair', '{d}/torn')
     add('parity not a bag', 'not_a_bag', 'parity', '{d}/not_a_bag', '--plot', '{d}/parity.png')
     add('study --robot-driver unknown', "profile 'ur5'", *STUDY, '--robot-driver', 'ur5',
         '--emulate-driver')

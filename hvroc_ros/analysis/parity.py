@@ -40,7 +40,7 @@ import scipy  # its subpackages load on first use: the CLI starts without them
 from hvroc_ros import contract
 from hvroc_ros.analysis.segment import segment
 from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.io.bag import read_messages
+from hvroc_ros.io.bag import bag_info, read_messages, require_closed
 from hvroc_ros.session.events import trial_from_event
 
 GRID_S = 1e-3
@@ -256,16 +256,45 @@ def _series(rows: list[tuple[int, float, int]], *, at_stamp: bool) -> ForceSerie
     return ForceSeries(times[order], force[order], (received - stamps)[order])
 
 
+def require_driver_topics(bag: str | Path) -> None:
+    """Refuse a bag recorded without a robot driver, from its metadata (before any message).
+
+    A driver (or its emulator) publishes the arm's joint states on its profile's topic; the
+    simulated iiwa's ``/iiwa/joint_states`` is the ideal chain, whose applied and published
+    forces parity would compare to nothing (0 trials), and a session without an arm has neither.
+
+    Raises
+    ------
+    ParityError
+        If no joint states but the sim's and the simulated iiwa's are recorded.
+    BagError
+        If it is not a closed bag.
+    """
+    require_closed(bag)
+    topics = bag_info(bag).topics
+    ours = {contract.STATE.name, contract.JOINT_STATES.name}
+    if not any(t.msgtype == contract.JOINT_STATES.type and t.name not in ours
+               for t in topics.values()):
+        arm = ('its arm was the simulated iiwa' if contract.JOINT_STATES.name in topics
+               else 'it was recorded without an arm')
+        raise ParityError(
+            f'{bag} has no robot driver topics ({arm}); parity needs a session through a robot '
+            'driver or its emulator (hvroc session --robot-driver PROFILE)'
+        )
+
+
 def read_parity(bag: str | Path) -> ParityRecording:
     """Read both forces and the trial windows of a session bag.
 
     Raises
     ------
     ParityError
-        If the bag lacks the applied or the published force (not a robot-driver session).
+        If the bag has no robot driver topics or lacks the applied or the published force (a
+        session with the real driver, whose applied force nobody measured).
     BagError
         If it cannot be read.
     """
+    require_driver_topics(bag)
     applied, published, states = [], [], {}
     announced = []
     for topic, received, msg in read_messages(bag):

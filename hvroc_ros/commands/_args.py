@@ -118,6 +118,19 @@ def trials(value: str) -> int:
     return number
 
 
+def int_range(low: int, high: int, why: str = '') -> Callable[[str], int]:
+    """Return an argparse type: an integer in ``low .. high`` (``why``: the reason for a bound)."""
+    reason = f' ({why})' if why else ''
+
+    def bounded(value: str) -> int:
+        number = _number(value, int, 'an integer')
+        if not low <= number <= high:
+            raise argparse.ArgumentTypeError(f'must be in {low} .. {high}{reason}, got {number}')
+        return number
+
+    return bounded
+
+
 def horizon(value: str) -> int:
     """Argparse type: state samples 2 .. MAX_HORIZON (a typo must not allocate gigabytes)."""
     number = _number(value, int, 'an integer')

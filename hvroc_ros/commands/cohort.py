@@ -10,6 +10,7 @@ model at the core level (no nodes, no bags; many times faster, what ``hvroc powe
 """
 
 import argparse
+import os
 from functools import partial
 from pathlib import Path
 
@@ -19,24 +20,42 @@ from hvroc_ros.commands._args import (
     add_option,
     add_subcommand,
     existing_file,
+    int_range,
     positive_float,
-    positive_int,
 )
 from hvroc_ros.commands._run import command, output_root
+from hvroc_ros.core.group_stats import MIN_PARTICIPANTS
 from hvroc_ros.io.paths import config_file
+
+# The counts of a planned study, checked before any work (a typo must not run for months). A lab
+# plans tens of participants, a virtual cohort or a power grid at most a thousand: a sampled
+# participant identifies and synthesises, a recorded one runs three blocks of sessions.
+MAX_PARTICIPANTS = 1000
+# Analysed reaches of one block: the paper's block has 150, and no person reaches a thousand in
+# one block (a recorded block runs two trials per analysed reach).
+MAX_REACHES = 1000
+PARTICIPANTS_RANGE = f'{MIN_PARTICIPANTS} .. {MAX_PARTICIPANTS}'
+REACHES_RANGE = f'1 .. {MAX_REACHES}'
+participants = int_range(MIN_PARTICIPANTS, MAX_PARTICIPANTS,
+                         f'paired statistics need at least {MIN_PARTICIPANTS}')
+reaches = int_range(1, MAX_REACHES)
+# More single-threaded worker processes than cores only share the cores.
+CORES = os.cpu_count() or 1
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register the subcommand."""
     parser = add_subcommand(subparsers, run)
-    parser.add_argument('--participants', type=int, required=True, metavar='N',
-                        help='virtual participants, at least 2 (paired statistics)')
+    parser.add_argument('--participants', type=participants, required=True, metavar='N',
+                        help=f'virtual participants, {PARTICIPANTS_RANGE} (paired statistics '
+                        f'need at least {MIN_PARTICIPANTS})')
     parser.add_argument('--population', type=existing_file, default=None, metavar='FILE',
                         help='population YAML (default: the shipped config/population.yaml)')
-    add_option(parser, 'trials', '--reaches', default=75,
-               help='analysed reaches of the human-only block (default 75)')
-    add_option(parser, 'trials', '--assisted-reaches',
-               help='analysed reaches of each assisted block (default: --reaches)')
+    add_option(parser, 'trials', '--reaches', type=reaches, default=75,
+               help=f'analysed reaches of the human-only block, {REACHES_RANGE} (default 75)')
+    add_option(parser, 'trials', '--assisted-reaches', type=reaches,
+               help=f'analysed reaches of each assisted block, {REACHES_RANGE} (default: '
+               '--reaches)')
     add_option(parser, 'seed')
     add_option(parser, 'out_dir', help=f'study data root of the cohort, {NEW_FOLDERS}')
     parser.add_argument('--blocks', choices=BLOCKS, default='recorded',
@@ -50,8 +69,10 @@ def add_dask_options(parser: argparse.ArgumentParser) -> None:
     """Add --scheduler, --workers and --connect-timeout (shared with hvroc power)."""
     parser.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
                         help='an existing Dask scheduler (default: an embedded LocalCluster)')
-    parser.add_argument('--workers', type=positive_int, default=None, metavar='W',
-                        help='LocalCluster worker processes (default: the machine\'s cores)')
+    parser.add_argument('--workers', type=int_range(1, CORES, 'the machine\'s cores'),
+                        default=None, metavar='W',
+                        help=f'LocalCluster worker processes, 1 .. {CORES} (the machine\'s '
+                        'cores; default: all)')
     parser.add_argument('--connect-timeout', type=positive_float, default=10.0, metavar='S',
                         help='seconds to wait for --scheduler (default 10)')
 

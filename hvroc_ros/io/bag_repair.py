@@ -7,7 +7,8 @@ if it also decompresses and, when it carries one, matches its CRC), rewrites eve
 schema, channel and message into a fresh MCAP with summary and indexes, renames the original to
 ``<name>.orig`` and regenerates ``metadata.yaml`` (old one kept as ``metadata.yaml.orig``).
 A bag that is already complete is left alone; only a missing or provisional ``metadata.yaml`` is
-regenerated. Nothing is ever overwritten.
+regenerated. A torn bag without a single complete message is refused and left untouched: a
+rewrite would only replace its bytes with an empty bag. Nothing is ever overwritten.
 
 :func:`needs_repair` tells such a bag from a closed one, :func:`require_closed` refuses it with the
 command that repairs it (readers call it before any work), and :func:`repair_if_needed` is what the
@@ -316,7 +317,8 @@ def repair_bag(path: str | os.PathLike) -> RepairSummary:
     Raises
     ------
     BagError
-        If ``path`` is not a directory with an MCAP file, or a file is not MCAP.
+        If ``path`` is not a directory with an MCAP file, a file is not MCAP, or a torn bag holds
+        no complete message (nothing is touched then).
     """
     bag, old_meta, files = _bag_files(path)
     if not files:
@@ -324,11 +326,21 @@ def repair_bag(path: str | os.PathLike) -> RepairSummary:
             f'no .mcap file in {bag}; nothing to repair (sqlite3 bags: ros2 bag reindex)'
         )
 
+    complete = {p: _summarise_complete(p) if _is_complete(p) else None for p in files}
+    torn = [p for p, result in complete.items() if result is None]
+    if torn and not any(r.stats.message_count for r in complete.values() if r) and not any(
+        _recovers_a_message(p) for p in torn
+    ):
+        # Rewriting would replace the bytes with an empty bag and call it repaired.
+        names = ', '.join(f'{p.name} ({p.stat().st_size:,} bytes)' for p in torn)
+        raise BagError(
+            f'{bag}: nothing recoverable, no complete message in {names}; left untouched'
+        )
+
     custom = dict((old_meta or {}).get('custom_data') or {})
     distro = (old_meta or {}).get('ros_distro') or ''
     results = []
-    for mcap_path in files:
-        result = _summarise_complete(mcap_path) if _is_complete(mcap_path) else None
+    for mcap_path, result in complete.items():
         if result is None:
             embedded = _embedded_of_torn(mcap_path) if old_meta is None else None
             base = custom or dict((embedded or {}).get('custom_data') or {})
@@ -370,6 +382,23 @@ def repair_bag(path: str | os.PathLike) -> RepairSummary:
         skipped_chunks=sum(r.skipped_chunks for r in results),
         orphan_messages=sum(r.orphans for r in results),
     )
+
+
+def _recovers_a_message(path: Path) -> bool:
+    """Tell whether a torn file holds a message that :func:`_rewrite` would keep.
+
+    The scan stops at the first such message, so a bag worth repairing is read only that far.
+    """
+    schemas: set[int] = set()
+    channels: set[int] = set()
+    for record in _Scanner(path).records():
+        if isinstance(record, Schema):
+            schemas.add(record.id)
+        elif isinstance(record, Channel) and record.schema_id in schemas:
+            channels.add(record.id)
+        elif isinstance(record, Message) and record.channel_id in channels:
+            return True
+    return False
 
 
 def _embedded_of_torn(path: Path) -> dict[str, Any] | None:

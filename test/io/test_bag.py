@@ -470,15 +470,21 @@ def test_repair_recovers_exactly_the_complete_chunks(
     assert repair_bag(dst).repaired is False  # idempotent
 
 
-@pytest.mark.parametrize('cut', [0, 5, 300])
-def test_repair_of_a_bag_killed_before_its_first_chunk_gives_an_empty_readable_bag(
-    closed_bag, tmp_path, cut
+@pytest.mark.parametrize('keep_metadata', [True, False])
+@pytest.mark.parametrize('cut', [0, 5, 100, 300, 'first chunk torn'])
+def test_repair_of_a_bag_killed_before_its_first_chunk_is_refused_and_left_untouched(
+    closed_bag, tmp_path, cut, keep_metadata
 ):
+    if cut == 'first chunk torn':
+        start, length = chunk_offsets(closed_bag / 'run-01_0.mcap')[0]
+        cut = start + length - 1
     dst = tmp_path / 'run-01'
-    torn_copy(closed_bag, dst, cut, keep_metadata=False)
-    summary = repair_bag(dst)
-    assert summary.info.message_count == 0
-    assert list(read_messages(dst)) == []
+    torn_copy(closed_bag, dst, cut, keep_metadata)
+    before = {p.name: p.read_bytes() for p in dst.iterdir()}
+    with pytest.raises(BagError, match=rf'nothing recoverable, no complete message in '
+                       rf'run-01_0\.mcap \({cut:,} bytes\); left untouched'):
+        repair_bag(dst)
+    assert {p.name: p.read_bytes() for p in dst.iterdir()} == before
 
 
 def test_repair_leaves_a_complete_bag_alone_but_regenerates_missing_metadata(closed_bag, tmp_path):
