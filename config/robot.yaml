@@ -59,6 +59,12 @@
     startup_timeout: 60.0         # s
     report_file: ''               # JSON report at shutdown; empty: none
     diagnostics_period: 0.1       # s, the wrench estimate's quality on /diagnostics (0: never)
+    # Zeroing facing a driver (docs/real_robot.md, 'Zeroing the force estimate'): hands off for
+    # zero_duration before the first state, the rest bias is measured and subtracted. 0 here, for
+    # simulation; a lab's parameter file (--params-file) or the study sets it.
+    zero_duration: 0.0            # s, 0: no zeroing
+    reference_bias: []            # N, flange force of an earlier rest bias (base axes); empty: none
+    bias_drift_max: 2.0           # N, a rest bias this far from reference_bias is warned about
 
 # The driver emulator (hvroc session --robot-driver PROFILE --emulate-driver): a driver that
 # behaves like a real one, on its own timer. The run file sets the profile's keys (topics,
@@ -72,7 +78,8 @@
     velocity_limit_scale: 1.0     # -, fraction of the model's joint velocity limits whose
                                   # excess cuts the connection (FRI's command guard)
     torque_noise_std: 1.0         # Nm, white noise on each external torque estimate
-    torque_bias: []               # Nm per joint, constant (an uncalibrated load); empty: none
+    torque_bias: []               # Nm per joint, constant (an uncalibrated load); one value: on
+                                  # every joint; empty: none
     torque_cutoff_frequency: 10.0 # Hz, first-order low-pass of the external torques (0: none)
     wrench_damping: 0.2           # -, lambda of the damped pseudo-inverse (input_kind wrench)
     force_dead_band: 2.0          # N, per component (input_kind wrench)

@@ -12,6 +12,7 @@ from hvroc_ros.commands._args import Parser
 SUBCOMMANDS = (
     'study',
     'session',
+    'preflight',
     'simulate',
     'synthesize',
     'identify',

@@ -29,6 +29,7 @@ from test.shared_study import finished_study  # noqa: E402, F401 (a fixture for 
 # (The killed study runs on a worker: it kills whenever its block is recording, and resumes.)
 SERIAL = (
     'test/run/test_domain.py',
+    'test/run/test_preflight.py',
     'test/run/test_stalls.py',
     'test/run/test_console.py',
     'test/run/test_kills.py',

@@ -50,7 +50,9 @@ class Table:
 
 # Tables of nodes that are not in the session graph (``hvroc preflight``'s thresholds, under its
 # node name); a command with such a table adds its entry here.
-EXTRA_TABLES: dict[str, Table] = {}
+EXTRA_TABLES: dict[str, Table] = {
+    'preflight': Table('hvroc_ros.run.preflight', ('preflight.yaml',)),
+}
 
 
 def _tables() -> dict[str, Table]:

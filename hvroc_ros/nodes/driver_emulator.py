@@ -70,7 +70,9 @@ PARAMETERS = (
     ),
     Param('torque_noise_std', 'White noise on each external torque [Nm]', 0.0, 100.0),
     Param(
-        'torque_bias', 'Constant bias of each external torque [Nm] (empty: none)', item_type=float
+        'torque_bias',
+        'Constant bias of each external torque [Nm] (one value: on every joint; empty: none)',
+        item_type=float,
     ),
     Param(
         'torque_cutoff_frequency', 'First-order low-pass of the external torques [Hz] (0: none)',

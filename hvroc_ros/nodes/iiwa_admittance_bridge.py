@@ -51,11 +51,22 @@ topics have no publisher after ``startup_timeout`` the bridge logs which and exi
 ``lbr_link_ee`` are named as lbr_fri_ros2_stack's lbr_description names them. The slew starts
 from s = 0, the start pose, so a real arm must be at the start pose when the bridge starts.
 
+Zeroing, facing a driver (docs/real_robot.md, 'Zeroing the force estimate'): once the driver's
+topics are there, and before the bridge subscribes to ``/hvroc/state`` (so before the sim's first
+step, which waits for that subscription), a hands-off phase of ``zero_duration`` s measures the
+rest bias of the force input (:class:`hvroc_ros.robot.bridge.BiasMeter`; no force is published
+meanwhile) and subtracts it from then on. The report's ``force_bias`` holds it (the offset, its
+flange force in N, its noise); a flange force farther than ``bias_drift_max`` N from
+``reference_bias`` (preflight's, or an earlier block's) is logged as a warning. 0 s: no zeroing
+(simulation: iiwa_sim's torques have no bias).
+
 Startup order (docs/architecture.md, 'Lockstep and realtime'): ``/hvroc/state`` and then the joint
 states are subscribed to only once the force has ``min_wrench_subscribers`` (mass_damper_sim,
 recorder) and the command ``min_command_subscribers`` (iiwa_sim, recorder); iiwa_sim waits for
 the bridge's joint state subscription before it takes forces, so nothing is lost and nothing
-deadlocks.
+deadlocks. Facing a driver, the driver's topics are subscribed to first and ``/hvroc/state``
+only once they have publishers (and the zeroing is done), so the sim does not step before the
+bridge can answer.
 
 Ordering under load. The lockstep determinism rests on message order, and DDS orders messages
 per topic only. When callbacks queue up, rclpy 7.1.6's executors (EventsExecutor and
@@ -88,13 +99,19 @@ from hvroc_ros.nodes._robot import DRIVER_PARAMETERS, DT_PARAMETER, ROBOT_PARAME
 from hvroc_ros.nodes._ros import (
     read_state,
     run_node,
+    spin_until,
     stamp_to_ns,
     wait_for_subscribers,
     wrench_message,
 )
-from hvroc_ros.robot.bridge import Bridge, BridgeForce, BridgeSettings, Command, JointOrder
-from hvroc_ros.robot.model import start_configuration
-from hvroc_ros.robot.tracking import IKSettings, horizontal_task_axis, unit_direction
+from hvroc_ros.robot.bridge import (
+    BiasMeter,
+    BridgeForce,
+    Command,
+    JointOrder,
+    axis_speed,
+    bridge_from_parameters,
+)
 from hvroc_ros.robot.wrench import WrenchQuality
 from hvroc_ros.session.timing import DurationRecorder
 
@@ -173,14 +190,33 @@ PARAMETERS = (
         'Publish the wrench estimate\'s quality on /diagnostics this often [s] (0: never)',
         0.0, 60.0,
     ),
+    Param(
+        'zero_duration',
+        'Facing a driver: measure the rest bias of the force input for this long before the '
+        'first state, hands off, and subtract it [s] (0: no zeroing)',
+        0.0, 60.0,
+    ),
+    Param(
+        'reference_bias',
+        'An earlier rest bias as a flange force, base axes [N] (preflight\'s or an earlier '
+        'block\'s; empty: none), to compare the zeroing with',
+        item_type=float,
+    ),
+    Param(
+        'bias_drift_max',
+        'Warn when the rest bias lies farther than this from reference_bias [N]',
+        0.0, 1000.0,
+    ),
 )
+# Fewer force inputs than this in the zeroing phase: a silent driver, not a bias.
+MIN_BIAS_SAMPLES = 10
 
 
 class DriverMissingError(HvrocError, RuntimeError):
     """The robot driver's topics have no publisher after the start-up timeout."""
 
 
-def _lbr_state_type() -> type:
+def lbr_state_type() -> type:
     """Return lbr_fri_idl's LBRState (a Jazzy workspace with lbr_fri_ros2_stack only)."""
     try:
         from lbr_fri_idl.msg import LBRState
@@ -199,29 +235,10 @@ class IiwaAdmittanceBridge(RobotNode):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, PARAMETERS, **node_kwargs)
         prm, robot = self.params, self.robot
-        q0 = start_configuration(
-            robot, prm['start_positions'], sigma_min_threshold=prm['sigma_min_threshold']
-        )
-        axis = horizontal_task_axis(
-            robot, robot.create_data(), q0, unit_direction(prm['task_direction'], 'task_direction')
-        )
-        tolerance = prm['ik_tolerance']
-        # A driver's joints are limited for real: config/robot.yaml says why 0.5 m/s.
         self.separate_input = prm['input_kind'] != 'joint_states'
-        self.axis_speed = prm['driver_max_axis_speed' if self.separate_input else 'max_axis_speed']
-        settings = BridgeSettings(
-            sigma_min_threshold=prm['sigma_min_threshold'],
-            force_dead_band=prm['force_dead_band'],
-            torque_dead_band=prm['torque_dead_band'],
-            axis_limit=prm['axis_limit'],
-            max_axis_step=self.axis_speed * prm['dt'],
-            ik=IKSettings(
-                max_iterations=prm['ik_max_iterations'],
-                position_tolerance=tolerance,
-                orientation_tolerance=tolerance,
-            ),
-        )
-        self.bridge = Bridge(robot, axis, q_start=q0, settings=settings)
+        self.axis_speed = axis_speed(prm)
+        self.bridge = bridge_from_parameters(robot, prm)
+        axis = self.bridge.axis
         self.order = JointOrder(prm['driver_joint_names'] or robot.joint_names)
         self.on_joint_states = prm['command_on'] == 'joint_states'
         # A driver's joint states give q only; the force comes on input_topic at the newest q.
@@ -251,6 +268,8 @@ class IiwaAdmittanceBridge(RobotNode):
             self.create_timer(prm['diagnostics_period'], self._publish_diagnostics)
         self.state_sub = None
         self.joint_states_sub = None
+        self.meter: BiasMeter | None = None  # during the zeroing phase only
+        self.force_bias: dict[str, Any] | None = None
 
     def _outputs(self) -> list[tuple[Publisher, int, str]]:
         prm = self.params
@@ -259,10 +278,15 @@ class IiwaAdmittanceBridge(RobotNode):
             (self.command_pub, prm['min_command_subscribers'], prm['command_topic']),
         ]
 
+    def _subscribe_state(self) -> None:
+        self.state_sub = self._stream_subscription(JointState, 'state_topic', self._on_state)
+
     def _subscribe_inputs(self) -> None:
         # The state first: with a backlog, rclpy's executors take ready subscriptions in creation
-        # order, so a state is handled before the joint state that answers it.
-        self.state_sub = self._stream_subscription(JointState, 'state_topic', self._on_state)
+        # order, so a state is handled before the joint state that answers it. Facing a driver
+        # (on its own clock, no lockstep) the state comes once the driver is there (connect).
+        if not self.separate_input:
+            self._subscribe_state()
         self.joint_states_sub = self._arm_subscription(
             JointState, 'joint_states_topic', self._on_joint_state
         )
@@ -273,11 +297,11 @@ class IiwaAdmittanceBridge(RobotNode):
             self.input_sub = self._arm_subscription(WrenchStamped, 'input_topic', self._on_wrench)
         elif kind == 'lbr_state':
             self.input_sub = self._arm_subscription(
-                _lbr_state_type(), 'input_topic', self._on_lbr_state
+                lbr_state_type(), 'input_topic', self._on_lbr_state
             )
 
     def connect(self, executor: Any) -> bool:
-        """Connect as every robot node; facing a driver, also wait for the driver's topics.
+        """Connect as every robot node; facing a driver, wait for its topics, zero, then follow.
 
         Raises
         ------
@@ -301,7 +325,49 @@ class IiwaAdmittanceBridge(RobotNode):
             )
             self._error(text)
             raise DriverMissingError(text)
+        if prm['zero_duration'] > 0:
+            self._zero(executor)
+        self._subscribe_state()
         return matched
+
+    def _zero(self, executor: Any) -> None:
+        """Measure the rest bias for ``zero_duration`` s and subtract it from then on."""
+        prm = self.params
+        kind = 'wrench' if prm['input_kind'] == 'wrench' else 'joint_torques'
+        self.meter = BiasMeter(self.bridge, kind, prm['wrench_frame'])
+        started = time.monotonic()
+        spin_until(
+            executor, lambda: time.monotonic() - started >= prm['zero_duration'], poll_s=0.02
+        )
+        meter, self.meter = self.meter, None
+        if meter.samples < MIN_BIAS_SAMPLES:
+            self._error(
+                f'zeroing: {meter.samples} force inputs in {prm["zero_duration"]} s (need '
+                f'{MIN_BIAS_SAMPLES}); the force estimate is not zeroed'
+            )
+            return
+        try:
+            bias = meter.result()
+        except HvrocError as error:
+            self._error(f'zeroing: {error}; the force estimate is not zeroed')
+            return
+        self.bridge.set_bias(bias)
+        self.force_bias = {**bias.as_record(), 'duration': prm['zero_duration']}
+        self.get_logger().info(
+            f'zeroed: rest bias {bias.magnitude:.2f} N at the flange ({bias.along:+.2f} N along '
+            f'the task axis, noise {bias.noise_along:.2f} N) from {bias.samples} inputs, '
+            'subtracted from now on'
+        )
+        reference = prm['reference_bias']
+        if reference:
+            drift = bias.drift(reference)
+            self.force_bias.update(reference=list(reference), drift=drift)
+            if drift > prm['bias_drift_max']:
+                self.get_logger().warning(
+                    f'rest bias drifted {drift:.2f} N from the reference '
+                    f'{np.round(reference, 2).tolist()} N (bias_drift_max '
+                    f'{prm["bias_drift_max"]} N): check the tool, the load data and the pose'
+                )
 
     # -- callbacks ---------------------------------------------------------------------------
 
@@ -386,7 +452,20 @@ class IiwaAdmittanceBridge(RobotNode):
             raise HvrocError(f'no joint state on {self.params["joint_states_topic"]} yet')
         return self.newest_q
 
+    def _measure(self, add: Callable[[], None]) -> None:
+        """Add one input to the zeroing phase's meter; an unusable one is skipped, logged."""
+        try:
+            add()
+        except HvrocError as error:
+            self._error(f'zeroing: force input skipped ({error})', kind='zeroing')
+
     def _on_torques(self, msg: JointState) -> None:
+        if self.meter is not None:
+            meter = self.meter
+            self._measure(lambda: meter.add_torques(
+                self._at_newest_q(), self.order.take(msg.name, msg.effort, 'efforts')
+            ))
+            return
         self._publish_force(
             stamp_to_ns(msg.header.stamp),
             lambda: self.bridge.on_joint_state(
@@ -396,6 +475,19 @@ class IiwaAdmittanceBridge(RobotNode):
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         frame = self.params['wrench_frame']
+        if self.meter is not None:
+            meter = self.meter
+
+            def add() -> None:
+                if msg.header.frame_id != frame:
+                    raise HvrocError(
+                        f'wrench in frame {msg.header.frame_id!r}, expected {frame!r}'
+                    )
+                f, m = msg.wrench.force, msg.wrench.torque
+                meter.add_wrench(self._at_newest_q(), (f.x, f.y, f.z), (m.x, m.y, m.z))
+
+            self._measure(add)
+            return
 
         def force() -> BridgeForce:
             if msg.header.frame_id != frame:
@@ -409,6 +501,12 @@ class IiwaAdmittanceBridge(RobotNode):
 
     def _on_lbr_state(self, msg: Any) -> None:
         # LBRState has no header; its arrays are in joint order A1..A7, the model's.
+        if self.meter is not None:
+            meter = self.meter
+            self._measure(
+                lambda: meter.add_torques(msg.measured_joint_position, msg.external_torque)
+            )
+            return
         self._publish_force(
             self.get_clock().now().nanoseconds,
             lambda: self.bridge.on_joint_state(
@@ -483,7 +581,10 @@ class IiwaAdmittanceBridge(RobotNode):
         ``state_callback`` is the IK (and the command in ``command_on: state``),
         ``joint_state_callback`` the wrench estimate and the force (and the command in
         ``command_on: joint_states``), ``input_callback`` a driver's force input (empty
-        otherwise), each as wall-clock and thread CPU time.
+        otherwise), each as wall-clock and thread CPU time. ``force_bias``: the rest bias the
+        zeroing measured and subtracts (:meth:`hvroc_ros.robot.bridge.RestBias.as_record`, with
+        ``duration`` [s], and ``reference`` and ``drift`` [N] when ``reference_bias`` is set),
+        None without zeroing.
         """
         bridge = self.bridge
         return {
@@ -496,6 +597,7 @@ class IiwaAdmittanceBridge(RobotNode):
             'stale_targets': self.stale_targets,
             'command_on': self.params['command_on'],
             'tracking': bridge.stats.summary(),
+            'force_bias': self.force_bias,
             'wrench_quality': self.quality.summary(),
             **{
                 f'{name}_callback': {'wall': wall.stats('us'), 'cpu': cpu.stats('us')}

@@ -8,26 +8,39 @@ clamped to the axis limit and slewed so that an arm is never sent a jump. It als
 the node reports: the tracking error of the measured flange against the command the robot was
 sent, refusals, IK failures and callback times.
 
+Zeroing (docs/real_robot.md, "Zeroing the force estimate"): a driver's torque or wrench
+estimate has an offset at rest that depends on the pose and the tool. `BiasMeter` collects the
+inputs of a hands-off phase and gives their `RestBias`; once set (`Bridge.set_bias`) it is
+subtracted from every input, in the input's own terms (joint torques, or the driver's wrench in
+its frame), before the estimate.
+
 Pure: the node (:mod:`hvroc_ros.nodes.iiwa_admittance_bridge`) only translates messages.
 """
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from hvroc_ros.core._validate import check_positive
+from hvroc_ros.core._validate import as_array, check_positive
 from hvroc_ros.core.exceptions import ParameterError
-from hvroc_ros.robot.model import DEFAULT_SIGMA_MIN, RobotModel
+from hvroc_ros.robot.model import DEFAULT_SIGMA_MIN, RobotModel, start_configuration
 from hvroc_ros.robot.tracking import (
     IKSettings,
     TaskAxis,
     TrackingError,
+    horizontal_task_axis,
     track_axis,
     tracking_error,
+    unit_direction,
 )
-from hvroc_ros.robot.wrench import WrenchEstimate, estimate_wrench, frame_rotation
+from hvroc_ros.robot.wrench import WRENCH_SIZE, WrenchEstimate, estimate_wrench, frame_rotation
+
+# What a rest bias is measured on: external joint torques (kuka_drivers, LBRState) or a driver's
+# flange wrench in its frame (lbr's force_torque_broadcaster).
+BIAS_INPUTS = ('joint_torques', 'wrench')
 
 
 @dataclass(frozen=True)
@@ -142,6 +155,76 @@ class BridgeForce:
     estimate: WrenchEstimate
 
 
+def _checked_wrench(force: Sequence[float], torque: Sequence[float]) -> np.ndarray:
+    wrench = np.array([*force, *torque], dtype=float)
+    if wrench.shape != (WRENCH_SIZE,) or not np.all(np.isfinite(wrench)):
+        raise ParameterError(f'wrench: expected 6 finite values, got {wrench.tolist()}')
+    return wrench
+
+
+@dataclass(frozen=True, eq=False)
+class RestBias:
+    """The rest bias of a driver's force input, measured hands-off (:class:`BiasMeter`).
+
+    Attributes
+    ----------
+    input : str
+        One of :data:`BIAS_INPUTS`.
+    offset : ndarray
+        What is subtracted from each input: (nv,) joint torques [Nm], or (6,) the wrench in
+        the driver's frame [N, Nm].
+    force : (3,) ndarray
+        The offset as a force at the flange, base axes [N].
+    along : float
+        Its component along the task axis [N]: what the mass would have felt.
+    noise : (3,) ndarray
+        Standard deviation of each component of the flange force over the samples [N].
+    noise_along : float
+        Standard deviation of the force along the task axis [N].
+    samples : int
+    q : (nq,) ndarray
+        Mean joint positions over the phase [rad].
+    """
+
+    input: str
+    offset: np.ndarray
+    force: np.ndarray
+    along: float
+    noise: np.ndarray
+    noise_along: float
+    samples: int
+    q: np.ndarray
+
+    @property
+    def magnitude(self) -> float:
+        """|force| [N]."""
+        return float(np.linalg.norm(self.force))
+
+    @property
+    def noise_magnitude(self) -> float:
+        """|noise| [N], the flange force's scatter about its mean."""
+        return float(np.linalg.norm(self.noise))
+
+    def drift(self, reference: Sequence[float]) -> float:
+        """Return |force - reference| [N] for another measurement's flange force (3,) [N]."""
+        return float(np.linalg.norm(self.force - as_array(reference, (3,), 'reference_bias')))
+
+    def as_record(self) -> dict[str, Any]:
+        """Return the bias as plain data (the bridge's report, session.json, preflight)."""
+        return {
+            'input': self.input,
+            'offset': self.offset.tolist(),
+            'force': self.force.tolist(),
+            'magnitude': self.magnitude,
+            'along_axis': self.along,
+            'noise': self.noise.tolist(),
+            'noise_magnitude': self.noise_magnitude,
+            'noise_along_axis': self.noise_along,
+            'samples': self.samples,
+            'q': self.q.tolist(),
+        }
+
+
 class Bridge:
     """The admittance bridge between a 1-D simulated mass and an arm.
 
@@ -185,6 +268,11 @@ class Bridge:
         self.ik_failures = 0
         self.clamped = 0
         self.slewed = 0
+        self.bias: RestBias | None = None
+
+    def set_bias(self, bias: RestBias | None) -> None:
+        """Subtract ``bias`` from every force input from now on (None: no more)."""
+        self.bias = bias
 
     def on_state(self, p: float) -> Command:
         """Compute the joint command that puts the flange at s = p (clamped, slewed) on the axis.
@@ -233,8 +321,9 @@ class Bridge:
     def on_joint_state(self, q: object, tau: object) -> BridgeForce:
         """Estimate the human force along the axis from q (nq,) [rad] and tau (nv,) [Nm].
 
-        Both in model joint order. A refused estimate (near a singularity) gives 0 N, the safe
-        input for the mass: it coasts down under its damping.
+        Both in model joint order. A joint torque rest bias (:meth:`set_bias`) is subtracted
+        first. A refused estimate (near a singularity) gives 0 N, the safe input for the mass:
+        it coasts down under its damping.
 
         Raises
         ------
@@ -242,6 +331,8 @@ class Bridge:
             Wrong shapes or non-finite values.
         """
         q = self.robot.check_configuration(q)
+        if self.bias is not None and self.bias.input == 'joint_torques':
+            tau = as_array(tau, (self.robot.nv,), 'tau_ext') - self.bias.offset
         estimate = estimate_wrench(
             self.robot,
             self.data,
@@ -266,16 +357,16 @@ class Bridge:
         frame ``lbr_link_ee``): rotated into base axes at the arm's newest joint positions q
         (nq,) [rad]; the force [N] along the task axis is the human force (the moment, about
         the frame's origin, adds nothing along a force axis). No singularity guard: the driver
-        made the estimate.
+        made the estimate. A wrench rest bias (:meth:`set_bias`) is subtracted first.
 
         Raises
         ------
         DimensionError, ParameterError
             A bad q, a frame the model does not have, non-finite values.
         """
-        wrench = np.array([*force, *torque], dtype=float)
-        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
-            raise ParameterError(f'wrench: expected 6 finite values, got {wrench.tolist()}')
+        wrench = _checked_wrench(force, torque)
+        if self.bias is not None and self.bias.input == 'wrench':
+            wrench = wrench - self.bias.offset
         rotation = frame_rotation(self.robot, self.data, q, frame)
         in_base = np.concatenate([rotation @ wrench[:3], rotation @ wrench[3:]])
         estimate = WrenchEstimate(
@@ -300,6 +391,131 @@ class Bridge:
         error = tracking_error(self.robot, self.data, q, self.axis, s_target)
         self.stats.update(error)
         return error
+
+
+class BiasMeter:
+    """Collects a driver's force inputs at rest; :meth:`result` gives their :class:`RestBias`.
+
+    ``frame`` is the wrench input's frame (``input`` ``wrench``). The inputs are taken as they
+    come, before any bias the bridge subtracts.
+    """
+
+    def __init__(self, bridge: Bridge, input: str, frame: str = '') -> None:
+        if input not in BIAS_INPUTS:
+            raise ParameterError(f'rest bias input: expected one of {BIAS_INPUTS}, got {input!r}')
+        self.bridge = bridge
+        self.input = input
+        self.frame = frame
+        self._q: list[np.ndarray] = []
+        self._values: list[np.ndarray] = []
+
+    @property
+    def samples(self) -> int:
+        """Inputs collected so far."""
+        return len(self._values)
+
+    def add_torques(self, q: object, tau: object) -> None:
+        """Add external joint torques (nv,) [Nm] at q (nq,) [rad].
+
+        Raises
+        ------
+        DimensionError, ParameterError
+            Wrong shapes or non-finite values (nothing is added).
+        """
+        robot = self.bridge.robot
+        q = robot.check_configuration(q)
+        self._values.append(as_array(tau, (robot.nv,), 'tau_ext'))
+        self._q.append(q)
+
+    def add_wrench(self, q: object, force: Sequence[float], torque: Sequence[float]) -> None:
+        """Add a driver's wrench [N, Nm] in ``frame`` axes at q (nq,) [rad].
+
+        Raises
+        ------
+        DimensionError, ParameterError
+            A bad q or non-finite values (nothing is added).
+        """
+        q = self.bridge.robot.check_configuration(q)
+        self._values.append(_checked_wrench(force, torque))
+        self._q.append(q)
+
+    def _flange_force(self, q: np.ndarray, value: np.ndarray) -> np.ndarray:
+        bridge = self.bridge
+        if self.input == 'wrench':
+            return frame_rotation(bridge.robot, bridge.data, q, self.frame) @ value[:3]
+        estimate = estimate_wrench(
+            bridge.robot, bridge.data, q, value,
+            sigma_min_threshold=bridge.settings.sigma_min_threshold,
+        )
+        if not estimate.valid:
+            raise ParameterError(f'rest bias: {estimate.reason}')
+        return estimate.raw_wrench[:3]
+
+    def result(self) -> RestBias:
+        """Return the mean input as the bias, with its flange force and the force's scatter.
+
+        Raises
+        ------
+        ParameterError
+            Fewer than two samples, or a pose where no wrench can be estimated.
+        """
+        if self.samples < 2:
+            raise ParameterError(f'rest bias: {self.samples} force inputs, need at least 2')
+        values, qs = np.array(self._values), np.array(self._q)
+        forces = np.array([self._flange_force(q, v) for q, v in zip(qs, values, strict=True)])
+        direction = self.bridge.axis.direction
+        q_mean, offset = qs.mean(axis=0), values.mean(axis=0)
+        force = self._flange_force(q_mean, offset)
+        return RestBias(
+            input=self.input,
+            offset=offset,
+            force=force,
+            along=float(force @ direction),
+            noise=forces.std(axis=0),
+            noise_along=float((forces @ direction).std()),
+            samples=self.samples,
+            q=q_mean,
+        )
+
+
+def axis_speed(prm: Mapping[str, Any]) -> float:
+    """Return the bridge's largest commanded flange speed [m/s]: a driver's is its own."""
+    # A driver's joints are limited for real: config/robot.yaml says why 0.5 m/s.
+    driver = prm['input_kind'] != 'joint_states'
+    return prm['driver_max_axis_speed' if driver else 'max_axis_speed']
+
+
+def bridge_from_parameters(robot: RobotModel, prm: Mapping[str, Any]) -> Bridge:
+    """Return the bridge that the ``iiwa_admittance_bridge`` parameters ``prm`` describe.
+
+    The node's and preflight's (which measures the rest bias and the start pose as the bridge
+    will see them).
+
+    Raises
+    ------
+    DimensionError, ParameterError
+        A bad or singular start pose, a task direction that is not a horizontal 3-vector.
+    """
+    q0 = start_configuration(
+        robot, prm['start_positions'], sigma_min_threshold=prm['sigma_min_threshold']
+    )
+    axis = horizontal_task_axis(
+        robot, robot.create_data(), q0, unit_direction(prm['task_direction'], 'task_direction')
+    )
+    tolerance = prm['ik_tolerance']
+    settings = BridgeSettings(
+        sigma_min_threshold=prm['sigma_min_threshold'],
+        force_dead_band=prm['force_dead_band'],
+        torque_dead_band=prm['torque_dead_band'],
+        axis_limit=prm['axis_limit'],
+        max_axis_step=axis_speed(prm) * prm['dt'],
+        ik=IKSettings(
+            max_iterations=prm['ik_max_iterations'],
+            position_tolerance=tolerance,
+            orientation_tolerance=tolerance,
+        ),
+    )
+    return Bridge(robot, axis, q_start=q0, settings=settings)
 
 
 class JointOrder:

@@ -54,7 +54,7 @@ class EmulatorSettings:
     torque_noise_std : float
         White noise on each external torque [Nm].
     torque_bias : tuple of float
-        Constant bias per joint [Nm] (empty: none).
+        Constant bias per joint [Nm]; one value: on every joint; empty: none.
     torque_cutoff_frequency : float
         First-order low-pass of the external torques [Hz] (0: none).
     output : str
@@ -163,9 +163,12 @@ class EmulatedArm:
         self._target = self._q.copy()
         self._v = np.zeros(robot.nv)
         bias = np.asarray(settings.torque_bias or np.zeros(robot.nv), dtype=float)
+        if bias.shape == (1,):  # one value: the same on every joint
+            bias = np.full(robot.nv, bias[0])
         if bias.shape != (robot.nv,) or not np.all(np.isfinite(bias)):
             raise ParameterError(
-                f'torque_bias: expected {robot.nv} finite values (or none), got {bias.tolist()}'
+                f'torque_bias: expected {robot.nv} finite values or one for every joint (or '
+                f'none), got {bias.tolist()}'
             )
         self.bias = bias
         self.noise_std = check_torque_noise(robot, settings.torque_noise_std, rng)
