@@ -41,6 +41,7 @@
     # its ticks start a period or more late, or when two ticks lie further apart than the gap.
     deadline_miss_budget: 0.02    # -, share of a trial's ticks
     deadline_gap_max: 0.05        # s
+    rt_prio: 50                   # -, realtime: SCHED_FIFO priority of the loop where the system allows it; 0: normal
 
 /**/sim_human:
   ros__parameters:

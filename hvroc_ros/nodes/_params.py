@@ -126,3 +126,10 @@ GRAPH_NODES = Param(
     'endpoint on a contract topic beyond them stops the node; empty: no check',
     item_type=str,
 )
+RT_PRIO = Param(
+    'rt_prio',
+    'Realtime: ask for SCHED_FIFO at this priority for the loop (as lbr_fri_ros2_stack); '
+    '0: normal priority [-]',
+    0,
+    99,
+)

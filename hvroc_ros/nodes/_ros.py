@@ -315,6 +315,27 @@ def event_message(text: str) -> String:
     return String(data=text)
 
 
+def request_realtime_priority(node: Node, priority: int) -> bool:
+    """Ask the kernel to run this process SCHED_FIFO at ``priority`` (1-99; 0: do not ask).
+
+    As lbr_fri_ros2_stack's ``rt_prio``: a realtime loop that other processes cannot preempt
+    misses fewer deadlines on a loaded machine. Where the system refuses (no privilege, no
+    realtime scheduler), the node says so once and runs at normal priority.
+    """
+    if priority <= 0:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as error:
+        node.get_logger().warning(
+            f'realtime priority SCHED_FIFO {priority} refused ({error}); running at normal '
+            'priority, so a loaded machine may spoil more trials'
+        )
+        return False
+    node.get_logger().info(f'running at realtime priority SCHED_FIFO {priority}')
+    return True
+
+
 def stop_on_signals() -> Callable[[], bool]:
     """Replace rclpy's SIGINT and SIGTERM handlers: the first signal asks, a second interrupts.
 

@@ -46,7 +46,7 @@ from hvroc_ros.contract import dt_to_ns, encode_event
 from hvroc_ros.core.plant import PlantParameters, build_plant
 from hvroc_ros.io.files import write_json
 from hvroc_ros.io.status_file import StatusFile
-from hvroc_ros.nodes._params import GRAPH_NODES, Param, declare_parameters, log_parameters
+from hvroc_ros.nodes._params import GRAPH_NODES, RT_PRIO, Param, declare_parameters, log_parameters
 from hvroc_ros.nodes._ros import (
     AUTOMATION_WRENCH_TOPIC,
     EVENTS_QOS,
@@ -59,6 +59,7 @@ from hvroc_ros.nodes._ros import (
     matched,
     observe_endpoints,
     read_wrench,
+    request_realtime_priority,
     run_node,
     spin_until,
     stamp_to_ns,
@@ -157,6 +158,7 @@ PARAMETERS = (
     ),
     Param('safety_log_throttle', 'A repeated safety message is logged at most once per period [s]',
           0.0, 600.0),
+    RT_PRIO,
     Param(
         'deadline_miss_budget',
         "Realtime: a trial is invalid when more than this share of its ticks miss [-]", 0.0, 1.0,
@@ -376,6 +378,7 @@ class MassDamperSim(Node):
             'inputs_ms': {name: recorder.latest() for name, recorder in self.delays.items()},
             'errors': self.errors,
             'safety': sum(self.safety.summary()['episodes'].values()),
+            'invalid': len(self.trial_clock.invalid),
             'finished': finished,
         })
 
@@ -423,7 +426,9 @@ class MassDamperSim(Node):
             self._write_report({'refused': refusal, 'finished': False, 'steps': 0})
             return False
         lockstep = self.params['lockstep']
-        if not lockstep:  # this interpreter's bare loop, the baseline of the realtime figures
+        if not lockstep:
+            request_realtime_priority(self, self.params['rt_prio'])
+            # This interpreter's bare loop, the baseline of the realtime figures.
             self.baseline = bare_loop(self.params['dt'], CALIBRATION_STEPS).as_dict()
         self.epoch_ns = 0 if lockstep else self.get_clock().now().nanoseconds
         self.get_logger().info(

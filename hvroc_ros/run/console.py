@@ -98,6 +98,7 @@ class RunFigures:
     recorded_bytes: int
     finished: bool
     recorder_closed: bool
+    invalid: int = 0  # trials marked invalid so far
 
     @property
     def eta_s(self) -> float | None:
@@ -126,7 +127,7 @@ def read_figures(report: Path, logs: Path, trials: int) -> RunFigures:
     recorder = read_status(status_path(report, graph.RECORDER))
     trial = sim.get('trial')
     samples = sim.get('trial_samples') or 0
-    begun = 0 if trial is None else min(trial + 1, trials)
+    begun = 0 if trial is None else trial + 1  # past n: a top-up trial
     within = sim.get('trial_sample', 0) / samples if samples else 0.0
     fraction = 1.0 if sim.get('finished') else min(max((begun - 1 + within) / trials, 0), 1)
     return RunFigures(
@@ -140,6 +141,7 @@ def read_figures(report: Path, logs: Path, trials: int) -> RunFigures:
         inputs_ms=sim.get('inputs_ms', {}),
         errors=logged_errors(logs),
         safety=sim.get('safety', 0),
+        invalid=sim.get('invalid', 0),
         messages=recorder.get('messages', 0),
         recorded_bytes=recorder.get('bytes', 0),
         finished=bool(sim.get('finished')),
@@ -175,11 +177,19 @@ def _eta(figures: RunFigures) -> str:
     return '-' if eta is None else f'{math.ceil(eta)} s'
 
 
+def _trial(label: RunLabel, figures: RunFigures) -> str:
+    """Return ``trial k of n``, with the top-up trials past n and the invalid ones."""
+    extra = figures.trials_begun - label.trials
+    return (f'trial {figures.trials_begun} of {label.trials}'
+            + (f' (top-up {extra})' if extra > 0 else '')
+            + (f', {figures.invalid} invalid' if figures.invalid else ''))
+
+
 def plain_line(label: RunLabel, figures: RunFigures) -> str:
     """Return one plain status line (the non-terminal output)."""
     return (
         f'hvroc session: {label.participant} {label.block} {label.condition} {label.pace}: '
-        f'trial {figures.trials_begun} of {label.trials} ({figures.fraction:.0%}, '
+        f'{_trial(label, figures)} ({figures.fraction:.0%}, '
         f'ETA {_eta(figures)}), {_loop(figures)}, input {_inputs(figures)}, '
         f'{figures.errors} errors, {figures.safety} safety events, recorder '
         f'{figures.messages:,} messages {_size(figures.recorded_bytes)}'
@@ -197,14 +207,16 @@ class SessionWatch:
         self._next_line = time.monotonic() + PLAIN_PERIOD_S
         self.figures = read_figures(report, logs, label.trials)
         self._progress = Progress(
-            TextColumn('trial {task.fields[begun]} of {task.total:.0f}'),
+            TextColumn('{task.fields[trial]}'),
             BarColumn(bar_width=None),
             TaskProgressColumn(),
             # The ETA from the sim's own figures: rich's estimate wants many small updates.
             TextColumn('ETA {task.fields[eta]}'),
             expand=True,
         )
-        self._task = self._progress.add_task('trials', total=label.trials, begun=0, eta='-')
+        self._task = self._progress.add_task(
+            'trials', total=label.trials, trial=_trial(label, self.figures), eta='-'
+        )
         self._live: Live | None = None
         if console.mode == 'live':
             self._live = Live(
@@ -216,7 +228,7 @@ class SessionWatch:
     def _render(self) -> Panel:
         figures, label = self.figures, self.label
         self._progress.update(
-            self._task, completed=figures.fraction * label.trials, begun=figures.trials_begun,
+            self._task, completed=figures.fraction * label.trials, trial=_trial(label, figures),
             eta=_eta(figures),
         )
         table = Table.grid(padding=(0, 2))

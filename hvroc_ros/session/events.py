@@ -145,6 +145,7 @@ class TrialClock:
         self.dt_ns = dt_to_ns(dt)
         self._trials: dict[int, Trial] = {}
         self.refused: list[int] = []  # trials announced but not taken; the node marks them invalid
+        self.invalid: set[int] = set()  # trials some node marked invalid
         self.finished_ns: int | None = None
         self.latest_stamp_ns: int | None = None
 
@@ -155,6 +156,9 @@ class TrialClock:
         starting a reach mid-way would be a silent wrong step.
         """
         phase = event['phase']
+        if phase == 'invalid':
+            self.invalid.add(int(event['trial']))
+            return None
         if phase == 'finished':
             self.finished_ns = int(event['due_ns'])
             return None

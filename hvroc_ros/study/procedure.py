@@ -602,17 +602,17 @@ class Study:
             questionnaires=questionnaires,
             reproducibility=reproducibility,
             effects=effects,
-            timing={name: self._telemetry(name) for name in _BLOCKS},
+            timing={name: self._run_entry(name).get('telemetry', {}) for name in _BLOCKS},
             pilot_input=self.spec.pilot_input,
+            quality={name: self._run_entry(name) for name in _BLOCKS},
         )
         return {'report': str(path), 'metrics': str(self.paths.metrics)}
 
-    def _telemetry(self, block: str) -> dict[str, Any]:
-        """Return the timing telemetry ``session.json`` holds for a block's run."""
+    def _run_entry(self, block: str) -> dict[str, Any]:
+        """Return the entry ``session.json`` holds for a block's run (telemetry, quality)."""
         step = self.state['steps'][block]
         runs = read_session(Path(step['bag']).parent)['runs']
-        entry = next((r for r in runs if r['run'] == step['run']), {})
-        return entry.get('telemetry', {})
+        return next((r for r in runs if r['run'] == step['run']), {})
 
     def _effects(self, sets: list) -> dict[str, dict[str, Any]]:
         """Predicted (identified and true model) against recorded peak-variance ratios.

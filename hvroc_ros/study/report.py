@@ -287,6 +287,29 @@ def _timing_html(timing: Mapping[str, Mapping[str, Any]]) -> str:
     return f'<h2>Timing</h2><table id="timing">{head}{"".join(rows)}</table>'
 
 
+def _quality_html(quality: Mapping[str, Mapping[str, Any]]) -> str:
+    """Return the blocks' data quality: valid analysed reaches, top-up trials, invalid trials."""
+    if not quality:
+        return ''
+    rows = []
+    for block, q in quality.items():
+        invalid = q.get('invalid', [])
+        listed = '; '.join(
+            f'trial {fault["trial"]} ({fault["node"]}): {fault["reason"]}' for fault in invalid
+        )
+        rows.append(
+            f'<tr><th>{_e(block)}</th><td>{_e(q.get("quality", "not recorded"))}</td>'
+            f'<td>{q.get("valid_analysed", "")}/{q.get("planned_analysed", "")}</td>'
+            f'<td>{q.get("top_up", "")}</td><td>{len(invalid)}</td>'
+            f'<td>{_e(listed or "none")}</td></tr>'
+        )
+    head = ('<tr><th>block</th><th>quality</th><th>valid analysed reaches</th>'
+            '<th>top-up trials</th><th>invalid trials</th><th>which, marked by, why</th></tr>')
+    note = ('<p class="note">Invalid trials are left out of the identification and of every '
+            'metric.</p>')
+    return f'<h2>Data quality</h2>{note}<table id="quality">{head}{"".join(rows)}</table>'
+
+
 def render_report(
     *,
     participant: str,
@@ -298,6 +321,7 @@ def render_report(
     effects: Mapping[str, Mapping[str, Any]] | None = None,
     timing: Mapping[str, Mapping[str, Any]] | None = None,
     pilot_input: str | None = None,
+    quality: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """Return the report as an HTML string (see :func:`write_report` for the arguments)."""
     ordered = [k for k in FIGURE_CAPTIONS if k in figures] + [
@@ -322,6 +346,7 @@ def render_report(
         f'<h2>Figures</h2>{figures_html}'
         f'<h2>Objective metrics per condition</h2>{_metrics_html(metrics)}'
         f'{_effects_html(effects or {})}'
+        f'{_quality_html(quality or {})}'
         f'{_timing_html(timing or {})}'
         f'<h2>Questionnaires per condition</h2>{_questionnaires_html(questionnaires)}'
         f'<h2>Reproducibility</h2>{_reproducibility_html(reproducibility)}'
@@ -340,6 +365,7 @@ def write_report(
     effects: Mapping[str, Mapping[str, Any]] | None = None,
     timing: Mapping[str, Mapping[str, Any]] | None = None,
     pilot_input: str | None = None,
+    quality: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> Path:
     """Write one self-contained HTML report for a participant and return its path.
 
@@ -370,6 +396,9 @@ def write_report(
         Each block's telemetry (:func:`hvroc_ros.run.summary.telemetry`, from ``session.json``).
     pilot_input : str, optional
         A pilot study's input device: the title and a banner say PILOT, not study data.
+    quality : mapping of block to mapping, optional
+        Each block's data quality (the run's entry of ``session.json``: ``quality``,
+        ``valid_analysed``, ``planned_analysed``, ``top_up``, ``invalid``).
 
     Returns
     -------
@@ -391,6 +420,7 @@ def write_report(
         effects=effects,
         timing=timing,
         pilot_input=pilot_input,
+        quality=quality,
     )
     folder = Path(out_dir)
     try:

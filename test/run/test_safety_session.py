@@ -1,5 +1,6 @@
 """The sim's safety envelope in a real session: each limit crossed on purpose is held, said in
-the bag and the summary, counted in the report, and the session goes on.
+the bag and the summary, counted in the report, the trial it happened in is marked invalid, and
+the session goes on.
 
 Real nodes over DDS, lockstep; the bag is read back with mcap_ros2. The limits are set far
 below what the simulated participant and the low gains do (human force up to about 250 N,
@@ -45,8 +46,14 @@ def session(tmp_path_factory):
 
 def test_the_session_goes_on_and_says_what_was_held(session):
     result, _, _, events = session
-    assert result.ok, result.summary
+    assert result.report['finished'], result.summary
     assert 'safety envelope held' in result.summary
+    # Each clamp spoils its trial: the limits here are crossed in every trial, so no analysed
+    # reach is left valid and the block is refused, with the reason said, not silently kept.
+    quality = result.quality
+    assert quality.valid_analysed == 0 and result.status == 'refused' and not result.ok
+    assert {fault.reason.split(':')[0] for fault in quality.invalid} == {'safety clamp'}
+    assert f'{len(quality.invalid)} safety clamp' in result.summary
     episodes = result.report['safety']['episodes']
     for limit in ('human_force', 'automation_force', 'speed', 'workspace'):
         in_bag = [e for e in events if e['limit'] == limit]
