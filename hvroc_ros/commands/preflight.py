@@ -3,13 +3,13 @@
 Check the DDS domain, the robot driver's topics and rates, the force estimate's rest bias and
 noise, the arm's distance to the start pose, the display, the disk space for the planned study
 and the machine, one line each (``PASS <check>: ...`` / ``FAIL <check>: ...``), then
-``preflight: GO`` or ``preflight: NO-GO (<checks>)``; the record goes to DIR/preflight/.
+``preflight: GO`` or ``preflight: NO-GO (<checks>)``, after a first line with the safety limits
+in force; the record goes to DIR/preflight/.
 """
 
 import argparse
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
 from hvroc_ros.commands._args import NEW_FOLDERS, add_driver_options, add_option, add_subcommand
 from hvroc_ros.commands._run import command, output_root, run_alone
@@ -28,11 +28,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         '--display', choices=DISPLAY_MODES,
         help='open the display in this mode and check its frame rate (headless: off-screen)',
     )
-    parser.add_argument(
-        '--params-file', type=Path, default=None, metavar='FILE',
-        help="a ROS 2 parameter file laid over the shipped defaults: preflight's thresholds "
-        '(node preflight, config/preflight.yaml), the emulator\'s faults, the bridge\'s '
-        'start pose',
+    add_option(
+        parser, 'params_file',
+        help="ROS 2 parameter file laid over the shipped defaults: preflight's thresholds "
+        '(node preflight, config/preflight.yaml), the emulator\'s faults (torque_bias, period), '
+        "the bridge's start pose, the safety limits; checked against the parameter ranges "
+        'before anything starts',
     )
     add_option(
         parser, 'trials',

@@ -1,5 +1,8 @@
 """``hvroc preflight``: whether the robot, the driver and the machine are fit for a session.
 
+Its first line says the safety limits a session with the same options runs with (the person
+profile with a robot driver, as the session's first line says them).
+
 docs/lab_day.md, 'Preflight'. Seven checks, each a line ``PASS <check>: <detail>`` or ``FAIL
 <check>: <detail>``, then the verdict ``preflight: GO`` or ``preflight: NO-GO (<checks>)``:
 
@@ -70,7 +73,12 @@ from hvroc_ros.run.domain import (
     session_domain,
 )
 from hvroc_ros.run.processes import NodeProcesses
-from hvroc_ros.run.run_file import driver_parameters
+from hvroc_ros.run.run_file import (
+    driver_parameters,
+    person_safety_path,
+    safety_limits,
+    safety_line,
+)
 from hvroc_ros.run.runner import last_error, node_environment
 from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, check_spec, subject_path
 
@@ -506,6 +514,23 @@ class _Run:
         self.checks: list[Check] = []
         self.measured: dict[str, Any] = {}
 
+    def limits(self) -> dict[str, Any]:
+        """Return the safety limits a session with these options runs with.
+
+        The person profile with a robot driver, the parameter file over it
+        (:func:`hvroc_ros.run.run_file.safety_limits`, the session's own account).
+        """
+        profile = person_safety_path(self.session)
+        person = load_params_file(profile) if profile else {}
+        nodes = [graph.SIM] + ([BRIDGE] if self.mode.robot != 'none' else [])
+        parameters = {}
+        for node in nodes:
+            values = {**person.get(node, {}), **self.overrides.get(node, {})}
+            if node == BRIDGE and self.driver is not None:
+                values.update(driver_parameters(self.driver))
+            parameters[f'/**/{node}'] = {'ros__parameters': values}
+        return safety_limits(self.session, parameters)
+
     def add(self, check: Check) -> None:
         self.checks.append(check)
         self.say(check.line)
@@ -676,9 +701,10 @@ class _Run:
                 f'{STUDY_BLOCKS} x {steps * subject.dt:.0f} s at {bytes_per_s / 1e3:.1f} kB/s')
         return disk_check(free, bytes_per_s * seconds, self.thresholds['disk_margin'], what)
 
-    def record(self, params_file: Path | None) -> dict[str, Any]:
+    def record(self, params_file: Path | None, limits: Mapping[str, Any]) -> dict[str, Any]:
         return {
             'created': datetime.now(UTC).isoformat(),
+            'safety_limits': dict(limits),
             'verdict': verdict(self.checks).removeprefix('preflight: '),
             'checks': [check.as_record() for check in self.checks],
             'force_bias': self.measured.get('bias'),
@@ -703,6 +729,8 @@ def run_preflight(spec: PreflightSpec, say: Callable[[str], None] = print) -> Pr
     """
     overrides, thresholds = load_inputs(spec)
     run = _Run(spec, overrides, thresholds, say)
+    limits = run.limits()
+    say(safety_line(limits))
     env = node_environment(run.session)
     try:
         with _domain(run.mode, env, choose=run.session.on_this_machine) as domain:
@@ -712,7 +740,7 @@ def run_preflight(spec: PreflightSpec, say: Callable[[str], None] = print) -> Pr
     run.add(run.disk())
     run.add(machine_check(plain_loop_s(), usable_cpus(), thresholds['loop_baseline_max'],
                           thresholds['min_cpus']))
-    write_json(run.record_path, run.record(spec.params_file), indent=2)
+    write_json(run.record_path, run.record(spec.params_file, limits), indent=2)
     line = verdict(run.checks)
     return PreflightResult(tuple(run.checks), line, run.record_path, line == 'preflight: GO')
 

@@ -28,7 +28,10 @@ def _preflight(capsys, out, params: str | None = None, *extra: str):
         path = out.parent / 'lab_params.yaml'
         path.write_text(params)
         args += ['--params-file', str(path)]
-    code = main([*args, *extra])
+    try:
+        code = main([*args, *extra])
+    except SystemExit as refused:  # argparse's one line for a bad option value
+        code = refused.code
     captured = capsys.readouterr()
     return code, captured.out.strip().splitlines(), captured.err
 
@@ -43,7 +46,10 @@ def test_the_emulated_driver_is_a_go_and_the_record_says_so(tmp_path, capsys):
     code, lines, err = _preflight(capsys, out, FAST, '--display', 'headless')
     assert code == 0, (lines, err)
     assert lines[-1] == 'preflight: GO'
-    assert [line.split(':')[0] for line in lines[:-1]] == [f'PASS {name}' for name in CHECKS]
+    # First the limits a robot-driver session runs with: the person profile's, not the sim's.
+    assert lines[0].startswith('safety limits (') and 'person_safety.yaml' in lines[0]
+    assert 'automation force 100 N' in lines[0]
+    assert [line.split(':')[0] for line in lines[1:-1]] == [f'PASS {name}' for name in CHECKS]
     assert 'headless at' in _line(lines, 'display')
     record = newest_record(out)
     assert record['verdict'] == 'GO'
@@ -55,6 +61,7 @@ def test_the_emulated_driver_is_a_go_and_the_record_says_so(tmp_path, capsys):
     # The emulator's default estimate has no bias: what is left is the mean of its noise.
     assert record['force_bias']['magnitude'] < 2.0
     assert record['emulated'] and record['robot_driver']['name'] == 'kuka_drivers'
+    assert record['safety_limits']['mass_damper_sim']['max_automation_force'] == 100.0
 
 
 def test_a_torque_bias_of_the_emulator_is_a_no_go_naming_the_bias(tmp_path, capsys):
