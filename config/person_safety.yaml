@@ -36,6 +36,14 @@
     max_speed: 1.0                # m/s, the mass: under the 1.3 m/s of a transient hand contact
     workspace_limit: 0.3          # m, |p| at most: the bridge's axis_limit
 
+/**/hvroc_automation:
+  ros__parameters:
+    # N, the automation's own saturation of u_A. u_A enters the force filter, whose steady state
+    # is f_A = u_A tau2 / dt (tau2 0.04 s, dt 0.01 s), and |f_A| never exceeds that bound: so
+    # the automation bounds its own command to the envelope's 100 N, and the envelope's clamp,
+    # which marks the trial invalid, stays a guard against a fault.
+    force_limit: 25.0
+
 /**/iiwa_admittance_bridge:
   ros__parameters:
     driver_max_axis_speed: 0.5    # m/s, commanded flange speed along the axis facing a driver
