@@ -15,6 +15,7 @@ import yaml
 
 from hvroc_ros.io.params_file import ParamsFileError, load_params_file
 from hvroc_ros.io.session_layout import run_paths
+from hvroc_ros.study.procedure import STATE_FILE, Study, StudyError, StudySpec
 from test.cli_fork import REPO, run_case, start_driver
 
 
@@ -176,3 +177,17 @@ def test_a_good_file_reaches_the_nodes_the_run_file_and_session_json(tmp_path):
     run = json.loads((session_dir / 'session.json').read_text())['runs'][0]
     assert run['params_file'] == {'path': str(lab.resolve()), 'content': lab.read_text()}
     assert run['safety_limits']['profile'] == 'simulation'
+
+
+def test_a_study_records_its_file_and_keeps_it_for_the_blocks_that_used_it(tmp_path):
+    lab = _write(tmp_path / 'lab.yaml', _block('task_scheduler', hold_time=0.4))
+    other = _write(tmp_path / 'other.yaml', _block('task_scheduler', hold_time=0.3))
+    study = Study(StudySpec(participant='P07', out=tmp_path, params_file=lab), report=print)
+    assert study.spec.block_spec('human').params_file == lab
+    path = study.root / STATE_FILE
+    state = json.loads(path.read_text())
+    assert state['settings']['params_file'] == str(lab)
+    state['steps']['human_block'] = {'done': True}
+    path.write_text(json.dumps(state))
+    with pytest.raises(StudyError, match='was started with other settings'):
+        Study(StudySpec(participant='P07', out=tmp_path, params_file=other), report=print)
