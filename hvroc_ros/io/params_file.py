@@ -165,6 +165,16 @@ def _blocks(source: Path, document: Mapping[Any, Any]) -> dict[str, dict[str, An
     return blocks
 
 
+def file_blocks(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Return a parameter file's blocks as written: node name (or ``/**``) -> parameters.
+
+    Where a value comes from (its node's block or the shared one) is needed to say which a
+    session overrides; the values are checked by :func:`load_params_file`.
+    """
+    source = Path(path)
+    return _blocks(source, _read(source))
+
+
 def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a parameter file and check it against the nodes' parameter tables.
 

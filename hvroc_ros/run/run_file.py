@@ -20,7 +20,7 @@ from hvroc_ros import contract, graph
 from hvroc_ros.driver_profiles import DriverProfile
 from hvroc_ros.io.files import write_text
 from hvroc_ros.io.node_config import SHARED_KEY, node_defaults
-from hvroc_ros.io.params_file import ParamsFileError, load_params_file
+from hvroc_ros.io.params_file import ParamsFileError, file_blocks, load_params_file
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, model_path
@@ -91,18 +91,26 @@ def _laid_under(spec: SessionSpec, names: list[str]) -> dict[str, dict[str, Any]
 def _refuse_set_twice(
     spec: SessionSpec, names: list[str], session: dict[str, dict[str, Any]]
 ) -> None:
-    """Raise ParamsFileError for a params file value the session sets itself."""
+    """Raise ParamsFileError for a params file value the session sets itself.
+
+    A value of the file's shared block gives way, as in ROS, where the session sets the
+    parameter for one node (a person's start-up timeout of the sim); never where the session
+    sets it for all (dt, seed, condition, the graph's nodes).
+    """
     if spec.params_file is None:
         return
-    for node, values in load_params_file(spec.params_file).items():
-        for name in values if node in names else ():
-            ours = session.get(f'/**/{node}', {})
-            if name in ours or name in session[SHARED_KEY]:
-                value = ours.get(name, session[SHARED_KEY].get(name))
-                raise ParamsFileError(
-                    f'{spec.params_file}: {node}.{name}: set by the session itself (to '
-                    f'{value!r}, from its options, subject and graph); drop it from the file'
-                )
+    blocks = file_blocks(spec.params_file)
+    refused = [(SHARED_KEY, name, session[SHARED_KEY][name])
+               for name in blocks.get(SHARED_KEY, {}) if name in session[SHARED_KEY]]
+    for node in names:
+        ours = {**session[SHARED_KEY], **session.get(f'/**/{node}', {})}
+        refused += [(node, name, ours[name]) for name in blocks.get(node, {}) if name in ours]
+    if refused:
+        node, name, value = refused[0]
+        raise ParamsFileError(
+            f'{spec.params_file}: {node}.{name}: set by the session itself (to {value!r}, from '
+            'its options, subject and graph); drop it from the file'
+        )
 
 
 def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Path) -> dict:

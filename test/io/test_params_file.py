@@ -15,6 +15,8 @@ import yaml
 
 from hvroc_ros.io.params_file import ParamsFileError, load_params_file
 from hvroc_ros.io.session_layout import run_paths
+from hvroc_ros.run.run_file import PERSON_STARTUP_TIMEOUT_S, run_parameters
+from hvroc_ros.run.spec import SessionSpec, subject_path
 from hvroc_ros.study.procedure import STATE_FILE, Study, StudyError, StudySpec
 from test.cli_fork import REPO, run_case, start_driver
 
@@ -191,3 +193,24 @@ def test_a_study_records_its_file_and_keeps_it_for_the_blocks_that_used_it(tmp_p
     path.write_text(json.dumps(state))
     with pytest.raises(StudyError, match='was started with other settings'):
         Study(StudySpec(participant='P07', out=tmp_path, params_file=other), report=print)
+
+
+def test_a_shared_value_gives_way_where_the_session_sets_one_node_but_never_for_all(tmp_path):
+    def sim_and_scheduler(document: dict) -> tuple[dict, dict]:
+        lab = _write(tmp_path / 'lab.yaml', document)
+        # A person at the screen: the session gives the sim time to read the instructions.
+        spec = SessionSpec('P01', 'human', tmp_path, sim_human=False, lockstep=False,
+                           display='headless', params_file=lab)
+        run_file = run_parameters(spec, subject_path(spec), tmp_path / 'bag', tmp_path / 'r')
+        return tuple(run_file[f'/**/{node}']['ros__parameters']
+                     for node in ('mass_damper_sim', 'task_scheduler'))
+
+    sim, scheduler = sim_and_scheduler({'/**': {'ros__parameters': {'startup_timeout': 30.0}}})
+    assert sim['startup_timeout'] == PERSON_STARTUP_TIMEOUT_S
+    assert scheduler['startup_timeout'] == 30.0
+    with pytest.raises(ParamsFileError, match=r'mass_damper_sim\.startup_timeout: set by the '):
+        sim_and_scheduler(_block('mass_damper_sim', startup_timeout=30.0))
+    with pytest.raises(ParamsFileError, match=r'lab\.yaml: /\*\*\.seed: set by the session'):
+        sim_and_scheduler({'/**': {'ros__parameters': {'seed': 4}}})
+    with pytest.raises(ParamsFileError, match=r'lab\.yaml: mass_damper_sim\.seed: set by the '):
+        sim_and_scheduler(_block('mass_damper_sim', seed=4))
