@@ -51,22 +51,20 @@ topics have no publisher after ``startup_timeout`` the bridge logs which and exi
 ``lbr_link_ee`` are named as lbr_fri_ros2_stack's lbr_description names them. The slew starts
 from s = 0, the start pose, so a real arm must be at the start pose when the bridge starts.
 
-Zeroing, facing a driver (docs/real_robot.md, 'Zeroing the force estimate'): once the driver's
-topics are there, and before the bridge subscribes to ``/hvroc/state`` (so before the sim's first
-step, which waits for that subscription), a hands-off phase of ``zero_duration`` s measures the
-rest bias of the force input (:class:`hvroc_ros.robot.bridge.BiasMeter`; no force is published
-meanwhile) and subtracts it from then on. The report's ``force_bias`` holds it (the offset, its
-flange force in N, its noise); a flange force farther than ``bias_drift_max`` N from
-``reference_bias`` (preflight's, or an earlier block's) is logged as a warning. 0 s: no zeroing
-(simulation: iiwa_sim's torques have no bias).
+Zeroing, facing a driver (docs/real_robot.md, 'Zeroing the force estimate'): before the bridge
+subscribes to ``/hvroc/state`` (so before the sim's first step, which waits for that
+subscription), once the driver's topics are there, a hands-off phase of ``zero_duration`` s
+measures the rest bias of the force input (:class:`hvroc_ros.robot.bridge.BiasMeter`; no force
+is published meanwhile) and subtracts it from then on. The report's ``force_bias`` holds it
+(the offset, its flange force in N, its noise); a flange force farther than ``bias_drift_max`` N
+from ``reference_bias`` (preflight's, or an earlier block's) is logged as a warning. 0 s: no
+zeroing (simulation: iiwa_sim's torques have no bias).
 
 Startup order (docs/architecture.md, 'Lockstep and realtime'): ``/hvroc/state`` and then the joint
 states are subscribed to only once the force has ``min_wrench_subscribers`` (mass_damper_sim,
 recorder) and the command ``min_command_subscribers`` (iiwa_sim, recorder); iiwa_sim waits for
 the bridge's joint state subscription before it takes forces, so nothing is lost and nothing
-deadlocks. Facing a driver, the driver's topics are subscribed to first and ``/hvroc/state``
-only once they have publishers (and the zeroing is done), so the sim does not step before the
-bridge can answer.
+deadlocks.
 
 Ordering under load. The lockstep determinism rests on message order, and DDS orders messages
 per topic only. When callbacks queue up, rclpy 7.1.6's executors (EventsExecutor and
@@ -278,61 +276,79 @@ class IiwaAdmittanceBridge(RobotNode):
             (self.command_pub, prm['min_command_subscribers'], prm['command_topic']),
         ]
 
-    def _subscribe_state(self) -> None:
-        self.state_sub = self._stream_subscription(JointState, 'state_topic', self._on_state)
+    def _subscribe_input(self) -> Any:
+        """Return a subscription to the driver's force input, by its kind."""
+        kind = self.params['input_kind']
+        if kind == 'joint_torques':
+            return self._arm_subscription(JointState, 'input_topic', self._on_torques)
+        if kind == 'wrench':
+            return self._arm_subscription(WrenchStamped, 'input_topic', self._on_wrench)
+        return self._arm_subscription(lbr_state_type(), 'input_topic', self._on_lbr_state)
 
     def _subscribe_inputs(self) -> None:
         # The state first: with a backlog, rclpy's executors take ready subscriptions in creation
         # order, so a state is handled before the joint state that answers it. Facing a driver
-        # (on its own clock, no lockstep) the state comes once the driver is there (connect).
-        if not self.separate_input:
-            self._subscribe_state()
+        # this keeps the commands (sent on each state) in time with the mass: behind the
+        # driver's two faster topics, queued states would leave in bursts, each a slew step,
+        # and the arm would be sent a jump.
+        self.state_sub = self._stream_subscription(JointState, 'state_topic', self._on_state)
         self.joint_states_sub = self._arm_subscription(
             JointState, 'joint_states_topic', self._on_joint_state
         )
-        kind = self.params['input_kind']
-        if kind == 'joint_torques':
-            self.input_sub = self._arm_subscription(JointState, 'input_topic', self._on_torques)
-        elif kind == 'wrench':
-            self.input_sub = self._arm_subscription(WrenchStamped, 'input_topic', self._on_wrench)
-        elif kind == 'lbr_state':
-            self.input_sub = self._arm_subscription(
-                lbr_state_type(), 'input_topic', self._on_lbr_state
+        if self.separate_input:
+            self.input_sub = self._subscribe_input()
+
+    def _wait_for_driver(self, executor: Any, inputs: list[tuple[Any, str]]) -> None:
+        """Spin until each of the driver's topics has a publisher.
+
+        Raises
+        ------
+        DriverMissingError
+            If one has none after ``startup_timeout`` (logged first).
+        """
+        timeout = self.params['startup_timeout']
+        if wait_for_subscribers(executor, [], timeout, inputs):
+            missing = [topic for sub, topic in inputs if sub.get_publisher_count() == 0]
+            text = (
+                f'robot driver not found: no publisher of {", ".join(missing)} after '
+                f'{timeout} s (is the driver running, with its controllers?)'
             )
+            self._error(text)
+            raise DriverMissingError(text)
 
     def connect(self, executor: Any) -> bool:
-        """Connect as every robot node; facing a driver, wait for its topics, zero, then follow.
+        """Zero facing a driver if asked, connect as every robot node, wait for the driver.
 
         Raises
         ------
         DriverMissingError
             If a driver topic has no publisher after ``startup_timeout`` (logged first).
         """
-        matched = super().connect(executor)
-        if not self.separate_input:
-            return matched
-        prm = self.params
-        inputs = [
-            (self.joint_states_sub, prm['joint_states_topic']),
-            (self.input_sub, prm['input_topic']),
-        ]
-        problem = wait_for_subscribers(executor, [], prm['startup_timeout'], inputs)
-        if problem:
-            missing = [topic for sub, topic in inputs if sub.get_publisher_count() == 0]
-            text = (
-                f'robot driver not found: no publisher of {", ".join(missing)} after '
-                f'{prm["startup_timeout"]} s (is the driver running, with its controllers?)'
-            )
-            self._error(text)
-            raise DriverMissingError(text)
-        if prm['zero_duration'] > 0:
+        if self.separate_input and self.params['zero_duration'] > 0:
             self._zero(executor)
-        self._subscribe_state()
+        matched = super().connect(executor)
+        if self.separate_input:
+            prm = self.params
+            self._wait_for_driver(executor, [
+                (self.joint_states_sub, prm['joint_states_topic']),
+                (self.input_sub, prm['input_topic']),
+            ])
         return matched
 
     def _zero(self, executor: Any) -> None:
-        """Measure the rest bias for ``zero_duration`` s and subtract it from then on."""
+        """Measure the rest bias for ``zero_duration`` s and subtract it from then on.
+
+        On subscriptions of the phase's own, before any to the state exists: the sim, which
+        waits for the bridge's, does not step meanwhile.
+        """
         prm = self.params
+        joint_states = self._arm_subscription(
+            JointState, 'joint_states_topic', self._on_rest_joint_state
+        )
+        forces = self._subscribe_input()
+        self._wait_for_driver(
+            executor, [(joint_states, prm['joint_states_topic']), (forces, prm['input_topic'])]
+        )
         kind = 'wrench' if prm['input_kind'] == 'wrench' else 'joint_torques'
         self.meter = BiasMeter(self.bridge, kind, prm['wrench_frame'])
         started = time.monotonic()
@@ -340,6 +356,8 @@ class IiwaAdmittanceBridge(RobotNode):
             executor, lambda: time.monotonic() - started >= prm['zero_duration'], poll_s=0.02
         )
         meter, self.meter = self.meter, None
+        self.destroy_subscription(joint_states)
+        self.destroy_subscription(forces)
         if meter.samples < MIN_BIAS_SAMPLES:
             self._error(
                 f'zeroing: {meter.samples} force inputs in {prm["zero_duration"]} s (need '
@@ -451,6 +469,12 @@ class IiwaAdmittanceBridge(RobotNode):
         if self.newest_q is None:
             raise HvrocError(f'no joint state on {self.params["joint_states_topic"]} yet')
         return self.newest_q
+
+    def _on_rest_joint_state(self, msg: JointState) -> None:
+        """Keep the newest q of a joint state in the zeroing phase (nothing else is done)."""
+        self._measure(lambda: setattr(self, 'newest_q', self.robot.check_configuration(
+            self.order.take(msg.name, msg.position, 'positions')
+        )))
 
     def _measure(self, add: Callable[[], None]) -> None:
         """Add one input to the zeroing phase's meter; an unusable one is skipped, logged."""
