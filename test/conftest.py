@@ -38,6 +38,7 @@ SERIAL = (
     'test/display/test_window_pilot.py',
     'test/display/test_window_manager.py',
     'test/robot_nodes/test_driver_sessions.py',
+    'test/robot_nodes/test_bridge_zeroing.py',
     'test/session/test_display_in_session.py',
     'test/session/test_timing.py',
     'test/session/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
@@ -47,6 +48,8 @@ SERIAL = (
     'test/nodes/test_bad_input.py',
     'test/io/test_bag.py',
     'test/io/test_session_layout.py',
+    # It loads both cores on purpose, and its blocks run on the emulated driver's wall clock.
+    'test/study/test_block_quality.py::test_a_robot_study_on_a_loaded_machine',
 )
 # Tests that read the one shared study (test/shared_study.py) go to one worker, so it runs once.
 SHARED_STUDY_GROUP = 'shared_study'

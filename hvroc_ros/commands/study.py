@@ -22,7 +22,7 @@ from hvroc_ros.commands._run import command, output_root
 from hvroc_ros.graph import DISPLAY_MODES
 from hvroc_ros.run.console import OperatorConsole, output_mode
 from hvroc_ros.study.group import refresh_dataset_files
-from hvroc_ros.study.procedure import Study, StudySpec
+from hvroc_ros.study.procedure import BlockError, Study, StudySpec
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -61,7 +61,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 @command
 def run(args: argparse.Namespace) -> int:
-    """Run the subcommand; returns the exit code."""
+    """Run the subcommand; returns the exit code.
+
+    0: the study is complete; 1: a block failed or was refused for too few valid analysed
+    reaches (one line names it; running the same command again records that block again);
+    2: bad input (one line, nothing started).
+    """
     with output_root(args.out):
         study = Study(
             from_args(StudySpec, args),
@@ -71,7 +76,11 @@ def run(args: argparse.Namespace) -> int:
             repair_checkpoint=args.repair_checkpoint,
             console=OperatorConsole(output_mode(args.quiet, sys.stdout)),
         )
-        report = study.run()
+        try:
+            report = study.run()
+        except BlockError as error:  # recorded, not bad input: exit 1, and a rerun redoes it
+            print(f'hvroc study: {error}', file=sys.stderr)
+            return 1
         refresh_dataset_files(args.out)
     print(f'study of {args.participant} complete: report {report}; dataset files in {args.out}')
     return 0

@@ -103,6 +103,13 @@ class StudyError(HvrocError, RuntimeError):
     """The study cannot go on (changed settings on resume, a failed block, ...)."""
 
 
+class BlockError(StudyError):
+    """A block was recorded but does not serve: it failed, or too few valid reaches are left.
+
+    Not bad input: running the study again records the block again.
+    """
+
+
 @dataclass(frozen=True)
 class StudySpec:
     """Settings of one participant's study; fixed once the study has started.
@@ -510,7 +517,7 @@ class Study:
         self.say(result.summary)
         quality = result.quality
         if result.status == 'refused' and quality is not None:
-            raise StudyError(
+            raise BlockError(
                 f'the {condition} block was refused: {quality.valid_analysed}/'
                 f'{quality.planned_analysed} valid analysed reaches, at least '
                 f'{quality.min_valid_analysed} needed, after {quality.top_up} top-up trials '
@@ -518,7 +525,7 @@ class Study:
                 'study again records this block again'
             )
         if not result.ok:
-            raise StudyError(f'the {condition} block did not finish: {result.summary}')
+            raise BlockError(f'the {condition} block did not finish: {result.summary}')
         return {'bag': str(result.bag), 'run': result.run}
 
     def _identify(self) -> dict[str, Any]:
