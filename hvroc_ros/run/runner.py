@@ -39,6 +39,7 @@ from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
 from hvroc_ros.run.processes import POLL_S, NodeProcesses
 from hvroc_ros.run.run_file import (
+    bridge_report_path,
     display_report_path,
     run_record,
     safety_line,
@@ -291,6 +292,9 @@ def _run(
     killed = processes.procs[process_names(spec)[1]].returncode != 0
     summary = summarise(head, bag, report, failure, repair_if_needed(bag) if killed else None)
     finished = not failure and report.get('finished')
+    # The rest bias the bridge's zeroing measured (docs/real_robot.md, 'Zeroing the force
+    # estimate'), if it ran.
+    force_bias = _read_report(bridge_report_path(report_file)).get('force_bias')
     update_run(
         session_dir,
         run,
@@ -302,6 +306,7 @@ def _run(
         summary=summary.line,
         **(summary.quality.as_record() if summary.quality else {}),
         telemetry=telemetry(report, _read_report(display_report_path(report_file))),
+        **({'force_bias': force_bias} if force_bias else {}),
     )
     codes = {name: proc.returncode for name, proc in processes.procs.items()}
     return SessionResult(

@@ -1,5 +1,6 @@
 """The bridge's zeroing over real DDS: the driver emulator with a torque bias, the bridge zeroing
-it in its hands-off phase, the rest force it then publishes.
+it in its hands-off phase, the rest force it then publishes, and session.json's record of it.
+The session runs in realtime, so the module runs in the serial phase (test/conftest.py SERIAL).
 
 The reference is numpy's pseudo-inverse of Pinocchio's flange Jacobian at the start pose, not
 the bridge's or the emulator's code.
@@ -18,6 +19,8 @@ from hvroc_ros.io.paths import config_file
 from hvroc_ros.nodes._ros import HUMAN_WRENCH_TOPIC, STREAM_QOS, read_wrench, spin_until
 from hvroc_ros.robot.model import flange_jacobian, load_iiwa14
 from hvroc_ros.run.run_file import driver_parameters
+from hvroc_ros.run.runner import run_session
+from hvroc_ros.run.spec import SessionSpec
 from test.robot_nodes.conftest import LogProbe
 
 pytestmark = pytest.mark.ros
@@ -77,3 +80,21 @@ def test_after_zeroing_the_bridge_publishes_a_rest_force_within_the_noise_of_zer
     assert bias['duration'] == ZERO_S
     assert bias['drift'] == pytest.approx(bias['magnitude'])
     assert any('drifted' in text for text in warnings), warnings
+
+
+def test_a_session_with_zeroing_records_the_rest_bias_in_session_json(tmp_path):
+    """A realtime emulated-driver session whose bridge zeroes: session.json keeps the bias."""
+    result = run_session(SessionSpec(
+        'P01', 'human', tmp_path, trials=2, seed=1, lockstep=False, robot_driver='kuka_drivers',
+        emulate_driver=True, timeout_s=120, overrides={
+            'driver_emulator': {'torque_bias': [BIAS_NM]},
+            'iiwa_admittance_bridge': {'zero_duration': 0.5},
+        },
+    ))
+    assert result.report.get('finished'), result.summary
+    run = json.loads((result.session_dir / 'session.json').read_text())['runs'][-1]
+    robot = load_iiwa14()
+    jacobian = flange_jacobian(robot, robot.create_data(), robot.q_start)
+    expected = np.linalg.pinv(jacobian.T) @ np.full(robot.nv, BIAS_NM)
+    assert run['force_bias']['along_axis'] == pytest.approx(expected[:3] @ [0, 1, 0], abs=1.0)
+    assert run['force_bias']['duration'] == 0.5
