@@ -41,6 +41,7 @@ processes' logs and parameter file next to it.
 """
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -58,6 +59,7 @@ import yaml
 
 from hvroc_ros import contract, graph
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.display.render import screen_problem
 from hvroc_ros.driver_profiles import DriverProfile
 from hvroc_ros.io.files import private_dir, write_json, write_text
 from hvroc_ros.io.node_config import node_defaults
@@ -473,7 +475,8 @@ def load_inputs(spec: PreflightSpec) -> tuple[dict[str, dict[str, Any]], dict[st
         A bad parameter file (a threshold out of its range among them), bad options.
     """
     overrides = load_params_file(spec.params_file) if spec.params_file else {}
-    check_spec(spec.session())
+    # A display that cannot open here is the display check's finding, not bad input.
+    check_spec(dataclasses.replace(spec.session(), display=None))
     thresholds = {
         **node_defaults(NODE_NAME, str(config_file(PREFLIGHT_CONFIG))),
         **overrides.get(NODE_NAME, {}),
@@ -654,6 +657,10 @@ class _Run:
     def _display_check(self, processes: NodeProcesses) -> None:
         if not self.spec.display:
             self.add(not_asked('display', 'no --display'))
+            return
+        problem = self.spec.display != 'headless' and screen_problem()
+        if problem:
+            self.add(Check('display', False, f'{self.spec.display}: {problem}'))
             return
         th = self.thresholds
         processes.start(graph.node(DISPLAY))

@@ -122,3 +122,20 @@ def test_the_rate_check_takes_the_stamps_period_and_the_arrivals_rate():
     assert not slow.ok and '(rate out of bounds)' in slow.line
     assert verdict([good, slow]) == 'preflight: NO-GO (driver rate)'
     assert json.loads(json.dumps(good.as_record()))['topics']['/a']['count'] == 200
+
+
+def test_without_a_robot_its_checks_are_not_asked_and_a_window_without_a_screen_is_no_go(
+    tmp_path, capsys, monkeypatch
+):
+    for name in ('DISPLAY', 'WAYLAND_DISPLAY'):
+        monkeypatch.delenv(name, raising=False)
+    code = main(['preflight', '--out', str(tmp_path / 'study'), '--display', 'windowed'])
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert code == 1
+    assert lines[-1] == 'preflight: NO-GO (display)'
+    assert lines[0].startswith('safety limits (simulation)')
+    for check in ('driver rate', 'force bias', 'start pose'):
+        assert _line(lines, check) == (
+            f'PASS {check}: not asked (no --robot-driver: the simulated arm)'
+        )
+    assert _line(lines, 'display').startswith('FAIL display: windowed: no display available')
