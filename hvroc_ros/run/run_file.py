@@ -27,10 +27,12 @@ from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, model_path
 
 PERSON_STARTUP_TIMEOUT_S = 600.0  # a person reads the instructions before pressing a key
 PERSON_SAFETY = 'person_safety.yaml'
-# The sim's envelope (hvroc_ros.session.safety.SafetyLimits) and the bridge's flange limits.
+# The sim's envelope (hvroc_ros.session.safety.SafetyLimits), the automation's own saturation
+# of its command and the bridge's flange limits.
 SAFETY_PARAMETERS = {
     graph.SIM: ('max_human_force', 'max_automation_force', 'max_speed', 'workspace_limit',
                 'watchdog_ramp'),
+    'hvroc_automation': ('force_limit',),
     'iiwa_admittance_bridge': ('max_axis_speed', 'driver_max_axis_speed', 'axis_limit'),
 }
 
@@ -252,6 +254,7 @@ def safety_limits(spec: SessionSpec, parameters: dict) -> dict[str, Any]:
     (config/session.yaml's caps); a params file or the overrides may have changed values.
     """
     shipped = {graph.SIM: node_defaults(graph.SIM),
+               'hvroc_automation': node_defaults('hvroc_automation'),
                'iiwa_admittance_bridge': node_defaults(
                    'iiwa_admittance_bridge', str(config_file(ROBOT_CONFIG)))}
     profile = person_safety_path(spec)

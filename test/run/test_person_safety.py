@@ -97,6 +97,7 @@ def test_an_emulated_driver_session_says_and_records_the_person_limits(tmp_path)
     assert recorded['profile'] == str(config_file('person_safety.yaml'))
     assert {name: recorded['mass_damper_sim'][name] for name in LIMITS} == {
         name: PERSON[name] for name in LIMITS}
+    assert recorded['hvroc_automation'] == PROFILE['/**/hvroc_automation']['ros__parameters']
     # The sim itself declared them (its start-up log lists every parameter it runs with).
     log = (result.session_dir / 'run-01_logs' / 'mass_damper_sim.log').read_text()
     automation = f'max_automation_force = {PERSON["max_automation_force"]!r}  ('
