@@ -76,6 +76,7 @@ from hvroc_ros.run.domain import (
 )
 from hvroc_ros.run.processes import NodeProcesses
 from hvroc_ros.run.run_file import (
+    SAFETY_PARAMETERS,
     driver_parameters,
     person_safety_path,
     safety_limits,
@@ -525,7 +526,7 @@ class _Run:
         """
         profile = person_safety_path(self.session)
         person = load_params_file(profile) if profile else {}
-        nodes = [graph.SIM] + ([BRIDGE] if self.mode.robot != 'none' else [])
+        nodes = [node for node in SAFETY_PARAMETERS if node != BRIDGE or self.mode.robot != 'none']
         parameters = {}
         for node in nodes:
             values = {**person.get(node, {}), **self.overrides.get(node, {})}
