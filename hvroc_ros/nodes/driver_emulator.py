@@ -37,14 +37,20 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.nodes._params import Param
+from hvroc_ros.nodes._params import RT_PRIO, Param
 from hvroc_ros.nodes._robot import (
     APPLIED_WRENCH_PARAMETERS,
     DRIVER_PARAMETERS,
     ROBOT_PARAMETERS,
     RobotNode,
 )
-from hvroc_ros.nodes._ros import ns_to_stamp, run_node, spin_until, stop_on_signals
+from hvroc_ros.nodes._ros import (
+    ns_to_stamp,
+    request_realtime_priority,
+    run_node,
+    spin_until,
+    stop_on_signals,
+)
 from hvroc_ros.robot.driver_emulator import DriverSample, EmulatedArm, EmulatorSettings
 from hvroc_ros.robot.model import base_frame, start_configuration
 from hvroc_ros.robot.tracking import unit_direction
@@ -89,6 +95,7 @@ PARAMETERS = (
     ),
     Param('min_input_subscribers', 'Subscribers of the force input to wait for [-]', 0, 100),
     Param('startup_timeout', 'Wait at most this long for the subscribers [s]', 0.1, 600.0),
+    RT_PRIO,
 )
 
 
@@ -217,6 +224,7 @@ def main(args: list[str] | None = None) -> None:
     cut: list[str] = []
 
     def drive(node: DriverEmulator, executor: Executor) -> bool:
+        request_realtime_priority(node, node.params['rt_prio'])  # a driver keeps its own clock
         node.connect(executor)
         stopped = stop_on_signals()
         spin_until(executor, lambda: bool(node.arm.cut) or stopped())

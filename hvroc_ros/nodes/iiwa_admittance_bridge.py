@@ -92,10 +92,11 @@ from std_msgs.msg import Float64MultiArray
 
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.files import write_json
-from hvroc_ros.nodes._params import Param
+from hvroc_ros.nodes._params import RT_PRIO, Param
 from hvroc_ros.nodes._robot import DRIVER_PARAMETERS, DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
 from hvroc_ros.nodes._ros import (
     read_state,
+    request_realtime_priority,
     run_node,
     spin_until,
     stamp_to_ns,
@@ -205,6 +206,7 @@ PARAMETERS = (
         'Warn when the rest bias lies farther than this from reference_bias [N]',
         0.0, 1000.0,
     ),
+    RT_PRIO,
 )
 # Fewer force inputs than this in the zeroing phase: a silent driver, not a bias.
 MIN_BIAS_SAMPLES = 10
@@ -235,6 +237,7 @@ class IiwaAdmittanceBridge(RobotNode):
         prm, robot = self.params, self.robot
         self.separate_input = prm['input_kind'] != 'joint_states'
         self.axis_speed = axis_speed(prm)
+        self.last_command_ns: int | None = None  # when the newest command was computed
         self.bridge = bridge_from_parameters(robot, prm)
         axis = self.bridge.axis
         self.order = JointOrder(prm['driver_joint_names'] or robot.joint_names)
@@ -324,6 +327,8 @@ class IiwaAdmittanceBridge(RobotNode):
         DriverMissingError
             If a driver topic has no publisher after ``startup_timeout`` (logged first).
         """
+        if self.separate_input:  # a driver's clock: the loop asks not to be preempted
+            request_realtime_priority(self, self.params['rt_prio'])
         if self.separate_input and self.params['zero_duration'] > 0:
             self._zero(executor)
         matched = super().connect(executor)
@@ -412,7 +417,14 @@ class IiwaAdmittanceBridge(RobotNode):
             )
             return
         self.newest_state_ns = stamp_ns
-        command = self.bridge.on_state(p)
+        now_ns = time.monotonic_ns()
+        if self.separate_input and self.last_command_ns is not None:
+            # The driver checks joint velocities on its own clock: bound the step by wall time.
+            elapsed_s = (now_ns - self.last_command_ns) / 1e9
+            command = self.bridge.on_state(p, self.axis_speed * elapsed_s)
+        else:
+            command = self.bridge.on_state(p)
+        self.last_command_ns = now_ns
         if command.held:
             self._error(
                 f'IK did not converge for s = {p:.6f} m in {command.iterations} '

@@ -274,15 +274,20 @@ class Bridge:
         """Subtract ``bias`` from every force input from now on (None: no more)."""
         self.bias = bias
 
-    def on_state(self, p: float) -> Command:
+    def on_state(self, p: float, max_step: float = math.inf) -> Command:
         """Compute the joint command that puts the flange at s = p (clamped, slewed) on the axis.
+
+        ``max_step`` [m] bounds this command's change below ``max_axis_step`` (facing a driver:
+        the axis speed times the wall time since the previous command, so states that arrive
+        back to back, as after a stall, never add up to a jump on the driver's clock).
 
         Raises
         ------
         ParameterError
             If ``p`` is not finite.
         """
-        limit, step = self.settings.axis_limit, self.settings.max_axis_step
+        limit = self.settings.axis_limit
+        step = min(self.settings.max_axis_step, max_step)
         target = float(np.clip(p, -limit, limit))
         clamped = target != p
         previous_s = 0.0 if self.latest is None else self.latest.s  # s = 0: the start pose

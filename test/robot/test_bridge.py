@@ -92,6 +92,14 @@ def test_the_commanded_flange_follows_a_jump_at_most_max_axis_step_per_command(r
     assert bridge.on_state(-0.08).s == -0.08
 
 
+def test_a_smaller_step_bound_for_one_command_holds_it_back(robot, axis):
+    """Facing a driver, states that arrive back to back get only the wall time's share."""
+    bridge = Bridge(robot, axis, settings=BridgeSettings(max_axis_step=0.05))
+    assert round(bridge.on_state(-0.12, max_step=0.01).s, 12) == -0.01
+    assert round(bridge.on_state(-0.12, max_step=0.5).s, 12) == -0.06  # never past max_axis_step
+    assert round(bridge.on_state(-0.12, max_step=0.0).s, 12) == -0.06  # no time: no motion
+
+
 @pytest.mark.parametrize('step', [0.0, -0.01, float('nan')])
 def test_a_max_axis_step_that_is_not_positive_is_refused(step):
     with pytest.raises(ParameterError, match='max_axis_step: must be > 0'):
