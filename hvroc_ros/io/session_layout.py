@@ -61,7 +61,8 @@ class LayoutError(HvrocError, ValueError):
     """A label, index or directory of the study layout is invalid or would be overwritten."""
 
 
-def _utc_now() -> str:
+def utc_now() -> str:
+    """Return the time now in UTC, ISO 8601 to the second (``2026-01-31T09:00:00Z``)."""
     return dt.datetime.now(dt.UTC).isoformat(timespec='seconds').replace('+00:00', 'Z')
 
 
@@ -360,7 +361,7 @@ def open_session(
             'format_version': SIDECAR_FORMAT,
             **fields,
             'software_version': __version__,
-            'start_time': _utc_now(),
+            'start_time': utc_now(),
             'stop_time': None,
             'runs': [],
             **dict(extra or {}),
@@ -451,7 +452,7 @@ def allocate_run(directory: str | os.PathLike) -> tuple[int, Path]:
                 'run': number,
                 'bag': f'run-{number:02d}',
                 'status': 'allocated',
-                'start_time': _utc_now(),
+                'start_time': utc_now(),
                 'stop_time': None,
                 **_recording_process(),
             }
@@ -484,7 +485,7 @@ def update_run(directory: str | os.PathLike, run: int, **fields: Any) -> dict[st
             raise LayoutError(f'{directory}: run {run} was never allocated')
         entry.update(fields)
         if fields.get('status') in ('complete', 'refused') and 'stop_time' not in fields:
-            entry['stop_time'] = _utc_now()
+            entry['stop_time'] = utc_now()
 
     return update_session(directory, change)
 
@@ -493,6 +494,6 @@ def close_session(directory: str | os.PathLike) -> dict[str, Any]:
     """Record the session's stop time; return the sidecar content."""
 
     def change(content: dict[str, Any]) -> None:
-        content['stop_time'] = _utc_now()
+        content['stop_time'] = utc_now()
 
     return update_session(directory, change)

@@ -21,6 +21,7 @@ files, the answers, the report), keeping the unreadable one as ``study.json.orig
 import json
 import os
 import re
+import time
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import MISSING, asdict, dataclass, fields
@@ -52,6 +53,7 @@ from hvroc_ros.io.session_layout import (
     read_session,
     run_paths,
     sha256_file,
+    utc_now,
     validate_pseudonym,
 )
 from hvroc_ros.io.subject_file import load_subject
@@ -495,10 +497,12 @@ class Study:
             return step
         if step.get('started'):
             self.say(f'{name}: was interrupted; doing it again')
-        self.state['steps'][name] = {'started': True}
+        start_time = utc_now()
+        self.state['steps'][name] = {'started': True, 'start_time': start_time}
         self._save()
         outputs = action()
-        self.state['steps'][name] = {'started': True, 'done': True, **outputs}
+        self.state['steps'][name] = {'started': True, 'done': True, **outputs,
+                                     'start_time': start_time, 'end_time': utc_now()}
         self._save()
         return self.state['steps'][name]
 
@@ -612,6 +616,7 @@ class Study:
             timing={name: self._run_entry(name).get('telemetry', {}) for name in _BLOCKS},
             pilot_input=self.spec.pilot_input,
             quality={name: self._run_entry(name) for name in _BLOCKS},
+            steps=steps,
         )
         return {'report': str(path), 'metrics': str(self.paths.metrics)}
 
@@ -668,10 +673,17 @@ class Study:
         order = self.state['order']
         self._step('human_block', lambda: self._block(HUMAN_SESSION, 'human', None))
         syntheses = [f'synthesis_{variability}' for variability in ASSISTED]
+        waiting = not self.state['steps'].get('block_1', {}).get('done')
+        if waiting:
+            self.say('the participant waits: identification and synthesis')
+        waited = time.monotonic()
         with self._break('prepare', 'identification', *syntheses):
             self._step('identification', self._identify)
             for variability in ASSISTED:
                 self._step(f'synthesis_{variability}', lambda v=variability: self._synthesize(v))
+        if waiting:
+            self.say(f'the participant waited {time.monotonic() - waited:.0f} s for the '
+                     'identification and synthesis; the assisted blocks start')
         for index, condition in enumerate(order, start=1):
             gains = Path(self.state['steps'][f'synthesis_{condition}']['gains'])
             self._step(f'block_{index}',

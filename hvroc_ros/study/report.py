@@ -287,6 +287,39 @@ def _timing_html(timing: Mapping[str, Mapping[str, Any]]) -> str:
     return f'<h2>Timing</h2><table id="timing">{head}{"".join(rows)}</table>'
 
 
+def _seconds_between(start: str, end: str) -> float:
+    return (dt.datetime.fromisoformat(end) - dt.datetime.fromisoformat(start)).total_seconds()
+
+
+def participant_wait_s(steps: Mapping[str, Mapping[str, Any]]) -> float | None:
+    """Return how long the participant waited between the human-only and the first assisted block.
+
+    From the human-only block's end to the first assisted block's start in ``study.json``: the
+    identification and both syntheses, and the next block's start-up. None if either time is
+    missing (a study recorded before the steps were timed, or a block done in another run).
+    """
+    end = steps.get('human_block', {}).get('end_time')
+    start = steps.get('block_1', {}).get('start_time')
+    return None if end is None or start is None else _seconds_between(end, start)
+
+
+def _steps_html(steps: Mapping[str, Mapping[str, Any]]) -> str:
+    """Return the study's steps with their start, end and duration, and the participant's wait."""
+    timed = {name: step for name, step in steps.items() if step.get('end_time')}
+    if not timed:
+        return ''
+    rows = ''.join(
+        f'<tr><th>{_e(name)}</th><td>{_e(step["start_time"])}</td><td>{_e(step["end_time"])}'
+        f'</td><td>{_seconds_between(step["start_time"], step["end_time"]):.0f} s</td></tr>'
+        for name, step in timed.items()
+    )
+    wait = participant_wait_s(steps)
+    said = ('' if wait is None else f'<p id="wait">The participant waited {wait:.0f} s between '
+            'the human-only block and the first assisted block.</p>')
+    head = '<tr><th>step</th><th>start (UTC)</th><th>end (UTC)</th><th>duration</th></tr>'
+    return f'<h2>Study steps</h2>{said}<table id="steps">{head}{rows}</table>'
+
+
 def _quality_html(quality: Mapping[str, Mapping[str, Any]]) -> str:
     """Return the blocks' data quality: valid analysed reaches, top-up trials, invalid trials."""
     if not quality:
@@ -322,6 +355,7 @@ def render_report(
     timing: Mapping[str, Mapping[str, Any]] | None = None,
     pilot_input: str | None = None,
     quality: Mapping[str, Mapping[str, Any]] | None = None,
+    steps: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """Return the report as an HTML string (see :func:`write_report` for the arguments)."""
     ordered = [k for k in FIGURE_CAPTIONS if k in figures] + [
@@ -347,6 +381,7 @@ def render_report(
         f'<h2>Objective metrics per condition</h2>{_metrics_html(metrics)}'
         f'{_effects_html(effects or {})}'
         f'{_quality_html(quality or {})}'
+        f'{_steps_html(steps or {})}'
         f'{_timing_html(timing or {})}'
         f'<h2>Questionnaires per condition</h2>{_questionnaires_html(questionnaires)}'
         f'<h2>Reproducibility</h2>{_reproducibility_html(reproducibility)}'
@@ -366,6 +401,7 @@ def write_report(
     timing: Mapping[str, Mapping[str, Any]] | None = None,
     pilot_input: str | None = None,
     quality: Mapping[str, Mapping[str, Any]] | None = None,
+    steps: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> Path:
     """Write one self-contained HTML report for a participant and return its path.
 
@@ -399,6 +435,9 @@ def write_report(
     quality : mapping of block to mapping, optional
         Each block's data quality (the run's entry of ``session.json``: ``quality``,
         ``valid_analysed``, ``planned_analysed``, ``top_up``, ``invalid``).
+    steps : mapping of step to mapping, optional
+        ``study.json``'s steps: those with a ``start_time`` and an ``end_time`` are tabulated,
+        with the participant's wait between the human-only and the first assisted block.
 
     Returns
     -------
@@ -421,6 +460,7 @@ def write_report(
         timing=timing,
         pilot_input=pilot_input,
         quality=quality,
+        steps=steps,
     )
     folder = Path(out_dir)
     try:
