@@ -1,8 +1,8 @@
 """Test-session isolation and the two phases of tools/run_tests.sh.
 
 Every run gets its own DDS domain and localhost-only discovery; under ``pytest -n`` (xdist) each
-worker takes the next domain, so two workers never hear each other's graph, and each module's
-tests share a worker (``--dist loadgroup``). Tests in
+worker takes the next domain, so two workers never hear each other's graph, and the tests that
+share an expensive fixture share a worker (``--dist loadgroup``, :func:`_groups`). Tests in
 :data:`SERIAL` are marked ``serial``: tools/run_tests.sh runs them alone, after the others ran
 on two workers, because they measure the wall clock or pick domains themselves.
 """
@@ -51,32 +51,88 @@ SERIAL = (
     # It loads both cores on purpose, and its blocks run on the emulated driver's wall clock.
     'test/study/test_block_quality.py::test_a_robot_study_on_a_loaded_machine',
 )
-# Tests that read the one shared study (test/shared_study.py) go to one worker, so it runs once.
-SHARED_STUDY_GROUP = 'shared_study'
+# The tests that read the one shared study (test/shared_study.py) are one group: it runs once.
+SHARED_STUDY_GROUP = 'finished_study'
 # The groups that take minutes, longest first (by their measured durations): the workers take them
 # first, so the two finish together (tools/run_tests.sh keeps this order: --no-loadscope-reorder).
+# A group is the tests that share a module- or session-scoped fixture of test/ (one per fixture
+# parameter), named by that module (with the parameter) or that session fixture; any other test
+# is a group of its own, named by its node id.
 LONGEST_GROUPS = (
     SHARED_STUDY_GROUP,
     'test/cohort/test_cohort.py',
-    'test/study/test_study_e2e.py',
-    'test/core/test_isoc.py',
+    'test/study/test_study_e2e.py::test_study_killed_mid_way_resumes_without_loss_or_duplication',
+    'test/core/test_isoc.py[paper]',
     'test/session/test_session_e2e.py',
     'test/session/test_session_robot_e2e.py',
-    'test/run/test_inprocess.py',
+    'test/cohort/test_cohort.py::test_group_finds_a_known_effect_and_no_more_than_alpha_without_one',
+    'test/core/test_isoc.py[noisy_soft_force]',
+    'test/core/test_hvroc.py',
+    'test/run/test_inprocess.py[robot]',
+    'test/run/test_inprocess.py[no-robot]',
+    'test/analysis/test_pipeline.py',
     'test/test_cli.py',
 )
 
 
+def _shared_fixtures(item: pytest.Item) -> list[str]:
+    """Name the instances of the module- and session-scoped fixtures of test/ that ``item`` uses
+    (pytest's own, such as tmp_path_factory, cost nothing to set up twice)."""
+    info = getattr(item, '_fixtureinfo', None)
+    if info is None:
+        return []
+    module = item.nodeid.split('::')[0]
+    params = getattr(getattr(item, 'callspec', None), 'params', {})
+    names = []
+    for name in info.names_closure:
+        definitions = info.name2fixturedefs.get(name)
+        if not definitions or definitions[-1].scope == 'function':
+            continue
+        if not definitions[-1].func.__module__.startswith('test.'):
+            continue
+        if definitions[-1].scope == 'session':
+            names.append(name)
+        else:
+            names.append(f'{module}[{params[name]}]' if name in params else module)
+    return names
+
+
+def _groups(items: list[pytest.Item]) -> dict[str, str]:
+    """Map each node id to its group: tests that share a fixture instance (transitively) are one
+    group, named by a session fixture it holds, else by the first of its modules; any other test
+    is alone."""
+    parent: dict[str, str] = {}
+
+    def root(key: str) -> str:
+        while parent[key] != key:
+            key = parent[key]
+        return key
+
+    shared = {item.nodeid: _shared_fixtures(item) for item in items}
+    for keys in shared.values():
+        for key in keys:
+            parent.setdefault(key, key)
+        for key in keys[1:]:
+            parent[root(key)] = root(keys[0])
+    members: dict[str, list[str]] = {}
+    for key in parent:
+        members.setdefault(root(key), []).append(key)
+    # Module keys hold '/', session fixture names do not: prefer the latter, then the first.
+    name = {top: sorted(keys, key=lambda k: ('/' in k, k))[0] for top, keys in members.items()}
+    return {nodeid: name[root(keys[0])] if keys else nodeid for nodeid, keys in shared.items()}
+
+
+@pytest.hookimpl(trylast=True)  # after pytest's own reordering by fixture parameter
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark the SERIAL tests; put each module's tests on one worker (its module-scoped
-    sessions then run once), every reader of the shared study on one worker, and the
-    LONGEST_GROUPS first."""
-    groups = {}
-    for item in items:
+    """Mark the SERIAL tests; put each group (:func:`_groups`) on one worker, so that its
+    fixtures are set up once, with its tests in a row; the LONGEST_GROUPS first."""
+    groups = _groups(items)
+    first: dict[str, int] = {}
+    for index, item in enumerate(items):
         if item.nodeid.startswith(SERIAL):
             item.add_marker(pytest.mark.serial)
-        shared = 'finished_study' in getattr(item, 'fixturenames', ())
-        groups[item.nodeid] = SHARED_STUDY_GROUP if shared else item.nodeid.split('::')[0]
+        first.setdefault(groups[item.nodeid], index)
         item.add_marker(pytest.mark.xdist_group(groups[item.nodeid]))
     rank = {group: index for index, group in enumerate(LONGEST_GROUPS)}
-    items.sort(key=lambda item: rank.get(groups[item.nodeid], len(rank)))
+    items.sort(key=lambda item: (rank.get(groups[item.nodeid], len(rank)),
+                                 first[groups[item.nodeid]]))
