@@ -4,6 +4,17 @@
 # measure the wall clock or pick their own domain: test/conftest.py SERIAL). Extra arguments go
 # to pytest in both phases; to run a subset, call .venv/bin/python -m pytest directly.
 set -euo pipefail
+# The wall time of each phase and of the whole run, to quote against the baseline
+# (docs/performance.md).
+began=$(date +%s.%N)
+started=$began
+phase() {
+  local now
+  now=$(date +%s.%N)
+  awk -v name="$1" -v a="$started" -v b="$now" -v c="$began" \
+    'BEGIN { printf "run_tests: %s %.0f s wall (%.0f s since the start)\n", name, b - a, b - c }'
+  started=$now
+}
 root=$(cd "$(dirname "$0")/.." && pwd)
 bash "$root/tools/setup_venv.sh"
 cd "$root"
@@ -18,10 +29,13 @@ for i in range(10_000_000): s += i
 print(f"run_tests: baseline {time.perf_counter() - t:.2f} s (a plain Python loop of 10M additions)")'
 }
 baseline
+phase 'venv, lint and baseline'
 parallel=0
 .venv/bin/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder -m 'not serial' "$@" || parallel=$?
+phase 'parallel phase'
 serial=0
 .venv/bin/python -m pytest -m serial "$@" || serial=$?
+phase 'serial phase'
 baseline
 echo "run_tests: parallel phase exit $parallel, serial phase exit $serial"
 # 5: that phase had no test to run (a subset given as arguments)
