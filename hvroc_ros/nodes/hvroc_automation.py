@@ -85,7 +85,8 @@ class HvrocAutomation(StateAnswerer):
             self._error(problem)
         self.get_logger().info(f'subject {path}; gains: {description}')
         self.side = TrialAutomation(
-            build_plant(subject.plant), gains, TrialClock(subject.dt), self.params['force_limit']
+            build_plant(subject.plant), gains, TrialClock(subject.dt, self.params['condition']),
+            self.params['force_limit'],
         )
         self.open_ports(AUTOMATION_WRENCH_TOPIC)
 

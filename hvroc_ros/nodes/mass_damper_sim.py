@@ -42,7 +42,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros import contract, graph
-from hvroc_ros.contract import dt_to_ns, encode_event
+from hvroc_ros.contract import CONDITIONS, dt_to_ns, encode_event
 from hvroc_ros.core.plant import PlantParameters, build_plant
 from hvroc_ros.io.files import write_json
 from hvroc_ros.io.status_file import StatusFile
@@ -83,6 +83,8 @@ INPUTS = ('human', 'automation')
 CALIBRATION_STEPS = 100  # periods of the bare timing loop before a realtime run
 ACK_TIMEOUT_S = 10.0  # wait at most this long at the end for the last states to be received
 PARAMETERS = (
+    Param('condition', 'Session condition; a trial announced for another is refused',
+          choices=CONDITIONS),
     Param('dt', 'Sample time of the plant [s]', 1e-4, 0.1),
     Param('mass', 'Simulated mass m [kg]', 1e-3, 1e4),
     Param('damping', 'Viscous damping d [kg/s]', 0.0, 1e5),
@@ -192,7 +194,7 @@ class MassDamperSim(Node):
         self.plant = SplitForcePlant(plant, prm['initial_position'], noise, rng)
         self.noisy = any(noise)
         self.dt_ns = dt_to_ns(prm['dt'])
-        self.trial_clock = TrialClock(prm['dt'])
+        self.trial_clock = TrialClock(prm['dt'], prm['condition'])
         self.inputs = {
             'human': InputGuard('human force', round(prm['input_timeout'] * 1e9)),
             'automation': InputGuard('automation input', round(prm['input_timeout'] * 1e9)),
@@ -259,8 +261,13 @@ class MassDamperSim(Node):
 
     def _on_event(self, msg: String) -> None:
         problem = take_event(self.trial_clock, msg.data)
-        if problem:
+        refused, self.trial_clock.refused = self.trial_clock.refused, []
+        if problem and refused:  # a trial-bound fault: the trial is marked
+            self.get_logger().warning(problem)
+        elif problem:
             self._error(problem)
+        for trial in refused:
+            self.invalid.mark(trial, f'announcement refused: {problem}')
 
     def _error(self, text: str) -> None:
         self.errors += 1

@@ -13,6 +13,7 @@ and marked invalid.
 
 import numpy as np
 
+from hvroc_ros.contract import CONDITIONS
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.nodes._answerer import StateAnswerer
 from hvroc_ros.nodes._params import GRAPH_NODES, Param
@@ -25,6 +26,8 @@ from hvroc_ros.session.human_side import HumanSide, SimulatedParticipant
 NODE_NAME = 'sim_human'
 RNG_STREAM = 2
 PARAMETERS = (
+    Param('condition', 'Session condition; a trial announced for another is refused',
+          choices=CONDITIONS),
     Param('subject_file', "Subject YAML of the simulated participant (empty: the paper's)"),
     Param('seed', "Seed of the participant's noise generator [-]", 0, 2**31 - 1),
     Param('wrench_topic', "Topic the participant's force is published on (WrenchStamped)"),
@@ -55,7 +58,7 @@ class SimHuman(StateAnswerer):
         rng = np.random.default_rng([self.params['seed'], RNG_STREAM])
         self.side = HumanSide(
             SimulatedParticipant(model, rng),
-            TrialClock(subject.dt),
+            TrialClock(subject.dt, self.params['condition']),
             reset_at_start=self.params['reset_at_trial_start'],
         )
         self.open_ports(self.params['wrench_topic'])

@@ -138,10 +138,14 @@ class TrialClock:
     ----------
     dt : float
         The node's own sample time [s]; a trial announced on another grid is refused.
+    condition : str, optional
+        The session's condition; a trial announced for another one is refused (a scheduler of
+        another session, or a wrong run file), so no node acts on it as this session's.
     """
 
-    def __init__(self, dt: float) -> None:
+    def __init__(self, dt: float, condition: str | None = None) -> None:
         self.dt = dt
+        self.condition = condition
         self.dt_ns = dt_to_ns(dt)
         self._trials: dict[int, Trial] = {}
         self.refused: list[int] = []  # trials announced but not taken; the node marks them invalid
@@ -170,6 +174,12 @@ class TrialClock:
             return (
                 f'trial {trial.index}: announced with dt {trial.dt} s but this node runs at '
                 f'{self.dt} s; ignoring the trial'
+            )
+        if self.condition is not None and trial.condition != self.condition:
+            self.refused.append(trial.index)
+            return (
+                f'trial {trial.index}: announced for condition {trial.condition} but this '
+                f'session runs {self.condition}; ignoring the trial'
             )
         if self.latest_stamp_ns is not None and trial.due_ns <= self.latest_stamp_ns:
             self.refused.append(trial.index)

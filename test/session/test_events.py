@@ -76,3 +76,15 @@ def test_clock_forgets_finished_trials_and_knows_the_end():
     assert not clock.is_finished(300 * DT_NS)
     clock.add({'phase': 'finished', 'trial': 1, 'step': 300, 'due_ns': 300 * DT_NS})
     assert clock.is_finished(300 * DT_NS)
+
+
+def test_a_trial_announced_for_another_condition_is_refused_and_marked():
+    """A scheduler of another session (or a wrong run file) never drives this session's nodes."""
+    clock = TrialClock(0.01, 'high')
+    event = {'phase': 'announce', 'trial': 4, 'start': -0.12, 'target': 0.12,
+             'condition': 'low', 'step': 10, 'due_ns': 100_000_000, 'samples': 5, 'dt': 0.01}
+    problem = clock.add(event)
+    assert problem == ('trial 4: announced for condition low but this session runs high; '
+                       'ignoring the trial')
+    assert clock.refused == [4] and clock.locate(100_000_000) is None
+    assert TrialClock(0.01, 'low').add(event) is None
