@@ -22,7 +22,7 @@ from hvroc_ros.commands._run import command, output_root
 from hvroc_ros.graph import DISPLAY_MODES
 from hvroc_ros.run.console import OperatorConsole, output_mode
 from hvroc_ros.study.group import refresh_dataset_files
-from hvroc_ros.study.procedure import BlockError, Study, StudySpec
+from hvroc_ros.study.procedure import Study, StudySpec, StudyStoppedError
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -63,9 +63,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code.
 
-    0: the study is complete; 1: a block failed or was refused for too few valid analysed
-    reaches (one line names it; running the same command again records that block again);
-    2: bad input (one line, nothing started).
+    0: the study is complete; 1: the preflight before the first block said no-go, or a block
+    failed or was refused for too few valid analysed reaches (one line names it; running the
+    same command again goes on from there); 2: bad input (one line, nothing started).
     """
     with output_root(args.out):
         study = Study(
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         )
         try:
             report = study.run()
-        except BlockError as error:  # recorded, not bad input: exit 1, and a rerun redoes it
+        except StudyStoppedError as error:  # not bad input: exit 1, and running it again goes on
             print(f'hvroc study: {error}', file=sys.stderr)
             return 1
         refresh_dataset_files(args.out)

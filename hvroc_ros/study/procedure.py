@@ -105,11 +105,19 @@ class StudyError(HvrocError, RuntimeError):
     """The study cannot go on (changed settings on resume, a failed block, ...)."""
 
 
-class BlockError(StudyError):
+class StudyStoppedError(StudyError):
+    """The study stopped for a reason that is not bad input; running it again goes on."""
+
+
+class BlockError(StudyStoppedError):
     """A block was recorded but does not serve: it failed, or too few valid reaches are left.
 
-    Not bad input: running the study again records the block again.
+    Running the study again records the block again.
     """
+
+
+class NoGoError(StudyStoppedError):
+    """The preflight before the first block found the robot, the driver or the machine unfit."""
 
 
 @dataclass(frozen=True)
@@ -337,6 +345,7 @@ class Study:
         self.paths = StudyPaths(Path(spec.out), spec.participant)
         self.root = self.paths.participant_dir
         self.state = self._repair() if repair_checkpoint else self._open()
+        self.reference_bias: list[float] | None = None  # the preflight's rest bias [N]
 
     def _settings(self) -> dict[str, Any]:
         settings = asdict(self.spec)
@@ -506,9 +515,38 @@ class Study:
         self._save()
         return self.state['steps'][name]
 
+    def _preflight(self) -> None:
+        """With a robot driver, check that it is fit before the first block left to record.
+
+        The record's rest bias is each block's reference: the bridge warns when the bias it
+        zeroes at a block's start has drifted from it (``bias_drift_max``).
+        """
+        if self.spec.robot_driver is None or all(
+                self.state['steps'].get(block, {}).get('done') for block in _BLOCKS):
+            return
+        from hvroc_ros.run.preflight import PreflightSpec, run_preflight  # starts ROS nodes
+
+        result = run_preflight(PreflightSpec(
+            out=Path(self.spec.out), robot_driver=self.spec.robot_driver,
+            emulate_driver=self.spec.emulate_driver, driver_profiles=self.spec.driver_profiles,
+            display=self.spec.display, params_file=self.spec.params_file,
+            trials=self.spec.human_trials,
+        ), self.say)
+        self.state.setdefault('preflight', []).append(
+            {'record': str(result.record), 'verdict': result.verdict, 'time': utc_now()})
+        self._save()
+        if not result.go:
+            raise NoGoError(f'{result.verdict}: no block was started; mend what failed and '
+                            'run the study again')
+        bias = json.loads(result.record.read_text()).get('force_bias') or {}
+        if bias.get('force') is not None:
+            self.reference_bias = list(bias['force'])
+
     def _block(self, session: int, condition: str, gains: Path | None) -> dict[str, Any]:
         trials = self.spec.human_trials if condition == 'human' else self.spec.assisted_trials
         model = None if gains is None else self.paths.identified_subject
+        overrides = ({'iiwa_admittance_bridge': {'reference_bias': self.reference_bias}}
+                     if self.reference_bias is not None else {})
         result = run_session(self.spec.block_spec(
             condition,
             session=session,
@@ -517,6 +555,7 @@ class Study:
             model=model,
             trials=trials,
             seed=self.spec.seed + session,
+            overrides=overrides,
         ), self.console)
         self.say(result.summary)
         quality = result.quality
@@ -671,6 +710,7 @@ class Study:
         opens with its instructions.
         """
         order = self.state['order']
+        self._preflight()
         self._step('human_block', lambda: self._block(HUMAN_SESSION, 'human', None))
         syntheses = [f'synthesis_{variability}' for variability in ASSISTED]
         waiting = not self.state['steps'].get('block_1', {}).get('done')
