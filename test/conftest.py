@@ -32,8 +32,9 @@ SERIAL = (
     'test/run/test_preflight.py',
     'test/run/test_stalls.py',
     'test/run/test_console.py',
-    'test/run/test_kills.py',
-    'test/replay/',
+    'test/run/test_kills.py::test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts',
+    'test/replay/test_replay.py',
+    'test/replay/test_schedule.py::test_the_real_wait_is_accurate_on_this_machine',
     'test/display/test_node.py',
     'test/display/test_window_pilot.py',
     'test/display/test_window_manager.py',
@@ -42,12 +43,14 @@ SERIAL = (
     'test/session/test_display_in_session.py',
     'test/session/test_timing.py',
     'test/session/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
-    # It compares the two transports' round trips, wall-clock medians: on a loaded worker the
-    # in-process one can come out slower than the DDS one.
-    'test/run/test_inprocess.py::test_metadata_sidecars_and_session_file_match',
+    # It compares the two transports' round trips, wall-clock medians of the sessions its fixture
+    # runs: on a loaded worker the in-process one can come out slower than the DDS one. The
+    # module's other test reads the same sessions, so that they run once.
+    'test/run/test_inprocess.py',
     'test/nodes/test_bad_input.py',
-    'test/io/test_bag.py',
-    'test/io/test_session_layout.py',
+    # The recorder's flush timer and a 1 kHz writer killed after a wall-clock wait.
+    'test/io/test_bag.py::test_chunks_reach_the_disk_by_time_and_provisional_metadata_follows',
+    'test/io/test_bag.py::test_sigkill_loses_at_most_the_last_second_and_repair_recovers_the_rest',
     # It loads both cores on purpose, and its blocks run on the emulated driver's wall clock.
     'test/study/test_block_quality.py::test_a_robot_study_on_a_loaded_machine',
 )
@@ -68,8 +71,6 @@ LONGEST_GROUPS = (
     'test/cohort/test_cohort.py::test_group_finds_a_known_effect_and_no_more_than_alpha_without_one',
     'test/core/test_isoc.py[noisy_soft_force]',
     'test/core/test_hvroc.py',
-    'test/run/test_inprocess.py[robot]',
-    'test/run/test_inprocess.py[no-robot]',
     'test/analysis/test_pipeline.py',
     'test/test_cli.py',
 )
