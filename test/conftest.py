@@ -123,15 +123,19 @@ def _groups(items: list[pytest.Item]) -> dict[str, str]:
     return {nodeid: name[root(keys[0])] if keys else nodeid for nodeid, keys in shared.items()}
 
 
+def pytest_itemcollected(item: pytest.Item) -> None:
+    """Mark the SERIAL tests (as collected: ``-m`` selects on the marks before any reordering)."""
+    if item.nodeid.startswith(SERIAL):
+        item.add_marker(pytest.mark.serial)
+
+
 @pytest.hookimpl(trylast=True)  # after pytest's own reordering by fixture parameter
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark the SERIAL tests; put each group (:func:`_groups`) on one worker, so that its
-    fixtures are set up once, with its tests in a row; the LONGEST_GROUPS first."""
+    """Put each group (:func:`_groups`) on one worker, so that its fixtures are set up once,
+    with its tests in a row; the LONGEST_GROUPS first."""
     groups = _groups(items)
     first: dict[str, int] = {}
     for index, item in enumerate(items):
-        if item.nodeid.startswith(SERIAL):
-            item.add_marker(pytest.mark.serial)
         first.setdefault(groups[item.nodeid], index)
         item.add_marker(pytest.mark.xdist_group(groups[item.nodeid]))
     rank = {group: index for index, group in enumerate(LONGEST_GROUPS)}
