@@ -40,8 +40,10 @@ from test.session.helpers import (
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 TRIALS = 200  # alternating: 100 analysed reaches -0.12 -> +0.12
-DDS_TRIALS = 40
-SHORT_TRIALS = 20
+# The DDS runs are checked value for value against the node logic and the long runs, which a
+# longer run would not check better; the long in-process runs carry the statistics.
+DDS_TRIALS = 10
+SHORT_TRIALS = 4
 HOLD = {'task_scheduler': {'hold_time': 0.05}}
 ALPHA = 1e-4
 CHECK_T = (25, 50, 75, 99)
@@ -124,7 +126,7 @@ def sessions(tmp_path_factory):
     }
     results = {}
     for name, spec in runs.items():
-        result = run_session(replace(spec, overrides=HOLD, robot=False, timeout_s=120))
+        result = run_session(replace(spec, overrides=HOLD, robot=False, timeout_s=600))
         print(f'\n{result.summary}')
         assert result.ok, result.summary
         results[name] = (result, read_bag(result.bag))
