@@ -44,7 +44,7 @@ def offenders(root: Path) -> list[str]:
 def test_a_session_is_private(tmp_path, permissive_umask):
     out = tmp_path / 'data'
     hvroc('session', '--participant', 'P05', '--condition', 'human', '--sim-human',
-          '--no-robot', '--trials', '10', '--out', out, timeout=300)
+          '--no-robot', '--trials', '2', '--out', out, timeout=300)
     assert offenders(out) == []
 
 

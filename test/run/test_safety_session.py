@@ -2,9 +2,11 @@
 the bag and the summary, counted in the report, the trial it happened in is marked invalid, and
 the session goes on.
 
-Real nodes over DDS, lockstep; the bag is read back with mcap_ros2. The limits are set far
-below what the simulated participant and the low gains do (human force up to about 250 N,
-speed 0.6 m/s, overshoot to 0.17 m; the workspace just beyond the +-0.12 m targets).
+The sim's node logic is under test, not DDS: the nodes run lockstep on the in-process transport
+(its bags equal the DDS graph's, test/run/test_inprocess.py); the bag is read back with
+mcap_ros2. The limits are set far below what the simulated participant and the low gains do
+(human force up to about 250 N, speed 0.6 m/s, overshoot to 0.17 m; the workspace just beyond
+the +-0.12 m targets).
 """
 
 import json
@@ -27,7 +29,7 @@ def session(tmp_path_factory):
     root = tmp_path_factory.mktemp('safety')
     result = run_session(SessionSpec(
         'P01', 'low', root, gains=write_test_gains(root / 'low.npz', variability='low'),
-        trials=6, seed=3, robot=False,
+        trials=6, seed=3, robot=False, transport='inprocess',
         overrides={'mass_damper_sim': LIMITS, 'task_scheduler': {'hold_time': 0.05}},
     ))
     states, human, events = [], [], []
