@@ -27,7 +27,13 @@ from hvroc_ros.core.automation import (
 )
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.core.human import HumanModel
-from hvroc_ros.core.moments import Moments, control_energy, human_loop, propagate_moments_batch
+from hvroc_ros.core.moments import (
+    LinearStochasticSystem,
+    Moments,
+    control_energy,
+    human_loop,
+    propagate_stacked,
+)
 from hvroc_ros.core.plant import P_REF, P, Plant
 
 N_WEIGHTS = 4
@@ -164,74 +170,106 @@ class _Objective:
             model.plant, model.problem, solution.L, model.moments, settings.measurement_std
         )
         self.evaluations = 0  # weight vectors evaluated (scipy counts a batch as one call)
-        self.human_loop = human_loop(model.problem, solution.L, solution.K)
+        self.human_peak = float(model.moments.cov[:, P, P].max())
+        human = human_loop(model.problem, solution.L, solution.K)
+        steps, n = solution.L.shape[0], model.plant.A.shape[0]
 
-    def gains(self, log10_weights: np.ndarray) -> list[AutomationGains]:
-        """Gains for log10 weight rows (S, 4), solved together."""
+        def loop(L_A: np.ndarray) -> LinearStochasticSystem:
+            gains = AutomationGains(L_A, self.K_A, solution.L)
+            return coupled_loop(model.plant, model.problem, solution.L, solution.K, gains, human)
+
+        # The automation's command enters the coupled loop linearly: its transition is affine in
+        # L_A and the rest of the loop is the same for every candidate. The loop without
+        # automation and one per entry of L_A give every candidate's transition by one product.
+        self.zero = loop(np.zeros((steps, 1, n)))
+        slopes = [
+            (loop(np.broadcast_to(unit, (steps, 1, n))).F - self.zero.F).reshape(steps, -1)
+            for unit in np.eye(n)
+        ]
+        self.F_slope = np.stack(slopes, axis=1)  # (N-1, n, nz * nz)
+
+    def gains(self, log10_weights: np.ndarray) -> np.ndarray:
+        """Automation gains (S, N-1, 1, n) for log10 weight rows (S, 4), solved together."""
         weights = 10.0 ** np.asarray(log10_weights, dtype=float)
         model = self.model
-        L_A = automation_lqr(
+        return automation_lqr(
             model.plant,
             weights[:, :2],
             weights[:, 2:],
             model.problem.horizon,
             human_gains=model.solution.L if self.settings.aware else None,
         )
-        return [AutomationGains(L, self.K_A, model.solution.L) for L in L_A]
 
-    def moments(self, gains: list[AutomationGains]) -> list[Moments]:
-        """Coupled moments of each gains, propagated together."""
-        plant, problem, human = self.model.plant, self.model.problem, self.model.solution
-        return propagate_moments_batch([
-            coupled_loop(plant, problem, human.L, human.K, each, self.human_loop)
-            for each in gains
-        ])
+    def moments(self, L_A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Coupled mean (S, N, nz) and covariance (S, N, nz, nz) of stacked L_A, together."""
+        zero = self.zero
+        steps, nz = zero.F.shape[0], zero.F.shape[1]
+        F = zero.F + np.transpose(
+            np.swapaxes(L_A[:, :, 0, :], 0, 1) @ self.F_slope, (1, 0, 2)
+        ).reshape(L_A.shape[0], steps, nz, nz)
+        return propagate_stacked(F, zero.M, zero.W, zero.mean0, zero.cov0)
 
-    def ratios(self, gains: AutomationGains, moments: Moments) -> Ratios:
+    def ratio_arrays(
+        self, L_A: np.ndarray, mean: np.ndarray, cov: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """Return the fields of :class:`Ratios` (S,) for stacked L_A and their coupled moments."""
         reference, N = self.reference, self.model.problem.horizon
         n = self.model.plant.A.shape[0]
-        var_p = moments.cov[:, P, P]
-        effort = control_energy(gains.L_A, moments.second_moment()[:, 2 * n :, 2 * n :]).sum()
-        human_peak = float(self.model.moments.cov[:, P, P].max())
-        return Ratios(
-            mid_var=float(var_p[N // 2] / reference.var_mid),
-            peak_var=float(var_p.max() / human_peak),
-            end_var=float(var_p[-1] / reference.var_end),
-            end_error=float(abs(moments.mean[-1, P] - self.model.problem.x0[P_REF]))
-            / reference.end_error,
-            effort=float(effort / reference.effort),
+        var_p = cov[:, :, P, P]
+        estimate = slice(2 * n, 3 * n)
+        second = cov[:, :, estimate, estimate] + (
+            mean[:, :, estimate, np.newaxis] * mean[:, :, np.newaxis, estimate]
         )
+        effort = control_energy(L_A, second).sum(axis=-1)
+        return {
+            'mid_var': var_p[:, N // 2] / reference.var_mid,
+            'peak_var': var_p.max(axis=1) / self.human_peak,
+            'end_var': var_p[:, -1] / reference.var_end,
+            'end_error': np.abs(mean[:, -1, P] - self.model.problem.x0[P_REF])
+            / reference.end_error,
+            'effort': effort / reference.effort,
+        }
 
-    def value(self, ratios: Ratios) -> float:
+    def ratios(self, gains: AutomationGains) -> Ratios:
+        """Achieved ratios of one automation's gains."""
+        L_A = gains.L_A[np.newaxis]
+        arrays = self.ratio_arrays(L_A, *self.moments(L_A))
+        return Ratios(**{name: float(value[0]) for name, value in arrays.items()})
+
+    def value(self, ratios: dict[str, np.ndarray]) -> np.ndarray:
+        """J of ratio arrays (the fields of :class:`Ratios`)."""
         s, settings = self.settings.s, self.settings
-        return float(
-            s[0] * (ratios.mid_var - 1.0) ** 2
-            + s[1] * ratios.mid_var**2
-            + s[2] * (ratios.end_var - settings.rho_end) ** 2
-            + s[3] * ratios.end_error**2
-            + settings.s_eff * ratios.effort
+        return (
+            s[0] * (ratios['mid_var'] - 1.0) ** 2
+            + s[1] * ratios['mid_var'] ** 2
+            + s[2] * (ratios['end_var'] - settings.rho_end) ** 2
+            + s[3] * ratios['end_error'] ** 2
+            + settings.s_eff * ratios['effort']
         )
 
     def __call__(self, log10_weights: np.ndarray) -> float | np.ndarray:
         """J of log10 weights (4,), or of each column of (4, S): scipy's vectorized form."""
         weights = np.asarray(log10_weights, dtype=float)
         with np.errstate(all='ignore'):
-            gains = self.gains(weights.reshape(N_WEIGHTS, -1).T)
-            self.evaluations += len(gains)
-            values = np.array([
-                self.value(self.ratios(each, moments))
-                for each, moments in zip(gains, self.moments(gains), strict=True)
-            ])
+            L_A = self.gains(weights.reshape(N_WEIGHTS, -1).T)
+            self.evaluations += L_A.shape[0]
+            values = self.value(self.ratio_arrays(L_A, *self.moments(L_A)))
         values = np.where(np.isfinite(values), values, _DIVERGED)
         return values if weights.ndim == 2 else float(values[0])
 
     def result(self, log10_weights: np.ndarray, evaluations: int) -> 'HvrocResult':
         """Gains, coupled moments, ratios and objective of one weight vector (4,)."""
-        (gains,) = self.gains(log10_weights[np.newaxis])
-        (moments,) = self.moments([gains])
-        ratios = self.ratios(gains, moments)
+        L_A = self.gains(log10_weights[np.newaxis])
+        gains = AutomationGains(L_A[0], self.K_A, self.model.solution.L)
+        mean, cov = self.moments(L_A)
+        ratios = self.ratio_arrays(L_A, mean, cov)
         return HvrocResult(
-            gains, log10_weights, self.value(ratios), ratios, moments, evaluations
+            gains,
+            log10_weights,
+            float(self.value(ratios)[0]),
+            Ratios(**{name: float(value[0]) for name, value in ratios.items()}),
+            Moments(mean[0], cov[0]),
+            evaluations,
         )
 
 
@@ -250,8 +288,7 @@ def ratios_with_gains(
 
     E.g. gains synthesised for an identified model, evaluated with the true one.
     """
-    objective = _Objective(model, settings)
-    return objective.ratios(gains, objective.moments([gains])[0])
+    return _Objective(model, settings).ratios(gains)
 
 
 def synthesize(

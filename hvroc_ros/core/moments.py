@@ -87,26 +87,58 @@ def propagate_moments_batch(systems: list[LinearStochasticSystem]) -> list[Momen
     -------
     list of Moments
     """
-    F = np.stack([system.F for system in systems])
-    M = np.stack([system.M for system in systems])
-    W = np.stack([system.W for system in systems])
+    mean, cov = propagate_stacked(
+        np.stack([system.F for system in systems]),
+        np.stack([system.M for system in systems]),
+        np.stack([system.W for system in systems]),
+        np.stack([system.mean0 for system in systems]),
+        np.stack([system.cov0 for system in systems]),
+    )
+    return [Moments(mean[i], cov[i]) for i in range(len(systems))]
+
+
+def propagate_stacked(
+    F: np.ndarray, M: np.ndarray, W: np.ndarray, mean0: np.ndarray, cov0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Propagate b systems given as arrays; M, W, mean0 and cov0 may be shared by all.
+
+    Parameters
+    ----------
+    F : (b, N-1, nz, nz) ndarray
+    M : (b, N-1, J, nz, nz) or (N-1, J, nz, nz) ndarray
+    W : (b, N-1, nz, nz) or (N-1, nz, nz) ndarray
+    mean0 : (b, nz) or (nz,) ndarray
+    cov0 : (b, nz, nz) or (nz, nz) ndarray
+
+    Returns
+    -------
+    mean : (b, N, nz) ndarray
+    cov : (b, N, nz, nz) ndarray
+    """
     batch, steps, nz = F.shape[0], F.shape[1], F.shape[2]
     mean = np.empty((batch, steps + 1, nz))
     cov = np.empty((batch, steps + 1, nz, nz))
-    mean[:, 0] = [system.mean0 for system in systems]
-    cov[:, 0] = [system.cov0 for system in systems]
+    mean[:, 0] = mean0
+    cov[:, 0] = cov0
     F_T = np.swapaxes(F, -1, -2)
-    M_T = np.swapaxes(M, -1, -2)
-    has_multiplicative = M.shape[2] > 0
+    # The multiplicative noise acts from few entries of z onto few others (the human's command
+    # and perception); its sum runs on those rows and columns only.
+    used = M != 0
+    rows = np.flatnonzero(used.any(axis=-1).reshape(-1, nz).any(axis=0))
+    columns = np.flatnonzero(used.any(axis=-2).reshape(-1, nz).any(axis=0))
+    M_used = M[..., rows[:, np.newaxis], columns]
+    M_used_T = np.swapaxes(M_used, -1, -2)
+    block = np.ix_(rows, rows)
     for t in range(steps):
         m_t, P_t = mean[:, t], cov[:, t]
-        P_next = F[:, t] @ P_t @ F_T[:, t] + W[:, t]
-        if has_multiplicative:
-            E_t = P_t + m_t[:, :, np.newaxis] * m_t[:, np.newaxis, :]
-            P_next += (M[:, t] @ E_t[:, np.newaxis] @ M_T[:, t]).sum(axis=1)
+        P_next = F[:, t] @ P_t @ F_T[:, t] + W[..., t, :, :]
+        if rows.size:
+            E_t = (P_t + m_t[:, :, np.newaxis] * m_t[:, np.newaxis, :])[:, columns][:, :, columns]
+            noise = M_used[..., t, :, :, :] @ E_t[:, np.newaxis] @ M_used_T[..., t, :, :, :]
+            P_next[(slice(None), *block)] += noise.sum(axis=1)
         mean[:, t + 1] = (F[:, t] @ m_t[:, :, np.newaxis])[:, :, 0]
         cov[:, t + 1] = 0.5 * (P_next + np.swapaxes(P_next, -1, -2))
-    return [Moments(mean[i], cov[i]) for i in range(batch)]
+    return mean, cov
 
 
 def cross_covariance_batch(
@@ -206,5 +238,9 @@ def expected_cost(problem: LQSProblem, L: np.ndarray, moments: Moments) -> float
 
 
 def control_energy(L: np.ndarray, second_moment: np.ndarray) -> np.ndarray:
-    """Return E[u_t' u_t] (N-1,) for u_t = -L[t] s_t, given E[s s'] (N or N-1, n, n)."""
-    return np.einsum('tma,tmb,tba->t', L, L, second_moment[: L.shape[0]])
+    """Return E[u_t' u_t] (N-1,) for u_t = -L[t] s_t, given E[s s'] (N or N-1, n, n).
+
+    Leading batch axes of both (L (b, N-1, m, n), E[s s'] (b, N, n, n)) give (b, N-1).
+    """
+    steps = L.shape[-3]
+    return np.einsum('...tma,...tmb,...tba->...t', L, L, second_moment[..., :steps, :, :])
