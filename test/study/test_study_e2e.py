@@ -21,8 +21,8 @@ from hvroc_ros.study.answers import read_answers
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 # 40 reaches (20 analysed) identify faster than 24 (test/shared_study.py): the fit of a few noisy
-# reaches wanders.
-ARGS = ['--sim-human', '--trials', '40', '--assisted-trials', '12', '--seed', '3']
+# reaches wanders. The assisted blocks need only be long enough for the kill to land in one.
+ARGS = ['--sim-human', '--trials', '40', '--assisted-trials', '6', '--seed', '3']
 
 
 def study_command(out, participant, transport='inprocess'):
