@@ -10,22 +10,28 @@ import tempfile
 import time
 from pathlib import Path
 
+from baseline import python_loop_s
+
 from hvroc_ros.cohort.cluster import dask_client
 from hvroc_ros.cohort.cohort import CohortSpec, run_cohort
 from hvroc_ros.cohort.power import PowerSpec, format_power_table, run_power
 from hvroc_ros.io.paths import config_file
 
 
-def baseline() -> float:
-    """Seconds for 10 million additions in a plain Python loop (the README's baseline)."""
-    started, total = time.perf_counter(), 0
-    for value in range(10_000_000):
-        total += value
-    return time.perf_counter() - started
+def cohort_s(
+    folder: Path, participants: int, reaches: int, blocks: str, workers: int
+) -> float:
+    """Seconds of one cohort of the shipped population into ``folder`` (a new LocalCluster)."""
+    spec = CohortSpec(participants, config_file('population.yaml'), folder, reaches, None, 0,
+                      blocks)
+    with dask_client(workers=workers) as client:
+        started = time.perf_counter()
+        run_cohort(spec, client, lambda line: None)
+        return time.perf_counter() - started
 
 
 def main() -> None:
-    """Run the benchmark and print the figures for the README."""
+    """Run the benchmark and print its figures."""
     parser = argparse.ArgumentParser()
     parser.add_argument('--participants', type=int, default=4)
     parser.add_argument('--reaches', type=int, default=75)
@@ -34,16 +40,11 @@ def main() -> None:
     parser.add_argument('--grid-reaches', default='50,150')
     args = parser.parse_args()
     population = config_file('population.yaml')
-    print(f'baseline: 10 million additions {baseline():.2f} s')
+    print(f'baseline: 10 million additions {python_loop_s():.2f} s')
     with tempfile.TemporaryDirectory() as folder:
         for blocks, workers in (('sampled', 1), ('sampled', 2), ('recorded', 2)):
-            spec = CohortSpec(args.participants, population,
-                              Path(folder) / f'{blocks}_w{workers}', args.reaches, None, 0,
-                              blocks)
-            with dask_client(workers=workers) as client:
-                started = time.perf_counter()
-                run_cohort(spec, client, lambda line: None)
-                elapsed = time.perf_counter() - started
+            elapsed = cohort_s(Path(folder) / f'{blocks}_w{workers}', args.participants,
+                               args.reaches, blocks, workers)
             print(f'cohort {args.participants} x {args.reaches} reaches, {blocks} blocks, '
                   f'{workers} worker(s): {elapsed:.1f} s, '
                   f'{elapsed / args.participants:.1f} s per participant')
@@ -57,7 +58,7 @@ def main() -> None:
                   f'{time.perf_counter() - started:.0f} s')
         print(format_power_table(rows))
         print(format_power_table(rows, 't'))
-    print(f'baseline again: {baseline():.2f} s')
+    print(f'baseline again: {python_loop_s():.2f} s')
 
 
 if __name__ == '__main__':

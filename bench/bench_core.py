@@ -1,8 +1,11 @@
-"""Benchmark: one LQS solve, one moment propagation and the HVROC synthesis at N = 100.
+"""Benchmark: one LQS solve (alone and batched), one moment propagation and the HVROC synthesis.
 
 Each optimised routine runs against a plain per-step reference written here (explicit loops over
 the noise channels, inverse matrices, the closed loop rebuilt every step), in the same run, so the
-ratio is what the vectorised code buys on this machine. Run: .venv/bin/python bench/bench_core.py
+ratio is what the vectorised code buys on this machine. The batched solve's cost per problem is
+the floor of a solve here: what the identification's and the synthesis's loops can reach at best.
+The functions return their figures (bench/run_all.py collects them); run alone, this script
+prints them. Run: .venv/bin/python bench/bench_core.py
 """
 
 import statistics
@@ -10,9 +13,10 @@ import time
 
 import numpy as np
 
-from hvroc_ros.core.human import human_problem, solve_human
+from hvroc_ros.core.human import HumanModel, SubjectParameters, human_problem, solve_human
 from hvroc_ros.core.hvroc import synthesize
-from hvroc_ros.core.lqs import solve_lqs
+from hvroc_ros.core.isoc import parameters_to_vector, vector_to_parameters
+from hvroc_ros.core.lqs import LQSProblem, solve_lqs, solve_lqs_batch
 from hvroc_ros.core.moments import human_loop, propagate_moments
 from hvroc_ros.io.hvroc_config import load_hvroc_settings
 from hvroc_ros.io.paths import config_file
@@ -103,32 +107,79 @@ def timed(function, repeats):
     return statistics.median(samples), result
 
 
-def main():
-    subject = load_subject(config_file('subject_paper.yaml')).subject
+def lqs_figures(subject: SubjectParameters, repeats: int = 20, reference_repeats: int = 5) -> dict:
+    """Median seconds of one LQS solve of ``subject`` and of the plain reference, checked equal."""
     problem = human_problem(subject)
-    solve_s, solution = timed(lambda: solve_lqs(problem), 20)
-    ref_solve_s, (_, _, cost_ref) = timed(lambda: reference_solve(problem), 5)
+    solve_s, solution = timed(lambda: solve_lqs(problem), repeats)
+    reference_s, (_, _, cost_ref) = timed(lambda: reference_solve(problem), reference_repeats)
     assert abs(cost_ref - solution.expected_cost) < 1e-9 * solution.expected_cost
-    print(f'LQS solve (N=100, {solution.iterations} iterations): {1e3 * solve_s:.1f} ms; '
-          f'plain reference {1e3 * ref_solve_s:.1f} ms; speed-up {ref_solve_s / solve_s:.2f}x')
+    return {'solve_s': solve_s, 'iterations': solution.iterations, 'reference_s': reference_s}
+
+
+def batch_problems(subject: SubjectParameters, size: int) -> list[LQSProblem]:
+    """``size`` problems around ``subject``: every log10 parameter moved by up to 0.1 decade, as
+    the candidates of one identification step are (seeded)."""
+    theta = parameters_to_vector(subject)
+    rng = np.random.default_rng(0)
+    return [
+        human_problem(vector_to_parameters(theta + rng.uniform(-0.1, 0.1, theta.size), subject))
+        for _ in range(size)
+    ]
+
+
+def batched_solve_s(subject: SubjectParameters, size: int, repeats: int = 3) -> float:
+    """Median seconds per problem of one ``solve_lqs_batch`` call on ``size`` problems."""
+    problems = batch_problems(subject, size)
+    seconds, _ = timed(lambda: solve_lqs_batch(problems), repeats)
+    return seconds / size
+
+
+def moments_figures(subject: SubjectParameters) -> dict:
+    """Median seconds of one moment propagation (and its loop build) and of the reference."""
+    problem = human_problem(subject)
+    solution = solve_lqs(problem)
     loop = human_loop(problem, solution.L, solution.K)
     moments_s, moments = timed(lambda: propagate_moments(loop), 50)
     build_s, _ = timed(lambda: human_loop(problem, solution.L, solution.K), 50)
-    ref_moments_s, (_, cov_ref) = timed(
+    reference_s, (_, cov_ref) = timed(
         lambda: reference_moments(problem, solution.L, solution.K), 20
     )
     assert np.allclose(cov_ref, moments.cov, rtol=1e-9, atol=1e-18)
-    print(f'moment propagation (N=100, z of 10): {1e3 * (moments_s + build_s):.2f} ms '
-          f'(loop build {1e3 * build_s:.2f} ms); plain reference {1e3 * ref_moments_s:.2f} ms; '
-          f'speed-up {ref_moments_s / (moments_s + build_s):.2f}x')
+    return {'moments_s': moments_s, 'build_s': build_s, 'reference_s': reference_s}
+
+
+def synthesis_figure(model: HumanModel, variant: str) -> dict:
+    """Seconds and evaluations of one HVROC synthesis with the shipped settings of ``variant``."""
+    settings = load_hvroc_settings(config_file('hvroc.yaml'), variant)
+    started = time.perf_counter()
+    result = synthesize(model, settings)
+    return {
+        'seconds': time.perf_counter() - started,
+        'evaluations': result.evaluations,
+        'workers': settings.workers,
+    }
+
+
+def main():
+    subject = load_subject(config_file('subject_paper.yaml')).subject
+    lqs = lqs_figures(subject)
+    print(f'LQS solve (N=100, {lqs["iterations"]} iterations): {1e3 * lqs["solve_s"]:.1f} ms; '
+          f'plain reference {1e3 * lqs["reference_s"]:.1f} ms; '
+          f'speed-up {lqs["reference_s"] / lqs["solve_s"]:.2f}x')
+    for size in (20, 100):
+        print(f'LQS solve in a batch of {size}: '
+              f'{1e3 * batched_solve_s(subject, size):.1f} ms per problem')
+    moments = moments_figures(subject)
+    total_s, reference_s = moments['moments_s'] + moments['build_s'], moments['reference_s']
+    print(f'moment propagation (N=100, z of 10): {1e3 * total_s:.2f} ms '
+          f'(loop build {1e3 * moments["build_s"]:.2f} ms); plain reference '
+          f'{1e3 * reference_s:.2f} ms; speed-up {reference_s / total_s:.2f}x')
     model = solve_human(subject)
     for variant in ('high', 'low'):
-        settings = load_hvroc_settings(config_file('hvroc.yaml'), variant)
-        started = time.perf_counter()
-        result = synthesize(model, settings)
-        elapsed = time.perf_counter() - started
-        print(f'HVROC synthesis {variant}: {elapsed:.1f} s, {result.evaluations} evaluations, '
-              f'{1e3 * elapsed / result.evaluations:.2f} ms each (workers={settings.workers})')
+        figure = synthesis_figure(model, variant)
+        print(f'HVROC synthesis {variant}: {figure["seconds"]:.1f} s, {figure["evaluations"]} '
+              f'evaluations, {1e3 * figure["seconds"] / figure["evaluations"]:.2f} ms each '
+              f'(workers={figure["workers"]})')
 
 
 if __name__ == '__main__':

@@ -31,6 +31,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from baseline import python_loop_s
 
 from hvroc_ros.core.automation import AutomationGains, automation_estimator, automation_lqr
 from hvroc_ros.core.human import solve_human
@@ -159,15 +160,6 @@ def print_realtime(title: str, report: dict, bare: dict, alone: dict) -> None:
         print(f'  {name:24s} {sim[key]:10.3f} {bare[key]:10.3f} {ratio:7.2f} {alone[key]:11.3f}')
 
 
-def python_loop_s(n: int = 10_000_000) -> float:
-    """Seconds a plain Python loop of ``n`` additions takes here (the machine's baseline)."""
-    started = time.perf_counter()
-    total = 0
-    for i in range(n):
-        total += i
-    return time.perf_counter() - started
-
-
 def command_s(*arguments: str) -> float:
     """Seconds ``python -m hvroc_ros.cli ARGUMENTS`` takes, from its start to its exit."""
     started = time.perf_counter()
@@ -177,40 +169,33 @@ def command_s(*arguments: str) -> float:
     return time.perf_counter() - started
 
 
-def startup_figures(root: Path, baseline_s: float) -> None:
-    """Print what a command costs before and after its steps: start-up and stop."""
-    print('\nstart-up and stop, from the command to its exit (best of 2):')
+def startup_figures(root: Path) -> dict[str, float]:
+    """Seconds, from the command to its exit (best of 2), of ``hvroc --help`` and a 2-trial DDS
+    session: what a command costs before and after its steps."""
     short_session = (
         'session', '--participant', 'B01', '--condition', 'human', '--sim-human', '--no-robot',
         '--trials', '2',
     )
-    figures = {
+    return {
         'hvroc --help': min(command_s('--help') for _ in range(2)),
         '2-trial DDS session': min(
             command_s(*short_session, '--out', str(root / f'startup{k}')) for k in range(2)
         ),
     }
-    for label, seconds in figures.items():
-        print(f'  {label:20s} {seconds:6.2f} s ({seconds / baseline_s:.2f} baseline loops)')
 
 
-def transport_ratios(root: Path, trials: int) -> None:
-    """Print lockstep rates over DDS and in-process, with and without the robot chain."""
-    print(f'\nlockstep, {trials} trials, condition human: DDS against in-process')
+def transport_rates(root: Path, trials: int) -> dict[tuple[bool, str], dict]:
+    """Lockstep sessions of ``trials`` trials, condition human, in-process and over DDS, with
+    the robot chain (True) and on the direct path (False); the sims' reports by (robot,
+    transport)."""
+    reports = {}
     for robot in (True, False):
-        rates = {}
         for transport in ('inprocess', 'dds'):
-            report = session(
-                root, f'T{len(rates) + 1:02d}{int(robot)}', condition='human', gains=None,
+            reports[robot, transport] = session(
+                root, f'T{len(reports) + 1:02d}{int(robot)}', condition='human', gains=None,
                 subject=None, trials=trials, lockstep=True, transport=transport, robot=robot,
             )
-            rates[transport] = report['steps_per_s']
-        chain = 'robot chain' if robot else 'direct path'
-        ratio = rates['dds'] / rates['inprocess']
-        print(
-            f'  {chain}: in-process {rates["inprocess"]:7.0f} steps/s, DDS '
-            f'{rates["dds"]:7.0f} steps/s, DDS / in-process {ratio:.1%}'
-        )
+    return reports
 
 
 def main() -> None:
@@ -229,8 +214,18 @@ def main() -> None:
     print(f'hvroc_ros session benchmark, {os.cpu_count()} CPUs, bags in {root}')
     baseline_s = python_loop_s()
     print(f'baseline: a plain Python loop of 10M additions takes {baseline_s:.2f} s')
-    startup_figures(root, baseline_s)
-    transport_ratios(root, n_lock)
+    print('\nstart-up and stop, from the command to its exit (best of 2):')
+    for label, seconds in startup_figures(root).items():
+        print(f'  {label:20s} {seconds:6.2f} s ({seconds / baseline_s:.2f} baseline loops)')
+    print(f'\nlockstep, {n_lock} trials, condition human: DDS against in-process')
+    reports = transport_rates(root, n_lock)
+    for robot in (True, False):
+        inprocess = reports[robot, 'inprocess']['steps_per_s']
+        dds = reports[robot, 'dds']['steps_per_s']
+        print(
+            f'  {"robot chain" if robot else "direct path"}: in-process {inprocess:7.0f} '
+            f'steps/s, DDS {dds:7.0f} steps/s, DDS / in-process {dds / inprocess:.1%}'
+        )
 
     print(f'\nlockstep, {n_lock} trials of N = {paper.horizon} (+ {HOLD} s hold), over DDS:')
     rates = {}
