@@ -1,12 +1,13 @@
 """Inverse stochastic optimal control of the LQS human: bi-level identification from trials.
 
 A reconstruction of Karg et al.'s bi-level scheme (arXiv 2210.17265 and 2311.02014, whose code is
-not public; docs/science.md, 'Identification'). The lower level
-is the LQS solve and the exact moments; the upper level alternates a cost step (match the mean
-trajectories) and a noise step (match the variance trajectories, relative residuals), each in log10
-space inside a box, each started from the best of a quasi-random batch around the current estimate
-(the global start) and refined by L-BFGS-B with batched finite-difference gradients. A last step
-refines all parameters together on the Gaussian quasi-likelihood of whole trajectories, whose
+not public; docs/science.md, 'Identification'). The lower level is the LQS solve and the exact
+moments; the upper level alternates a cost step (match the mean trajectories) and a noise step
+(match the variance trajectories, relative residuals), each in log10 space inside a box, each a
+least-squares fit started from the best of a Latin hypercube around the current estimate (the
+global start) and refined by Gauss-Newton with Levenberg damping, its Jacobian from forward
+differences whose points go through one batched LQS solve. A last step refines all parameters
+together on the Gaussian quasi-likelihood of whole trajectories by Fisher scoring, whose
 covariance across time the exact moments also give: means and variances sample by sample leave
 Q_N[f] and sigma_5 trading off against the other force and sensory noises, the covariance across
 time separates them.
@@ -18,6 +19,7 @@ fixed to 1, Q_N[g] and Q_N[p_ref] to 0) and of sigma_1..sigma_9 (noise).
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import scipy  # its subpackages load on first use: the CLI starts without them
@@ -43,6 +45,9 @@ PARAMETER_NAMES = (
 COST = slice(0, 3)
 NOISE = slice(3, 12)
 MIN_TRIALS = 5
+# The global start only ranks its candidates: LQS solves to this relative tolerance of the cost
+# (moments to about 1e-6) order them as the default 1e-13 does, in half the iterations.
+_SCREENING_RTOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -102,11 +107,11 @@ class IdentificationSettings:
     box_decades : float
         Half-width of the search box around the start, in decades per parameter.
     global_points : int
-        Quasi-random (Sobol) points of each step's global start.
+        Latin-hypercube points of each step's global start.
     global_decades : float
         Half-width of the global start's box around the current estimate, in decades.
     local_iterations : int
-        Iterations per step at most (L-BFGS-B; Fisher scoring in the trajectory step).
+        Iterations per step at most (Gauss-Newton; Fisher scoring in the trajectory step).
     seed : int
     """
 
@@ -182,20 +187,28 @@ class _Model:
         self.evaluations = 0
         self._warm_filter: np.ndarray | None = None
 
-    def _solve(self, thetas: np.ndarray) -> tuple[list[LinearStochasticSystem], list[Moments]]:
+    def _solve(
+        self, thetas: np.ndarray, *, rtol: float = 1e-13, lockstep: bool = False
+    ) -> tuple[list[LinearStochasticSystem], list[Moments]]:
+        """Solve and propagate a batch; ``rtol`` and ``lockstep`` as in solve_lqs_batch.
+
+        At rtol 1e-13 the likelihood of 2000 trials repeats to about 1e-4 nats (1e-3 at 1e-10):
+        the default, for values the search compares. A global start only ranks its candidates
+        and asks for less; a finite-difference batch asks for lockstep.
+        """
         problems = [
             human_problem(vector_to_parameters(theta, self.template), self.plant)
             for theta in np.atleast_2d(thetas)
         ]
         # Far from the optimum some problems settle slowly; their last iterate is good enough to
         # steer the search, and the final model is re-solved at the solver's default tolerance.
-        # At rtol 1e-13 the likelihood of 2000 trials repeats to about 1e-4 nats (1e-3 at 1e-10).
         solutions = solve_lqs_batch(
             problems,
-            rtol=1e-13,
+            rtol=rtol,
             max_iterations=60,
             raise_on_failure=False,
             initial_filter=self._warm_filter,
+            lockstep=lockstep,
         )
         self._warm_filter = solutions[0].K
         self.evaluations += len(problems)
@@ -205,32 +218,42 @@ class _Model:
         ]
         return systems, propagate_moments_batch(systems)
 
-    def __call__(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return mean, var (b, N, c) for log10 parameter rows thetas (b, 12)."""
-        _, moments = self._solve(thetas)
+    def __call__(self, thetas: np.ndarray, **accuracy: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Return mean, var (b, N, c) for log10 parameter rows thetas (b, 12).
+
+        ``accuracy``: ``rtol`` and ``lockstep`` of the solve (:meth:`_solve`).
+        """
+        _, moments = self._solve(thetas, **accuracy)
         mean = np.stack([m.mean[:, self.columns] for m in moments])
         var = np.stack([m.cov[:, self.columns, self.columns] for m in moments])
         return mean, var
 
-    def trajectory(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def trajectory(self, thetas: np.ndarray, **accuracy: Any) -> tuple[np.ndarray, np.ndarray]:
         """Return mean (b, N, c) and covariance across time (b, N, c, N, c) for thetas (b, 12)."""
-        systems, moments = self._solve(thetas)
+        systems, moments = self._solve(thetas, **accuracy)
         mean = np.stack([m.mean[:, self.columns] for m in moments])
         return mean, cross_covariance_batch(systems, moments, self.columns)
 
 
-def _mean_objective(mean: np.ndarray, data: TrialMoments) -> np.ndarray:
-    """Mean-matching objective (b,): squared error per sample, each channel scaled to its range."""
+def _mean_residuals(mean: np.ndarray, data: TrialMoments) -> np.ndarray:
+    """Mean-matching residuals (b, N c): errors per sample, each channel scaled to its range.
+
+    Their sum of squares is the mean squared scaled error, the cost step's objective.
+    """
     scale = np.max(np.abs(data.mean), axis=0)
     scale = np.where(scale > 0, scale, 1.0)
-    return np.mean(((mean - data.mean) / scale) ** 2, axis=(1, 2))
+    errors = (mean - data.mean) / scale
+    return errors.reshape(errors.shape[0], -1) / np.sqrt(data.mean.size)
 
 
-def _var_objective(var: np.ndarray, data: TrialMoments) -> np.ndarray:
-    """Variance-matching objective (b,): mean squared relative error where the data var > 0."""
+def _var_residuals(var: np.ndarray, data: TrialMoments) -> np.ndarray:
+    """Variance-matching residuals (b, valid): relative errors where the data var > 0.
+
+    Their sum of squares is the mean squared relative error, the noise step's objective.
+    """
     valid = data.var > 0
     relative = (var[:, valid] - data.var[valid]) / data.var[valid]
-    return np.mean(relative**2, axis=1)
+    return relative / np.sqrt(relative.shape[1])
 
 
 class _TrajectoryLikelihood:
@@ -257,10 +280,11 @@ class _TrajectoryLikelihood:
         self.data_mean = self.trials.mean(axis=0)
         self.data_cov = np.cov(self.trials, rowvar=False, ddof=0)
         self.n_trials = data.n_trials
+        self._linearised: tuple | None = None
 
-    def moments(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def moments(self, thetas: np.ndarray, **accuracy: Any) -> tuple[np.ndarray, np.ndarray]:
         """Scaled model mean (b, D) and covariance (b, D, D) on the valid samples."""
-        mean, cov = self.model.trajectory(thetas)
+        mean, cov = self.model.trajectory(thetas, **accuracy)
         batch, size = mean.shape[0], mean[0].size
         mean = mean.reshape(batch, size)[:, self.valid] / self.scale
         cov = cov.reshape(batch, size, size)[:, self.valid][:, :, self.valid]
@@ -272,27 +296,40 @@ class _TrajectoryLikelihood:
         values = np.full(mean.shape[0], np.inf)
         for i in range(mean.shape[0]):
             try:
-                factor = scipy.linalg.cho_factor(cov[i], lower=True)
+                factor = scipy.linalg.cholesky(cov[i], lower=True)
             except np.linalg.LinAlgError:
                 continue
             values[i] = self._value(mean[i], factor)[0]
         return values
 
-    def _value(self, mean: np.ndarray, factor: tuple) -> tuple[float, np.ndarray, np.ndarray]:
-        """Return minus the log-likelihood, S^-1 (C + d d') and d for a mean and S's factor."""
-        error = self.data_mean - mean
-        inv_scatter = scipy.linalg.cho_solve(factor, self.data_cov + np.outer(error, error))
-        log_det = 2.0 * np.log(np.diag(factor[0])).sum()
-        return 0.5 * self.n_trials * (log_det + np.trace(inv_scatter)), inv_scatter, error
+    def _value(self, mean: np.ndarray, factor: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """Minus the log-likelihood, the whitened scatter G^-1 (C + d d') G^-T and error G^-1 d.
+
+        G is S's lower Cholesky factor.
+        """
+        white_error = _whiten_vectors(factor, self.data_mean - mean)
+        scatter = _whiten(factor, self.data_cov[np.newaxis])[0]
+        scatter += np.outer(white_error, white_error)
+        log_det = 2.0 * np.log(np.diag(factor)).sum()
+        return 0.5 * self.n_trials * (log_det + np.trace(scatter)), scatter, white_error
 
     def _linearise(self, theta: np.ndarray, step: float) -> tuple:
-        """Model mean, Cholesky factor of S, and forward-difference d_mean (12, D), d_cov."""
-        mean, cov = self.moments(np.vstack([theta, theta + step * np.eye(theta.size)]))
-        d_mean = (mean[1:] - mean[0]) / step
-        d_cov = (cov[1:] - cov[0]) / step
-        factor = scipy.linalg.cho_factor(cov[0], lower=True)
-        inv_d_cov = np.stack([scipy.linalg.cho_solve(factor, d) for d in d_cov])
-        return mean[0], factor, d_mean, d_cov, inv_d_cov
+        """Model mean, S's Cholesky factor G and the whitened forward-difference derivatives.
+
+        Those are G^-1 d_mean (D, 12) and G^-1 dS_i G^-T (12, D, D). The last point's are kept:
+        the standard errors need them where the fit ended.
+        """
+        key = (theta.tobytes(), step)
+        if self._linearised is not None and self._linearised[0] == key:
+            return self._linearised[1]
+        points = np.vstack([theta, theta + step * np.eye(theta.size)])
+        mean, cov = self.moments(points, lockstep=True)
+        factor = scipy.linalg.cholesky(cov[0], lower=True)
+        white_d_mean = _whiten_vectors(factor, ((mean[1:] - mean[0]) / step).T)
+        white_d_cov = _whiten(factor, (cov[1:] - cov[0]) / step)
+        linearised = (mean[0], factor, white_d_mean, white_d_cov)
+        self._linearised = (key, linearised)
+        return linearised
 
     def derivatives(
         self, theta: np.ndarray, step: float = 1e-4
@@ -305,22 +342,23 @@ class _TrajectoryLikelihood:
 
             gradient_i = n/2 (tr(S^-1 dS_i) - tr(S^-1 dS_i S^-1 A) - 2 dm_i' S^-1 d)
             information_ij = n (dm_i' S^-1 dm_j + tr(S^-1 dS_i S^-1 dS_j) / 2)
+
+        computed on the whitened derivatives, where each trace is a sum of elementwise products
+        of symmetric matrices.
         """
-        mean, factor, d_mean, _, inv_d_cov = self._linearise(theta, step)
-        value, inv_scatter, error = self._value(mean, factor)
-        inv_error = scipy.linalg.cho_solve(factor, error)
-        inv_d_mean = scipy.linalg.cho_solve(factor, d_mean.T)
+        mean, factor, white_d_mean, white_d_cov = self._linearise(theta, step)
+        value, scatter, white_error = self._value(mean, factor)
+        flat = white_d_cov.reshape(white_d_cov.shape[0], -1)
         gradient = (
             0.5
             * self.n_trials
             * (
-                np.einsum('iaa->i', inv_d_cov)
-                - np.einsum('iab,ba->i', inv_d_cov, inv_scatter)
-                - 2.0 * d_mean @ inv_error
+                np.einsum('iaa->i', white_d_cov)
+                - flat @ scatter.reshape(-1)
+                - 2.0 * white_error @ white_d_mean
             )
         )
-        spread = np.einsum('iab,jba->ij', inv_d_cov, inv_d_cov)
-        information = self.n_trials * (d_mean @ inv_d_mean + 0.5 * spread)
+        information = self.n_trials * (white_d_mean.T @ white_d_mean + 0.5 * flat @ flat.T)
         return float(value), gradient, information
 
     def score_covariance(self, theta: np.ndarray, step: float = 1e-4) -> np.ndarray:
@@ -330,58 +368,100 @@ class _TrajectoryLikelihood:
         e_k = y_k - m. For Gaussian trials J equals the Fisher information; the multiplicative
         noise makes the trials heavy-tailed and J larger, so the standard errors use both.
         """
-        mean, factor, d_mean, d_cov, inv_d_cov = self._linearise(theta, step)
-        errors = self.trials - mean  # (M, D)
-        inv_errors = scipy.linalg.cho_solve(factor, errors.T)  # (D, M)
-        quadratic = np.stack([np.sum((d @ inv_errors) * inv_errors, axis=0) for d in d_cov])
-        traces = np.einsum('iaa->i', inv_d_cov)
-        scores = 0.5 * (traces[:, np.newaxis] - quadratic) - d_mean @ inv_errors  # (12, M)
+        mean, factor, white_d_mean, white_d_cov = self._linearise(theta, step)
+        white_errors = _whiten_vectors(factor, (self.trials - mean).T)  # (D, M)
+        quadratic = np.stack([
+            np.sum((d @ white_errors) * white_errors, axis=0) for d in white_d_cov
+        ])
+        traces = np.einsum('iaa->i', white_d_cov)
+        scores = 0.5 * (traces[:, np.newaxis] - quadratic) - white_d_mean.T @ white_errors
         return scores @ scores.T
 
 
-def _fisher_scoring(
-    likelihood: _TrajectoryLikelihood, theta: np.ndarray, bounds: np.ndarray, iterations: int
-) -> np.ndarray:
-    """Minimise the trajectory quasi-likelihood by Fisher scoring with Levenberg damping.
+def _whiten_vectors(factor: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """Return G^-1 vectors for a lower triangular G and vectors (D,) or (D, r)."""
+    return scipy.linalg.solve_triangular(factor, vectors, lower=True, check_finite=False)
 
-    Quasi-Newton with finite-difference gradients of the likelihood stalls here: its curvature
-    spans ten decades between the well-determined and the flat directions, and the differences
-    drown in round-off. The Fisher information is the expected Hessian from first derivatives.
-    Steps stay in the box and within half a decade per parameter.
+
+def _whiten(factor: np.ndarray, matrices: np.ndarray) -> np.ndarray:
+    """Return G^-1 X_i G^-T (b, D, D) for a lower triangular G and symmetric X_i (b, D, D).
+
+    Two triangular solves with all b matrices side by side, not b pairs of small ones.
     """
-    value, gradient, information = likelihood.derivatives(theta)
+    count, size = matrices.shape[0], matrices.shape[1]
+    left = _whiten_vectors(factor, np.transpose(matrices, (1, 0, 2)).reshape(size, -1))
+    # left holds the blocks G^-1 X_i; X_i symmetric makes their transposes X_i G^-T.
+    transposed = left.reshape(size, count, size).transpose(2, 1, 0).reshape(size, -1)
+    both = _whiten_vectors(factor, transposed)
+    return both.reshape(size, count, size).transpose(1, 0, 2)
+
+
+def _levenberg(
+    value: Callable[[np.ndarray], np.ndarray],
+    derivatives: Callable[[np.ndarray], tuple[float, np.ndarray, np.ndarray]],
+    x: np.ndarray,
+    bounds: np.ndarray,
+    iterations: int,
+    tolerance: Callable[[float], float],
+) -> tuple[np.ndarray, float]:
+    """Minimise by damped Newton steps on a curvature from first derivatives (Levenberg).
+
+    ``derivatives(x)`` returns the value, gradient and a positive semidefinite curvature (the
+    Fisher information of a likelihood, 2 J'J of a sum of squared residuals), ``value(xs)`` the
+    values of rows xs. Steps stay in the box and within half a decade per parameter. It stops
+    when an accepted step, or the step the quadratic model predicts, gains less than
+    ``tolerance(value)``: a last derivative batch that cannot move the fit is not paid for.
+
+    Returns the point and its value.
+    """
+    current, gradient, curvature = derivatives(x)
     damping = 1e-3
     for _ in range(iterations):
-        diagonal = np.diag(information)
-        scale = np.maximum(diagonal, 1e-9 * diagonal.max())
-        step = -np.linalg.solve(information + damping * np.diag(scale), gradient)
-        step = np.clip(step, -0.5, 0.5)
-        trial = np.clip(theta + step, bounds[:, 0], bounds[:, 1])
-        trial_value = float(likelihood(trial[np.newaxis])[0])
-        if trial_value < value:
-            decrease = value - trial_value
-            theta = trial
-            value, gradient, information = likelihood.derivatives(theta)
+        diagonal = np.diag(curvature)
+        scale = np.maximum(diagonal, 1e-9 * max(diagonal.max(), 1e-300))
+        step = -np.linalg.solve(curvature + damping * np.diag(scale), gradient)
+        step = np.clip(np.clip(step, -0.5, 0.5) + x, bounds[:, 0], bounds[:, 1]) - x
+        predicted = -(gradient @ step + 0.5 * step @ curvature @ step)
+        if predicted < tolerance(current):
+            break
+        trial_value = float(value((x + step)[np.newaxis])[0])
+        if trial_value < current:
+            decrease = current - trial_value
+            x = x + step
+            current, gradient, curvature = derivatives(x)
             damping = max(damping / 10.0, 1e-9)
-            if decrease < 1e-3:
+            if decrease < tolerance(current):
                 break
         else:
             damping *= 10.0
             if damping > 1e9:
                 break
-    return theta
+    return x, current
+
+
+def _latin_hypercube(points: int, dimensions: int, seed: int) -> np.ndarray:
+    """Return ``points`` rows in [0, 1)^dimensions, one per stratum of every dimension."""
+    rng = np.random.default_rng(seed)
+    strata = rng.permuted(np.tile(np.arange(points), (dimensions, 1)), axis=1).T
+    return (strata + rng.random((points, dimensions))) / points
 
 
 def _minimise_step(
-    objective: Callable[[np.ndarray], np.ndarray],
+    residuals: Callable[..., np.ndarray],
     theta: np.ndarray,
     active: slice,
     bounds: np.ndarray,
     settings: IdentificationSettings,
     rng_seed: int,
     global_points: int,
-) -> np.ndarray:
-    """Minimise a batched objective over the ``active`` block of theta; the rest stays fixed."""
+) -> tuple[np.ndarray, float]:
+    """Minimise the sum of squared ``residuals`` over the ``active`` block; the rest stays fixed.
+
+    ``residuals(thetas)`` maps rows of full parameter vectors to residual rows. The start is the
+    best of the current estimate and a Latin hypercube around it; Gauss-Newton with Levenberg
+    damping refines it, with the Jacobian from forward differences, the point and a step along
+    every active parameter in one batch. Returns the refined theta and its objective.
+    """
     low, high = bounds[active, 0], bounds[active, 1]
     start = theta[active]
 
@@ -390,33 +470,34 @@ def _minimise_step(
         rows[:, active] = block
         return rows
 
-    candidates = start[np.newaxis]
-    if global_points:
-        sampler = scipy.stats.qmc.Sobol(d=start.size, scramble=True, seed=rng_seed)
-        unit = sampler.random(global_points)
-        spread = np.clip(start + (2 * unit - 1) * settings.global_decades, low, high)
-        candidates = np.vstack([candidates, spread])
-    values = objective(full(candidates))
-    best = candidates[int(np.argmin(values))]
+    def value(blocks: np.ndarray, **accuracy: Any) -> np.ndarray:
+        return np.sum(residuals(full(blocks), **accuracy) ** 2, axis=1)
+
     step = 1e-5
 
-    def value_and_gradient(block: np.ndarray) -> tuple[float, np.ndarray]:
-        # One batch: the point and a forward step along every active parameter.
+    def derivatives(block: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         points = np.vstack([block, block + step * np.eye(block.size)])
-        values = objective(full(points))
-        return float(values[0]), (values[1:] - values[0]) / step
+        rows = residuals(full(points), lockstep=True)
+        jacobian = (rows[1:] - rows[0]) / step  # (parameters, residuals)
+        return float(rows[0] @ rows[0]), 2.0 * jacobian @ rows[0], 2.0 * jacobian @ jacobian.T
 
-    result = scipy.optimize.minimize(
-        value_and_gradient,
+    candidates = start[np.newaxis]
+    if global_points:
+        unit = _latin_hypercube(global_points, start.size, rng_seed)
+        spread = np.clip(start + (2 * unit - 1) * settings.global_decades, low, high)
+        candidates = np.vstack([candidates, spread])
+    best = candidates[int(np.argmin(value(candidates, rtol=_SCREENING_RTOL)))]
+    block, objective = _levenberg(
+        value,
+        derivatives,
         best,
-        jac=True,
-        method='L-BFGS-B',
-        bounds=list(zip(low, high, strict=True)),
-        options={'maxiter': settings.local_iterations},
+        bounds[active],
+        settings.local_iterations,
+        lambda current: 0.1 * settings.tol * current,
     )
     refined = theta.copy()
-    refined[active] = result.x if result.fun <= values.min() else best
-    return refined
+    refined[active] = block
+    return refined, objective
 
 
 def _identifiability(
@@ -486,38 +567,48 @@ def identify(
     theta = parameters_to_vector(start)
     bounds = np.column_stack([theta - settings.box_decades, theta + settings.box_decades])
 
-    def mean_objective(thetas: np.ndarray) -> np.ndarray:
-        return _mean_objective(model(thetas)[0], data)
+    def mean_residuals(thetas: np.ndarray, **accuracy: Any) -> np.ndarray:
+        return _mean_residuals(model(thetas, **accuracy)[0], data)
 
-    def var_objective(thetas: np.ndarray) -> np.ndarray:
-        return _var_objective(model(thetas)[1], data)
+    def var_residuals(thetas: np.ndarray, **accuracy: Any) -> np.ndarray:
+        return _var_residuals(model(thetas, **accuracy)[1], data)
 
-    trajectory_objective = _TrajectoryLikelihood(model, data)
+    likelihood = _TrajectoryLikelihood(model, data)
 
     history: list[dict] = []
     started = time.perf_counter()
 
-    def record(outer: int, step: str, objective: Callable, theta: np.ndarray) -> None:
+    def record(outer: int, step: str, objective: float) -> None:
         entry = {
             'outer': outer,
             'step': step,
-            'objective': float(objective(theta[np.newaxis])[0]),
+            'objective': objective,
             'seconds': time.perf_counter() - started,
         }
         history.append(entry)
         if progress is not None:
             progress(entry)
+
     previous = (np.inf, np.inf)
-    alternated = []  # theta after each alternation
+    best, best_score = None, np.inf  # the alternation the trajectory likelihood rates best
     for outer in range(settings.max_outer):
-        steps = (('cost', mean_objective, COST), ('noise', var_objective, NOISE))
-        for name, objective, block in steps:
-            theta = _minimise_step(
-                objective, theta, block, bounds, settings, settings.seed + outer,
+        steps = (('cost', mean_residuals, COST), ('noise', var_residuals, NOISE))
+        for name, residuals, block in steps:
+            theta, objective = _minimise_step(
+                residuals, theta, block, bounds, settings, settings.seed + outer,
                 settings.global_points,
             )
-            record(outer + 1, name, objective, theta)
-        alternated.append(theta)
+            record(outer + 1, name, objective)
+        # The alternation need not descend: the noise also shapes the mean (signal-dependent
+        # noise changes the optimal controller), so a noise step that fits the variance can
+        # spoil the mean, and on 20 reaches of the paper's subject both objectives grew at every
+        # alternation (mean RMSE 46 mm at the end against 3 mm after the first). The last step
+        # starts from the alternation its own criterion rates best, and an alternation that
+        # does not improve that criterion ends the alternating.
+        score = float(likelihood(theta[np.newaxis])[0])
+        if best is not None and score >= best_score:
+            break
+        best, best_score = theta, score
         current = (history[-2]['objective'], history[-1]['objective'])
         changes = [
             abs(a - b) / max(abs(b), 1e-300) for a, b in zip(previous, current, strict=True)
@@ -525,22 +616,22 @@ def identify(
         previous = current
         if max(changes) < settings.tol:
             break
-    # The alternation need not descend: the noise also shapes the mean (signal-dependent noise
-    # changes the optimal controller), so a noise step that fits the variance can spoil the
-    # mean, and on 20 reaches of the paper's subject both objectives grew at every alternation
-    # (mean RMSE 46 mm at the end against 3 mm after the first). The last step starts from the
-    # alternation its own criterion rates best. It weighs every sample, and how samples vary
-    # together, by the trajectory quasi-likelihood.
-    scores = trajectory_objective(np.array(alternated))
-    theta = alternated[int(np.argmin(scores))]
-    theta = _fisher_scoring(trajectory_objective, theta, bounds, settings.local_iterations)
-    record(len(history) // 2, 'trajectory', trajectory_objective, theta)
+    # The last step weighs every sample, and how samples vary together, by the trajectory
+    # quasi-likelihood; Fisher scoring, because quasi-Newton with finite-difference gradients of
+    # the likelihood stalls here: its curvature spans ten decades between the well-determined
+    # and the flat directions, and the differences drown in round-off. A change of the
+    # likelihood below 1e-3 nats moves no parameter by a noticeable part of its standard error.
+    theta, objective = _levenberg(
+        likelihood, likelihood.derivatives, best, bounds, settings.local_iterations,
+        lambda current: 1e-3,
+    )
+    record(len(history) // 2, 'trajectory', objective)
     mean, var = model(theta[np.newaxis])
     valid = data.var > 0
     mean_rmse = np.sqrt(np.mean((mean[0] - data.mean) ** 2, axis=0))
     relative = np.where(valid, (var[0] - data.var) / np.where(valid, data.var, 1.0), 0.0)
     var_rmse = np.sqrt(np.sum(relative**2, axis=0) / np.maximum(valid.sum(axis=0), 1))
-    standard_error, flat = _identifiability(trajectory_objective, theta)
+    standard_error, flat = _identifiability(likelihood, theta)
     threshold = np.log10(1.25)
     return IdentificationResult(
         subject=vector_to_parameters(theta, start),

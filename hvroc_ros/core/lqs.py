@@ -284,6 +284,7 @@ def solve_lqs_batch(
     atol: float = 0.0,
     raise_on_failure: bool = True,
     initial_filter: np.ndarray | None = None,
+    lockstep: bool = False,
 ) -> list[LQSSolution]:
     """Solve several LQS problems of one structure together (see :func:`solve_lqs`).
 
@@ -300,6 +301,11 @@ def solve_lqs_batch(
     initial_filter : (N-1, n, k) or (b, N-1, n, k) ndarray, optional
         Filter gains to start from instead of the LQG filter (a warm start from a nearby
         problem's solution saves iterations; the result agrees to the tolerance, not exactly).
+    lockstep : bool
+        Iterate every problem until all have met the criterion, so that all take the same number
+        of iterations from the same start. Finite differences across the batch then see a smooth
+        function of the problems' data: stopping each problem on its own adds a jump of the
+        size of the tolerance, which a small difference step magnifies.
 
     Returns
     -------
@@ -326,6 +332,8 @@ def solve_lqs_batch(
         iterations += ~done
         if history:
             done |= np.abs(history[-1] - cost) <= np.maximum(rtol * np.abs(cost), atol)
+            if lockstep:
+                done[:] = done.all()
         history.append(cost)
         if done.all():
             break
