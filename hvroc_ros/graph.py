@@ -193,11 +193,12 @@ EMULATOR = 'driver_emulator'
 
 # Start order is the table's order: the recorder first (it subscribes to everything), the sim
 # last (it takes the first step once everything it waits for has matched). The force's topic
-# comes first in a node's publishes; the sim and the answerers also publish ``invalid`` events.
+# comes first in a node's publishes; the sim, the answerers and the recorder also publish
+# ``invalid`` events.
 NODES = (
     NodeSpec(
         RECORDER, 'recorder', 'hvroc_ros.nodes.recorder', _always,
-        publishes=lambda m: (contract.PROGRESS,), subscribes=_recorded,
+        publishes=lambda m: (contract.PROGRESS, contract.EVENTS), subscribes=_recorded,
         node_class='Recorder', stop_rank=9,
     ),
     NodeSpec(

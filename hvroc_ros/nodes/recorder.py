@@ -8,7 +8,9 @@ to :class:`hvroc_ros.io.bag.BagWriter` as (topic, receive time [ns], bytes); the
 chunk at least every ``flush_interval`` so a crash loses little. The bag is finished on shutdown.
 
 Every ``progress_every`` states it reports the newest recorded state stamp on
-``/hvroc/session/progress`` so that a lockstep sim never runs far ahead of it.
+``/hvroc/session/progress`` so that a lockstep sim never runs far ahead of it. A gap between two
+recorded states (a stall the stream's history could not hold) marks the trials it spans invalid
+(``states missing from the bag``), in the bag itself.
 
 Subscriptions ask for reliable delivery with a deep history (``RECORD_DEPTH``) so a short stall
 of this process drops nothing; latched topics (events, target, rosout) also get their history.
@@ -22,8 +24,10 @@ from typing import Any
 import rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
-from std_msgs.msg import Header
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Header, String
 
+from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.io.bag import BagError, BagWriter
 from hvroc_ros.io.qos import qos_from_rclpy, qos_to_rclpy, subscription_qos
 from hvroc_ros.io.status_file import StatusFile
@@ -35,17 +39,22 @@ from hvroc_ros.nodes._ros import (
     STATE_TOPIC,
     STREAM_QOS,
     TARGET_TOPIC,
+    InvalidTrialReporter,
     cdr_header_stamp_ns,
     progress_message,
     run_node,
     spin_forever,
 )
+from hvroc_ros.session.events import TrialClock, take_event
+from hvroc_ros.session.quality import STATES_MISSING
 
 NODE_NAME = 'recorder'
 RECORD_DEPTH = 1000
 COMPRESSIONS = ('zstd', 'lz4', 'none')
 LATCHED_TOPICS = (EVENTS_TOPIC, TARGET_TOPIC, '/rosout')
 PARAMETERS = (
+    Param('dt', 'Sample time of the plant [s]: a longer gap between two states lost some', 1e-4,
+          0.1),
     Param('bag_path', 'Bag directory to create (must not exist)'),
     Param('extra_topics', 'Topics recorded in addition to the contract topics', item_type=str),
     Param('custom_data', 'key=value pairs separated by ; stored as rosbag2 custom_data'),
@@ -118,6 +127,11 @@ class Recorder(Node):
         self._states = 0
         self.recorded_bytes = 0
         self.status = StatusFile(self.params['status_file'])
+        # Gap detection: the trials announced so far, and the newest state recorded.
+        self.trial_clock = TrialClock(self.params['dt'])
+        self.dt_ns = dt_to_ns(self.params['dt'])
+        self.invalid = InvalidTrialReporter(self)
+        self._newest_state_ns: int | None = None
         self.progress_pub = self.create_publisher(Header, PROGRESS_TOPIC, STREAM_QOS)
         for topic, msgtype in CONTRACT_TYPES.items():
             self._subscribe(topic, msgtype, record_qos(latched=topic in LATCHED_TOPICS))
@@ -161,7 +175,11 @@ class Recorder(Node):
             self.writer.write(topic, received, data)
             self.recorded_bytes += len(data)
             if topic == STATE_TOPIC:
-                self._report_progress(data)
+                stamp_ns = cdr_header_stamp_ns(data)
+                self._mark_gap(stamp_ns)
+                self._report_progress(stamp_ns)
+            elif topic == EVENTS_TOPIC:  # what it says is the other nodes' to log
+                take_event(self.trial_clock, deserialize_message(data, String).data)
             # Written from the message callback, not a timer: the in-process transport runs
             # the nodes' timers only when its bus is idle, which a lockstep run seldom is.
             if self.status.due():
@@ -170,10 +188,28 @@ class Recorder(Node):
             self.errors += 1
             self.get_logger().error(f'{topic}: not recorded: {error}', throttle_duration_sec=1.0)
 
-    def _report_progress(self, data: bytes) -> None:
+    def _mark_gap(self, stamp_ns: int) -> None:
+        """Mark the trials whose states between the newest recorded one and this never came.
+
+        A recorder stalled in realtime loses what the stream's history could not hold; the
+        trials it spans are announced invalid, so the scheduler can top them up.
+        """
+        newest, self._newest_state_ns = self._newest_state_ns, stamp_ns
+        if newest is not None and stamp_ns - newest > self.dt_ns:
+            first, last = newest + self.dt_ns, stamp_ns - self.dt_ns
+            for trial in self.trial_clock.overlapping(first, last):
+                missing = (min(last, trial.end_ns) - max(first, trial.due_ns)) // self.dt_ns + 1
+                self.invalid.mark(
+                    trial.index,
+                    f'{STATES_MISSING}: {missing} of {trial.samples} (the recorder fell behind '
+                    'the stream)',
+                )
+        self.trial_clock.observe(stamp_ns)
+
+    def _report_progress(self, stamp_ns: int) -> None:
         self._states += 1
         if self._states % self.params['progress_every'] == 0:
-            self.progress_pub.publish(progress_message(cdr_header_stamp_ns(data), NODE_NAME))
+            self.progress_pub.publish(progress_message(stamp_ns, NODE_NAME))
 
     def _write_status(self, *, closed: bool) -> None:
         self.status.write({

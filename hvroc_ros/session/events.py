@@ -205,6 +205,10 @@ class TrialClock:
                 return Location(trial, t)
         return None
 
+    def overlapping(self, first_ns: int, last_ns: int) -> list[Trial]:
+        """Return the trials with a sample stamped between ``first_ns`` and ``last_ns``."""
+        return [t for t in self._trials.values() if t.due_ns <= last_ns and t.end_ns >= first_ns]
+
     def starting_at(self, stamp_ns: int) -> Trial | None:
         """Return the trial whose first sample is stamped ``stamp_ns``, if any."""
         for trial in self._trials.values():

@@ -85,6 +85,12 @@ def test_a_stalled_recorder_in_realtime_marks_the_trials_it_lost(tmp_path):
             if any(t.due_ns + k * round(t.dt * 1e9) not in recording.states
                    for k in range(t.samples))}
     assert gaps <= spoiled, (gaps, run['invalid'])
+    # The recorder saw the gap itself and said so in the bag, for the scheduler to top up.
+    marked = {e['trial'] for e in recording.events
+              if e['phase'] == 'invalid' and e['node'] == 'recorder'}
+    assert marked & gaps and all(
+        e['reason'].startswith('states missing from the bag') for e in recording.events
+        if e['phase'] == 'invalid' and e['node'] == 'recorder'), recording.events
     assert code == (0 if run['accepted'] else 1), output
 
 
