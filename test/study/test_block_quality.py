@@ -8,6 +8,7 @@ report.
 import json
 import subprocess
 import sys
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -73,12 +74,26 @@ def busy_loops(count: int):
 
 
 def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_trials(tmp_path):
+    command = [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', 'P01', '--out',
+               str(tmp_path), '--quiet', *ARGS, '--robot-driver', 'kuka_drivers',
+               '--emulate-driver']
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True)
+    state_file = tmp_path / 'sub-P01' / 'study.json'
+    # The study's own preflight runs first and would rightly say NO-GO on a machine loaded on
+    # purpose: the load comes once the human-only block has started, and stays to the end.
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and process.poll() is None:
+        state = json.loads(state_file.read_text()) if state_file.is_file() else {}
+        if state.get('steps', {}).get('human_block', {}).get('started'):
+            break
+        time.sleep(0.1)
     with busy_loops(2):  # both cores
-        done = study(tmp_path, '--robot-driver', 'kuka_drivers', '--emulate-driver',
-                     timeout=1500)
-    assert done.returncode == 0, done.stdout + done.stderr
-    state = json.loads((tmp_path / 'sub-P01' / 'study.json').read_text())
+        output, _ = process.communicate(timeout=1500)
+    assert process.returncode == 0, output
+    state = json.loads(state_file.read_text())
     assert all(step.get('done') for step in state['steps'].values())
+    assert state['preflight'][0]['verdict'] == 'preflight: GO', state['preflight']
     html = Path(state['steps']['report']['report']).read_text()
     assert '<h2>Data quality</h2>' in html
     for block in ('human_block', 'block_1', 'block_2'):
