@@ -11,6 +11,7 @@ import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from functools import partial
 from typing import Any
 
 from hvroc_ros.core.exceptions import HvrocError
@@ -59,24 +60,33 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
         cluster.close()
 
 
+def timed_call(function: Callable[[Any], Any], task: Any) -> tuple[Any, float]:
+    """Return ``function(task)`` and its wall time [s] on the worker that ran it."""
+    started = time.perf_counter()
+    result = function(task)
+    return result, time.perf_counter() - started
+
+
 def run_tasks(client: Any, function: Callable[[Any], Any], tasks: Sequence[Any],
               on_result: Callable[[int, Any], None], say: Callable[[str], None],
               label: Callable[[Any], str] = str) -> None:
     """Submit one task per item and hand each result to ``on_result(position, result)``.
 
     Results arrive on the client as tasks finish (files are written here, never on a worker);
-    each prints a progress line.
+    each prints a progress line with the task's own wall time and the time since the start.
     """
     from dask.distributed import as_completed
 
     if not tasks:
         return
     started = time.perf_counter()
-    futures = client.map(function, list(tasks), pure=False)
+    futures = client.map(partial(timed_call, function), list(tasks), pure=False)
     position = {future.key: index for index, future in enumerate(futures)}
     for done, future in enumerate(as_completed(futures), start=1):
         index = position[future.key]
-        on_result(index, future.result())
+        result, seconds = future.result()
+        on_result(index, result)
         elapsed = time.perf_counter() - started
         bar = '#' * round(20 * done / len(tasks))
-        say(f'[{bar:<20}] {done}/{len(tasks)} {label(tasks[index])} done ({elapsed:.1f} s)')
+        say(f'[{bar:<20}] {done}/{len(tasks)} {label(tasks[index])} done in {seconds:.1f} s '
+            f'({elapsed:.1f} s since the start)')

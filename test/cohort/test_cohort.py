@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -69,6 +70,8 @@ def test_a_four_participant_cohort_runs_through_a_local_cluster(local_cohort):
     spec, stats, lines = local_cohort
     root = spec.out
     assert sum('done' in line for line in lines) == 4
+    # Each participant's own time, as the lab plans a cohort by it.
+    assert sum(bool(re.search(r' done in \d+\.\d s \(', line)) for line in lines) == 4, lines
     result = numbers(root)
     assert sorted(result) == ['P01', 'P02', 'P03', 'P04']
     for participant, entry in result.items():
