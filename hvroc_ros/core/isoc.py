@@ -403,14 +403,18 @@ def _levenberg(
     bounds: np.ndarray,
     iterations: int,
     tolerance: Callable[[float], float],
+    patient: bool = False,
 ) -> tuple[np.ndarray, float]:
     """Minimise by damped Newton steps on a curvature from first derivatives (Levenberg).
 
     ``derivatives(x)`` returns the value, gradient and a positive semidefinite curvature (the
     Fisher information of a likelihood, 2 J'J of a sum of squared residuals), ``value(xs)`` the
     values of rows xs. Steps stay in the box and within half a decade per parameter. It stops
-    when an accepted step, or the step the quadratic model predicts, gains less than
+    when the step the quadratic model predicts, or an accepted step, gains less than
     ``tolerance(value)``: a last derivative batch that cannot move the fit is not paid for.
+    ``patient``: only the gain predicted for an unclipped step ends it, for a search whose end is
+    the result: a small gain the model did not predict asks for a shorter step, and the model of
+    the next point may predict more.
 
     Returns the point and its value.
     """
@@ -419,23 +423,33 @@ def _levenberg(
     for _ in range(iterations):
         diagonal = np.diag(curvature)
         scale = np.maximum(diagonal, 1e-9 * max(diagonal.max(), 1e-300))
-        step = -np.linalg.solve(curvature + damping * np.diag(scale), gradient)
-        step = np.clip(np.clip(step, -0.5, 0.5) + x, bounds[:, 0], bounds[:, 1]) - x
+        free = -np.linalg.solve(curvature + damping * np.diag(scale), gradient)
+        step = np.clip(np.clip(free, -0.5, 0.5) + x, bounds[:, 0], bounds[:, 1]) - x
         predicted = -(gradient @ step + 0.5 * step @ curvature @ step)
         if predicted < tolerance(current):
-            break
-        trial_value = float(value((x + step)[np.newaxis])[0])
-        if trial_value < current:
-            decrease = current - trial_value
-            x = x + step
-            current, gradient, curvature = derivatives(x)
-            damping = max(damping / 10.0, 1e-9)
-            if decrease < tolerance(current):
+            if not patient or np.array_equal(step, free):
                 break
-        else:
+            # A clipped step is not the model's optimum, and its predicted gain says nothing
+            # about convergence: a flat direction asked for far more than half a decade.
             damping *= 10.0
             if damping > 1e9:
                 break
+            continue
+        decrease = current - float(value((x + step)[np.newaxis])[0])
+        if decrease > 0:
+            x = x + step
+            current, gradient, curvature = derivatives(x)
+        # Patient, the damping follows how well the quadratic model predicted the gain
+        # (Marquardt); otherwise any gain shortens the damping and any loss lengthens it.
+        agreement = decrease / predicted
+        if agreement > 0.75 or (decrease > 0 and not patient):
+            damping = max(damping / 10.0, 1e-9)
+        elif agreement < 0.25 or decrease <= 0:
+            damping *= 10.0
+            if damping > 1e9:
+                break
+        if 0 < decrease < tolerance(current) and not patient:
+            break
     return x, current
 
 
@@ -623,7 +637,7 @@ def identify(
     # likelihood below 1e-3 nats moves no parameter by a noticeable part of its standard error.
     theta, objective = _levenberg(
         likelihood, likelihood.derivatives, best, bounds, settings.local_iterations,
-        lambda current: 1e-3,
+        lambda current: 1e-3, patient=True,
     )
     record(len(history) // 2, 'trajectory', objective)
     mean, var = model(theta[np.newaxis])
