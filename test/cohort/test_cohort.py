@@ -143,13 +143,17 @@ def test_the_same_cohort_through_a_dask_scheduler_and_worker_is_identical(local_
 
 
 @pytest.mark.slow
-def test_recorded_blocks_make_a_study_root_of_real_sessions(local_cohort, tmp_path):
+def test_recorded_blocks_make_a_study_root_of_real_sessions(tmp_path):
     """Each virtual participant runs the study itself: bags of the node graph, its true model."""
-    sampled = local_cohort[0]
-    spec = CohortSpec(2, sampled.population, tmp_path / 'recorded', reaches=10,
-                      assisted_reaches=5, seed=sampled.seed)
+    # A sampled cohort of its own (two participants, few reaches), so that this test and the
+    # local cohort's can run on different workers.
+    population = population_file(tmp_path)
+    sampled = CohortSpec(2, population, tmp_path / 'sampled', reaches=10, seed=5, blocks='sampled')
+    spec = CohortSpec(2, population, tmp_path / 'recorded', reaches=10, assisted_reaches=5,
+                      seed=sampled.seed)
     lines = []
     with dask_client(workers=2) as client:
+        run_cohort(sampled, client, lines.append)
         stats = run_cohort(spec, client, lines.append)
     assert stats['participants'] == ['P01', 'P02']
     tiny = yaml.safe_load(TINY)['procedure']
