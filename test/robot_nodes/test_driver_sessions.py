@@ -47,10 +47,11 @@ def ideal(tmp_path_factory):
 
     In lockstep: the reference has no timing non-idealities of its own, and no input can go
     stale in it. A realtime reference on a stalled machine can have too few valid reaches
-    for the comparison (a stale input invalidates its trial).
+    for the comparison (a stale input invalidates its trial). On the in-process transport:
+    its bag equals the DDS graph's with the robot chain (test/run/test_inprocess.py).
     """
     return run_session(SessionSpec('P01', 'human', tmp_path_factory.mktemp('ideal'),
-                                   trials=TRIALS, seed=3, timeout_s=240))
+                                   trials=TRIALS, seed=3, timeout_s=240, transport='inprocess'))
 
 
 @pytest.fixture(scope='module')

@@ -12,6 +12,9 @@ import pytest
 from test.session.test_session_e2e import read_bag
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
+# The two sessions started together overlap for most of their length at any count; their
+# bags are compared value for value with the references.
+TOGETHER_TRIALS = 10
 
 
 def session_command(participant, out, seed, trials):
@@ -87,12 +90,12 @@ def test_a_second_session_on_the_same_domain_is_refused_before_recording(tmp_pat
 
 def test_two_sessions_without_a_domain_take_one_each(tmp_path):
     alone = {
-        'P01': run_alone('P01', tmp_path / 'alone', seed=4, trials=20),
-        'P02': run_alone('P02', tmp_path / 'alone', seed=5, trials=20),
+        'P01': run_alone('P01', tmp_path / 'alone', seed=4, trials=TOGETHER_TRIALS),
+        'P02': run_alone('P02', tmp_path / 'alone', seed=5, trials=TOGETHER_TRIALS),
     }
     together = [
         subprocess.Popen(
-            session_command(participant, tmp_path / 'together', seed, 20),
+            session_command(participant, tmp_path / 'together', seed, TOGETHER_TRIALS),
             env=environment(None), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )
         for participant, seed in (('P01', 4), ('P02', 5))
