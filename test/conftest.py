@@ -62,17 +62,19 @@ SHARED_STUDY_GROUP = 'finished_study'
 # parameter), named by that module (with the parameter) or that session fixture; any other test
 # is a group of its own, named by its node id.
 LONGEST_GROUPS = (
-    SHARED_STUDY_GROUP,
     'test/cohort/test_cohort.py',
     'test/study/test_study_e2e.py::test_study_killed_mid_way_resumes_without_loss_or_duplication',
-    'test/core/test_isoc.py[paper]',
+    'test/cohort/test_cohort.py::test_recorded_blocks_make_a_study_root_of_real_sessions',
     'test/session/test_session_e2e.py',
+    SHARED_STUDY_GROUP,
+    'test/study/test_block_quality.py::'
+    'test_a_refused_block_stops_the_study_with_one_line_and_is_redone_alone',
     'test/session/test_session_robot_e2e.py',
-    'test/cohort/test_cohort.py::test_group_finds_a_known_effect_and_no_more_than_alpha_without_one',
-    'test/core/test_isoc.py[noisy_soft_force]',
+    'test/test_bad_input_table.py',
+    'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
     'test/core/test_hvroc.py',
-    'test/analysis/test_pipeline.py',
-    'test/test_cli.py',
+    'test/study/test_study_e2e.py::test_resume_with_a_setting_a_done_step_used_is_refused',
+    'test/cohort/test_cohort.py::test_group_finds_a_known_effect_and_no_more_than_alpha_without_one',
 )
 
 
