@@ -633,11 +633,12 @@ def identify(
     # The last step weighs every sample, and how samples vary together, by the trajectory
     # quasi-likelihood; Fisher scoring, because quasi-Newton with finite-difference gradients of
     # the likelihood stalls here: its curvature spans ten decades between the well-determined
-    # and the flat directions, and the differences drown in round-off. A change of the
-    # likelihood below 1e-3 nats moves no parameter by a noticeable part of its standard error.
+    # and the flat directions, and the differences drown in round-off. It ends when the model
+    # predicts less than 0.01 nats, what moving the parameters by a seventh of their standard
+    # errors costs: on 300 trials the last tenth of that took as many iterations as the rest.
     theta, objective = _levenberg(
         likelihood, likelihood.derivatives, best, bounds, settings.local_iterations,
-        lambda current: 1e-3, patient=True,
+        lambda current: 1e-2, patient=True,
     )
     record(len(history) // 2, 'trajectory', objective)
     mean, var = model(theta[np.newaxis])
