@@ -2,9 +2,12 @@
 
 Trials come from the simulated human with the paper's subject (seeded), sampled at the core
 level (a block's analysed reaches, without a live session); the start is every parameter x3 or
-/3. The baseline is one cold LQS solve timed in the same run, so the figure can be read as
-"identification costs this many LQS solves". :func:`identification_figures` returns the figures
-of one trial count (bench/run_all.py collects them); run alone, this script prints them.
+/3. The references are one cold LQS solve and the solve's floor (per problem in a batch of 100)
+timed in the same run, so the figure can be read as "identification costs this many LQS
+solves", and the plain-loop baseline b before and after. :func:`identification_figures` returns
+the figures of one trial count (bench/run_all.py collects them); run alone, this script prints
+them, each count's time against the 75-trial time, and the participant's wait: identification
+from 75 analysed reaches and both syntheses of the identified model, as the study runs them.
 Run: .venv/bin/python bench/bench_identify.py
 """
 
@@ -12,6 +15,8 @@ import os
 import time
 
 import numpy as np
+from baseline import python_loop_s
+from bench_core import batched_solve_s, synthesis_figure
 
 from hvroc_ros.core.human import HumanModel, SubjectParameters, human_problem, solve_human
 from hvroc_ros.core.isoc import (
@@ -30,6 +35,8 @@ from hvroc_ros.io.subject_file import load_subject
 PERTURBATION = np.log10(3.0) * np.array([1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1])
 IDENTIFIABLE = ('Q_N[v]', 'Q_N[f]', 'R', 'sigma_1', 'sigma_5', 'sigma_8')
 TRIAL_COUNTS = (17, 75, 300, 5000)
+STUDY_TRIALS = 75  # the study's analysed reaches (config/session.yaml: 150 trials)
+FLOOR_BATCH = 100  # problems per batched solve: the solve's floor per problem
 
 
 def identification_figures(truth: SubjectParameters, model: HumanModel, n_trials: int) -> dict:
@@ -76,23 +83,44 @@ def recovery_line(truth: SubjectParameters, result: IdentificationResult) -> str
 
 
 def main():
+    baseline_before = python_loop_s()
     truth = load_subject(config_file('subject_paper.yaml')).subject
     model = solve_human(truth)
     started = time.perf_counter()
     solve_lqs(human_problem(truth))
     solve_s = time.perf_counter() - started
-    print(f'cores: {os.cpu_count()}; one cold LQS solve: {1e3 * solve_s:.1f} ms')
+    floor_s = batched_solve_s(truth, FLOOR_BATCH)
+    print(f'cores: {os.cpu_count()}; one cold LQS solve: {1e3 * solve_s:.1f} ms; the floor '
+          f'(batch of {FLOOR_BATCH}): {1e3 * floor_s:.1f} ms per problem')
+    figures = {}
     for n_trials in TRIAL_COUNTS:
-        figure = identification_figures(truth, model, n_trials)
+        figure = figures[n_trials] = identification_figures(truth, model, n_trials)
         elapsed = figure['seconds']
         print(
-            f'{n_trials:4d} trials: {elapsed:.1f} s ({elapsed / solve_s:.0f} cold solves), '
+            f'{n_trials:4d} trials: {elapsed:.1f} s ({elapsed / solve_s:.0f} cold solves, '
+            f'{elapsed / (figure["evaluations"] * floor_s):.2f} x its solves at the floor), '
             f'{figure["evaluations"]} model evaluations, {figure["steps"]} steps; vs the true '
             f'model: mean RMSE {1e3 * figure["mean_rmse_m"]:.2f} mm, variance relative RMSE '
             f'{figure["var_relative_rmse"]:.3f}'
         )
         print('      identified / true (+- standard error): '
               + recovery_line(truth, figure['result']))
+    reference_s = figures[STUDY_TRIALS]['seconds']
+    print(f'time / {STUDY_TRIALS}-trial time: ' + ', '.join(
+        f'{n} trials {f["seconds"] / reference_s:.2f}' for n, f in figures.items()
+    ))
+    identified = solve_human(figures[STUDY_TRIALS]['result'].subject)
+    synthesis = {variant: synthesis_figure(identified, variant) for variant in ('high', 'low')}
+    wait_s = reference_s + sum(f['seconds'] for f in synthesis.values())
+    baseline_after = python_loop_s()
+    b = 0.5 * (baseline_before + baseline_after)
+    print(
+        f"the participant's wait from {STUDY_TRIALS} analysed reaches: {wait_s:.1f} s "
+        f'= {wait_s / b:.1f} b (identification {reference_s:.1f} s, synthesis '
+        + ', '.join(f'{v} {f["seconds"]:.1f} s' for v, f in synthesis.items())
+        + f'); b = {b:.2f} s, the plain loop {baseline_before:.2f} s before and '
+        f'{baseline_after:.2f} s after'
+    )
 
 
 if __name__ == '__main__':
