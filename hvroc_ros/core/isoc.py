@@ -185,7 +185,10 @@ class _Model:
         self.plant = build_plant(template.plant)
         self.columns = [STATE_NAMES.index(name) for name in channels]
         self.evaluations = 0
-        self._warm_filter: np.ndarray | None = None
+        # The last solved point and its filter gains, and how the gains moved with the
+        # parameters in the last finite-difference batch: the warm start of the next batch.
+        self._anchor: tuple[np.ndarray, np.ndarray] | None = None
+        self._tangent: tuple[np.ndarray, np.ndarray] | None = None
 
     def _solve(
         self, thetas: np.ndarray, *, rtol: float = 1e-13, lockstep: bool = False
@@ -196,9 +199,10 @@ class _Model:
         the default, for values the search compares. A global start only ranks its candidates
         and asks for less; a finite-difference batch asks for lockstep.
         """
+        thetas = np.atleast_2d(thetas)
         problems = [
             human_problem(vector_to_parameters(theta, self.template), self.plant)
-            for theta in np.atleast_2d(thetas)
+            for theta in thetas
         ]
         # Far from the optimum some problems settle slowly; their last iterate is good enough to
         # steer the search, and the final model is re-solved at the solver's default tolerance.
@@ -207,16 +211,37 @@ class _Model:
             rtol=rtol,
             max_iterations=60,
             raise_on_failure=False,
-            initial_filter=self._warm_filter,
+            initial_filter=self._warm_start(thetas),
             lockstep=lockstep,
         )
-        self._warm_filter = solutions[0].K
+        gains = np.stack([solution.K for solution in solutions])
+        self._anchor = (thetas[0], gains[0])
+        if lockstep and len(thetas) > 1:
+            self._tangent = (thetas[1:] - thetas[0], gains[1:] - gains[0])
         self.evaluations += len(problems)
         systems = [
             human_loop(problem, solution.L, solution.K)
             for problem, solution in zip(problems, solutions, strict=True)
         ]
         return systems, propagate_moments_batch(systems)
+
+    def _warm_start(self, thetas: np.ndarray) -> np.ndarray | None:
+        """Return filter gains (b, N-1, n, k) to start each row of ``thetas`` from.
+
+        They are the last solved point's, moved to first order by the changes of the last
+        finite-difference batch. The solver converges by a constant factor per iteration, so a
+        start closer by that first-order term saves iterations; rows off the batch's directions
+        get their share.
+        """
+        if self._anchor is None:
+            return None
+        theta, gains = self._anchor
+        if self._tangent is None:
+            return gains
+        directions, changes = self._tangent
+        coefficients = np.linalg.lstsq(directions.T, (thetas - theta).T, rcond=None)[0]
+        moved = coefficients.T @ changes.reshape(changes.shape[0], -1)
+        return gains + moved.reshape(len(thetas), *gains.shape)
 
     def __call__(self, thetas: np.ndarray, **accuracy: Any) -> tuple[np.ndarray, np.ndarray]:
         """Return mean, var (b, N, c) for log10 parameter rows thetas (b, 12).
