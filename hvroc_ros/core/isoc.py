@@ -303,7 +303,14 @@ class _TrajectoryLikelihood:
         self.scale = np.sqrt(data.var.reshape(-1)[valid])
         self.trials = data.trials.reshape(data.n_trials, -1)[:, valid] / self.scale
         self.data_mean = self.trials.mean(axis=0)
-        self.data_cov = np.cov(self.trials, rowvar=False, ddof=0)
+        # A square root of the data covariance C (ddof = 0), C = R R': the centred trials
+        # themselves when they are fewer than the samples, so that whitening C costs one
+        # triangular solve with min(trials, samples) columns.
+        centred = (self.trials - self.data_mean).T / np.sqrt(data.n_trials)
+        if centred.shape[1] > centred.shape[0]:
+            eigenvalues, eigenvectors = np.linalg.eigh(centred @ centred.T)
+            centred = eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
+        self.data_root = centred
         self.n_trials = data.n_trials
         self._linearised: tuple | None = None
 
@@ -328,15 +335,15 @@ class _TrajectoryLikelihood:
         return values
 
     def _value(self, mean: np.ndarray, factor: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        """Minus the log-likelihood, the whitened scatter G^-1 (C + d d') G^-T and error G^-1 d.
+        """Minus the log-likelihood, the whitened data root G^-1 R and error G^-1 d.
 
-        G is S's lower Cholesky factor.
+        G is S's lower Cholesky factor, C = R R' the data covariance.
         """
         white_error = _whiten_vectors(factor, self.data_mean - mean)
-        scatter = _whiten(factor, self.data_cov[np.newaxis])[0]
-        scatter += np.outer(white_error, white_error)
+        white_root = _whiten_vectors(factor, self.data_root)
         log_det = 2.0 * np.log(np.diag(factor)).sum()
-        return 0.5 * self.n_trials * (log_det + np.trace(scatter)), scatter, white_error
+        trace = np.sum(white_root**2) + white_error @ white_error  # tr(S^-1 (C + d d'))
+        return 0.5 * self.n_trials * (log_det + trace), white_root, white_error
 
     def _linearise(self, theta: np.ndarray, step: float) -> tuple:
         """Model mean, S's Cholesky factor G and the whitened forward-difference derivatives.
@@ -372,7 +379,8 @@ class _TrajectoryLikelihood:
         of symmetric matrices.
         """
         mean, factor, white_d_mean, white_d_cov = self._linearise(theta, step)
-        value, scatter, white_error = self._value(mean, factor)
+        value, white_root, white_error = self._value(mean, factor)
+        scatter = white_root @ white_root.T + np.outer(white_error, white_error)
         flat = white_d_cov.reshape(white_d_cov.shape[0], -1)
         gradient = (
             0.5
