@@ -27,7 +27,6 @@
     wrench_frame: ''              # frame of a wrench input, a frame of the model
     driver_joint_names: []        # the driver's joint names in model joint order; empty: the model's
     driver_qos: false             # true: the arm's topics with ros2_control's QoS (reliable, volatile)
-    rt_prio: 50                   # -, facing a driver: SCHED_FIFO priority of the bridge's and the emulator's loop where the system allows it; 0: normal
 
 /**/iiwa_sim:
   ros__parameters:

@@ -9,6 +9,7 @@
     condition: human              # human | high | low
     initial_position: -0.12       # m, where the mass and the first trial start
     graph_nodes: []               # the session's nodes (run file); an endpoint beyond them stops a node at start
+    rt_prio: 50                   # -, SCHED_FIFO priority where the system allows it, for the realtime sim and, facing a driver, the bridge and the emulator; 0: normal
 
 /**/mass_damper_sim:
   ros__parameters:
@@ -41,7 +42,6 @@
     # its ticks start a period or more late, or when two ticks lie further apart than the gap.
     deadline_miss_budget: 0.02    # -, share of a trial's ticks
     deadline_gap_max: 0.05        # s
-    rt_prio: 50                   # -, realtime: SCHED_FIFO priority of the loop where the system allows it; 0: normal
 
 /**/sim_human:
   ros__parameters:

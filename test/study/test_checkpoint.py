@@ -38,6 +38,16 @@ def copy_of(finished: Path, tmp_path: Path) -> tuple[Path, Path, dict]:
     return out, state, expected
 
 
+def outputs(steps: dict) -> dict:
+    """Return the steps without their start and end times.
+
+    When a step ran is the checkpoint's alone: no file on disk keeps it, so a repaired checkpoint
+    has every step's outputs but not its times.
+    """
+    return {name: {k: v for k, v in step.items() if k not in ('start_time', 'end_time')}
+            for name, step in steps.items()}
+
+
 @pytest.mark.parametrize('corruption', [b'{"participant": "P03", "sett', b'', b'[1, 2]'])
 def test_a_corrupt_checkpoint_is_refused_named_and_left_as_it_is(finished, tmp_path, corruption):
     out, state, _ = copy_of(finished, tmp_path)
@@ -59,7 +69,7 @@ def test_repair_checkpoint_rebuilds_the_same_steps_and_keeps_the_old_file(finish
     assert f'rebuilt {state} from the files on disk: done {", ".join(STEPS)}' in result.stdout
     rebuilt = json.loads(state.read_text())
     assert list(rebuilt['steps']) == STEPS
-    assert rebuilt['steps'] == expected['steps']
+    assert rebuilt['steps'] == outputs(expected['steps'])
     for key in ('participant', 'settings', 'order', 'hashes'):
         assert rebuilt[key] == expected[key]
     assert (state.parent / 'study.json.orig').read_bytes() == b'{"truncated'
@@ -76,7 +86,7 @@ def test_repair_counts_a_step_only_with_its_outputs_and_every_earlier_step(finis
     settings = spec(out=out, human_trials=HUMAN_TRIALS, assisted_trials=ASSISTED_TRIALS, seed=SEED)
     study_ = Study(settings, report=lambda line: None, repair_checkpoint=True)
     assert list(study_.state['steps']) == STEPS[:5]  # block_2 is on disk, but after a gap
-    assert study_.state['steps'] == {name: expected['steps'][name] for name in STEPS[:5]}
+    assert study_.state['steps'] == outputs({name: expected['steps'][name] for name in STEPS[:5]})
     assert json.loads(state.read_text()) == study_.state
 
 
