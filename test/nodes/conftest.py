@@ -5,6 +5,7 @@ callbacks run inside the node under test's own ``spin_once`` calls. ``ROS_DOMAIN
 localhost discovery come from test/conftest.py.
 """
 
+import json
 import math
 from collections.abc import Callable
 
@@ -35,7 +36,7 @@ ROSOUT_QOS = QoSProfile(
     reliability=QoSReliabilityPolicy.RELIABLE,
     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
 )
-ERROR = 40
+WARN, ERROR = 30, 40
 
 
 def overrides(**values: object) -> list[Parameter]:
@@ -64,6 +65,7 @@ class Probe(Node):
         self.states: list[tuple[int, float, float, float]] = []
         self.forces: dict[str, list[tuple[int, float]]] = {'human': [], 'automation': []}
         self.logs: list[tuple[str, int, str]] = []
+        self.events: list[dict] = []
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_QOS)
         self.human_pub = self.create_publisher(WrenchStamped, HUMAN_WRENCH_TOPIC, STREAM_QOS)
         self.automation_pub = self.create_publisher(
@@ -86,6 +88,9 @@ class Probe(Node):
         self.create_subscription(
             Log, '/rosout', lambda m: self.logs.append((m.name, m.level, m.msg)), ROSOUT_QOS
         )
+        self.create_subscription(
+            String, EVENTS_TOPIC, lambda m: self.events.append(json.loads(m.data)), EVENTS_QOS
+        )
 
     def _on_state(self, msg: JointState) -> None:
         stamp, p, v, f = read_state(msg)
@@ -103,6 +108,14 @@ class Probe(Node):
 
     def errors(self, node: str) -> list[str]:
         return [msg for name, level, msg in self.logs if name == node and level >= ERROR]
+
+    def warnings(self, node: str) -> list[str]:
+        return [msg for name, level, msg in self.logs if name == node and level == WARN]
+
+    def invalid(self, node: str) -> list[str]:
+        """Return the reason categories of the trials ``node`` marked invalid."""
+        return [e['reason'].split(':')[0] for e in self.events
+                if e['phase'] == 'invalid' and e['node'] == node]
 
 
 NAN, INF = math.nan, math.inf

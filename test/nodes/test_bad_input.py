@@ -1,9 +1,11 @@
-"""Bad input to the live nodes: each gives a logged error and a safe behaviour, never a crash.
+"""Bad input to the live nodes: each gives a safe behaviour and says so, never a crash.
 
 NaN / infinite force -> the sim uses 0 N for that step; a stale or missing human force -> 0 N
 (realtime: after ``input_timeout``; lockstep: after ``lockstep_timeout``); a gains file for
 another subject or condition -> the automation outputs 0 N; a non-finite state -> participant and
-automation output 0 N and abandon the trial.
+automation output 0 N and abandon the trial. Inside a trial the fault spoils that trial only: a
+warning and an ``invalid`` event with its reason, not an error that fails the run; what belongs
+to no trial (a refused gains file) is an error.
 """
 
 import math
@@ -38,6 +40,7 @@ def short_schedule(samples: int = 20) -> dict:
         announce_lead=0.03,
         min_subscribers=1,
         progress_every=1,
+        top_up_fraction=0.0,  # one trial, spoiled on purpose: no reach appended for it
     )
 
 
@@ -82,8 +85,9 @@ def test_nan_and_inf_forces_count_as_zero(ros, lockstep):
         faded = [effort[k] for k in range(11, 17) if effort[k] != FORCE]
         assert faded and all(0.0 <= f < FORCE for f in faded), faded
         assert faded == sorted(faded, reverse=True), faded  # a ramp down, not a step
-    assert sim.errors >= 1
-    assert any('human force: not finite' in e for e in probe.errors('mass_damper_sim'))
+    assert sim.errors == 0 and probe.errors('mass_damper_sim') == []
+    assert any('human force: not finite' in w for w in probe.warnings('mass_damper_sim'))
+    assert probe.invalid('mass_damper_sim') == ['not finite human force']
     assert any('human force: recovered' in m for _, _, m in probe.logs)
 
 
@@ -95,7 +99,8 @@ def test_stale_force_in_realtime_counts_as_zero(ros):
     last = max(effort)
     assert effort[5] == FORCE
     assert effort[last] == 0.0  # stale long before the end
-    assert any('human force: stale' in e for e in probe.errors('mass_damper_sim'))
+    assert any('human force: stale' in w for w in probe.warnings('mass_damper_sim'))
+    assert probe.invalid('mass_damper_sim') == ['stale human force']
 
 
 def test_missing_answer_in_lockstep_counts_as_zero_after_the_timeout(ros):
@@ -105,7 +110,8 @@ def test_missing_answer_in_lockstep_counts_as_zero_after_the_timeout(ros):
     effort = efforts(probe)
     assert effort[6] == FORCE  # the answer to state 5
     assert all(effort[k] == 0.0 for k in range(7, max(effort) + 1))
-    assert any('human force: missing' in e for e in probe.errors('mass_damper_sim'))
+    assert any('human force: missing' in w for w in probe.warnings('mass_damper_sim'))
+    assert probe.invalid('mass_damper_sim') == ['missing human force']
 
 
 def announce_events(samples: int = 100, start_step: int = 2) -> list[str]:
@@ -186,13 +192,15 @@ def test_automation_zero_on_non_finite_state(ros, tmp_path):
     assert node.active
     assert outputs[2] != 0.0  # assisting at t = 0
     assert set(outputs[10:]) == {0.0}  # abandoned the trial
-    assert any('not finite' in e for e in probe.errors('hvroc_automation'))
+    assert any('not finite' in w for w in probe.warnings('hvroc_automation'))
+    assert probe.invalid('hvroc_automation') == ['non-finite state']
 
 
 def test_participant_relaxes_on_non_finite_state(ros):
     executor, add = ros
     probe = add(Probe())
-    node = add(SimHuman(parameter_overrides=overrides(min_subscribers=1, startup_timeout=5.0)))
+    node = add(SimHuman(parameter_overrides=overrides(
+        min_subscribers=1, startup_timeout=5.0, condition='low')))  # the announced trial's
     node.connect(executor)
     assert spin_until(
         executor, lambda: probe.state_pub.get_subscription_count() >= 1, timeout_s=5.0
@@ -211,7 +219,8 @@ def test_participant_relaxes_on_non_finite_state(ros):
     assert np.any(np.abs(forces[2:20]) > 1.0)  # pushing during the reach
     assert forces[20] == 0.0
     assert np.all(np.abs(forces[21:]) < np.abs(forces[19]) + 1e-9)  # passive decay
-    assert any('not finite' in e for e in probe.errors('sim_human'))
+    assert any('not finite' in w for w in probe.warnings('sim_human'))
+    assert probe.invalid('sim_human') == ['non-finite state']
 
 
 def test_the_participant_follows_the_state_only_once_the_events_have_a_publisher(ros):

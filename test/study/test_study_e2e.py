@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +70,16 @@ def test_study_completes_with_every_output(finished_study):
         info = bag_info(steps[name]['bag'])
         assert not info.needs_repair and info.message_count > 1000
     assert os.stat(root).st_mode & 0o777 == 0o700
+    # Every step is timed, and the report says how long the participant waited between the
+    # human-only block's end and the first assisted block's start (UTC, to the second).
+    times = [(steps[name]['start_time'], steps[name]['end_time']) for name in steps]
+    assert all(start <= end for start, end in times)
+    assert [start for start, _ in times] == sorted(start for start, _ in times)
+    waited = (datetime.fromisoformat(steps['block_1']['start_time'])
+              - datetime.fromisoformat(steps['human_block']['end_time'])).total_seconds()
+    html = Path(steps['report']['report']).read_text()
+    assert f'The participant waited {waited:.0f} s between' in html
+    assert 'the participant waited' in printed
     # The study refreshed the dataset-level files at the root.
     table = (out / 'participants.tsv').read_text().splitlines()
     assert table[0].split('\t')[0] == 'participant_id'
