@@ -320,12 +320,16 @@ def request_realtime_priority(node: Node, priority: int) -> bool:
 
     As lbr_fri_ros2_stack's ``rt_prio``: a realtime loop that other processes cannot preempt
     misses fewer deadlines on a loaded machine. Where the system refuses (no privilege, no
-    realtime scheduler), the node says so once and runs at normal priority.
+    realtime scheduler), the node says so once and runs at normal priority. Only a node's own
+    process asks (its ``main``), never a process that hosts other work; and what it starts
+    afterwards runs at normal priority again (``SCHED_RESET_ON_FORK``).
     """
     if priority <= 0:
         return False
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        os.sched_setscheduler(
+            0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority)
+        )
     except (OSError, AttributeError) as error:
         node.get_logger().warning(
             f'realtime priority SCHED_FIFO {priority} refused ({error}); running at normal '

@@ -98,6 +98,7 @@ from hvroc_ros.nodes._ros import (
     read_state,
     request_realtime_priority,
     run_node,
+    spin_connected,
     spin_until,
     stamp_to_ns,
     wait_for_subscribers,
@@ -327,8 +328,6 @@ class IiwaAdmittanceBridge(RobotNode):
         DriverMissingError
             If a driver topic has no publisher after ``startup_timeout`` (logged first).
         """
-        if self.separate_input:  # a driver's clock: the loop asks not to be preempted
-            request_realtime_priority(self, self.params['rt_prio'])
         if self.separate_input and self.params['zero_duration'] > 0:
             self._zero(executor)
         matched = super().connect(executor)
@@ -665,8 +664,14 @@ def main(args: list[str] | None = None) -> None:
 
     Exits with :data:`DRIVER_MISSING_EXIT` when the robot driver never appeared.
     """
+
+    def drive(node: IiwaAdmittanceBridge, executor: Any) -> bool:
+        if node.separate_input:  # a driver's clock: the loop asks not to be preempted
+            request_realtime_priority(node, node.params['rt_prio'])
+        return spin_connected(node, executor)
+
     try:
-        run_node(IiwaAdmittanceBridge, args)
+        run_node(IiwaAdmittanceBridge, args, drive)
     except DriverMissingError:
         sys.exit(DRIVER_MISSING_EXIT)
 

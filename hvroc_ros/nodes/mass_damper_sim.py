@@ -433,9 +433,7 @@ class MassDamperSim(Node):
             self._write_report({'refused': refusal, 'finished': False, 'steps': 0})
             return False
         lockstep = self.params['lockstep']
-        if not lockstep:
-            request_realtime_priority(self, self.params['rt_prio'])
-            # This interpreter's bare loop, the baseline of the realtime figures.
+        if not lockstep:  # this interpreter's bare loop, the baseline of the realtime figures
             self.baseline = bare_loop(self.params['dt'], CALIBRATION_STEPS).as_dict()
         self.epoch_ns = 0 if lockstep else self.get_clock().now().nanoseconds
         self.get_logger().info(
@@ -586,7 +584,13 @@ class MassDamperSim(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node (``ros2 run hvroc_ros mass_damper_sim``); exit 1 if it did not finish."""
-    if not run_node(MassDamperSim, args, lambda node, executor: node.run(executor)):
+
+    def drive(node: MassDamperSim, executor: Executor) -> bool:
+        if not node.params['lockstep']:  # the wall clock's loop, in a process of its own
+            request_realtime_priority(node, node.params['rt_prio'])
+        return node.run(executor)
+
+    if not run_node(MassDamperSim, args, drive):
         sys.exit(1)
 
 

@@ -26,7 +26,11 @@ from hvroc_ros.io.bag import BagWriter, bag_info, needs_repair
 
 NODES = ('recorder', 'mass_damper_sim', 'sim_human', 'task_scheduler', 'hvroc_automation')
 TRIALS = 40
-SUMMARY = re.compile(r'(\d+)/(\d+) trials recorded \(\d+ analysed[^)]*\), ([\d,]+) steps recorded')
+# The trial counts, then (past the valid analysed reaches and any top-up) the states recorded.
+SUMMARY = re.compile(
+    r'(\d+)/(\d+) trials recorded \(\d+ analysed[^)]*\), \d+/\d+ valid analysed reaches.*?'
+    r'([\d,]+) steps recorded'
+)
 
 
 def hvroc(*argv: str, **kwargs) -> subprocess.CompletedProcess:
