@@ -29,7 +29,6 @@ from hvroc_ros.nodes._ros import (
     read_state,
     wrench_message,
 )
-from hvroc_ros.session.events import take_event
 from hvroc_ros.session.guards import all_finite
 from hvroc_ros.session.quality import NON_FINITE_STATE
 
@@ -105,14 +104,7 @@ class StateAnswerer(Node):
         self.get_logger().error(text)
 
     def _on_event(self, msg: String) -> None:
-        problem = take_event(self.side.clock, msg.data)
-        refused, self.side.clock.refused = self.side.clock.refused, []
-        if problem and refused:  # a trial-bound fault: the trial is marked
-            self.get_logger().warning(problem)
-        elif problem:
-            self._error(problem)
-        for trial in refused:
-            self.invalid.mark(trial, f'announcement refused: {problem}')
+        self.invalid.take_event(self.side.clock, msg.data, self._error)
 
     def _on_state(self, msg: JointState) -> None:
         try:

@@ -28,7 +28,7 @@ from std_msgs.msg import Header, String
 
 from hvroc_ros import contract, graph
 from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.session.events import InvalidTrials
+from hvroc_ros.session.events import InvalidTrials, TrialClock, take_event
 
 STATE_TOPIC = contract.STATE.name
 HUMAN_WRENCH_TOPIC = contract.HUMAN_WRENCH.name
@@ -73,6 +73,21 @@ class InvalidTrialReporter:
         self.node = node
         self.trials = InvalidTrials(node.get_name())
         self.pub = None
+
+    def take_event(self, clock: TrialClock, text: str, error: Callable[[str], None]) -> None:
+        """Take one event message into ``clock``; mark the trials it refused.
+
+        A refused announcement spoils its trial only: a warning and the trial marked invalid.
+        Any other problem with the message is not trial-bound and goes to ``error``.
+        """
+        problem = take_event(clock, text)
+        refused, clock.refused = clock.refused, []
+        if problem and refused:
+            self.node.get_logger().warning(problem)
+        elif problem:
+            error(problem)
+        for trial in refused:
+            self.mark(trial, f'announcement refused: {problem}')
 
     def mark(self, trial: int, reason: str) -> None:
         """Report ``trial`` as invalid, once."""

@@ -65,7 +65,7 @@ from hvroc_ros.nodes._ros import (
     stamp_to_ns,
     state_message,
 )
-from hvroc_ros.session.events import Location, TrialClock, take_event
+from hvroc_ros.session.events import Location, TrialClock
 from hvroc_ros.session.guards import FollowerWindow, InputGuard, Reading
 from hvroc_ros.session.plant_side import SplitForcePlant
 from hvroc_ros.session.quality import (
@@ -260,14 +260,7 @@ class MassDamperSim(Node):
         self.inputs[name].receive(force, stamp_ns, time.monotonic_ns())
 
     def _on_event(self, msg: String) -> None:
-        problem = take_event(self.trial_clock, msg.data)
-        refused, self.trial_clock.refused = self.trial_clock.refused, []
-        if problem and refused:  # a trial-bound fault: the trial is marked
-            self.get_logger().warning(problem)
-        elif problem:
-            self._error(problem)
-        for trial in refused:
-            self.invalid.mark(trial, f'announcement refused: {problem}')
+        self.invalid.take_event(self.trial_clock, msg.data, self._error)
 
     def _error(self, text: str) -> None:
         self.errors += 1
