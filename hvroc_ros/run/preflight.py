@@ -84,6 +84,7 @@ from hvroc_ros.run.run_file import (
 )
 from hvroc_ros.run.runner import last_error, node_environment
 from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, check_spec, subject_path
+from hvroc_ros.session.timing import plain_loop_s
 
 NODE_NAME = 'preflight'
 PREFLIGHT_CONFIG = 'preflight.yaml'
@@ -113,7 +114,6 @@ PARAMETERS = (
           0.01, 600.0),
     Param('min_cpus', 'CPUs this process may run on, at least [-]', 1, 4096),
 )
-LOOP_ADDITIONS = 10_000_000  # tools/run_tests.sh's baseline
 # A study: the human-only block and the two assisted ones (hvroc_ros.study.procedure).
 STUDY_BLOCKS = 3
 # MCAP's cost per message beyond its data: the Message record's header (opcode, length, channel,
@@ -300,15 +300,6 @@ def domain_check(
         'domain', True,
         f'ROS_DOMAIN_ID={domain} holds no foreign endpoint ({nodes} other nodes seen)',
     )
-
-
-def plain_loop_s(additions: int = LOOP_ADDITIONS) -> float:
-    """Return how long a plain Python loop of ``additions`` additions takes here [s]."""
-    started = time.perf_counter()
-    total = 0
-    for i in range(additions):
-        total += i
-    return time.perf_counter() - started
 
 
 def usable_cpus() -> int:

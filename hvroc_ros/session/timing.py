@@ -169,3 +169,16 @@ def bare_loop(period_s: float, steps: int) -> LoopStats:
         timer.record(time.monotonic_ns(), deadline)
         deadline += period_ns
     return timer.stats()
+
+
+def plain_loop_s(additions: int = 10_000_000) -> float:
+    """Return how long a plain Python loop of ``additions`` additions takes here [s].
+
+    The machine's baseline, as tools/run_tests.sh prints it: the preflight's machine check and
+    the benchmarks quote against it, measured in the same run.
+    """
+    started = time.perf_counter()
+    total = 0
+    for i in range(additions):
+        total += i
+    return time.perf_counter() - started
