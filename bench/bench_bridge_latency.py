@@ -46,18 +46,17 @@ import yaml
 from geometry_msgs.msg import WrenchStamped
 
 from hvroc_ros import contract, graph
-from hvroc_ros.nodes._ros import (
+from hvroc_ros.robot.bridge_node import COMMAND_ON
+from hvroc_ros.robot.model import ROBOT_CHOICES
+from hvroc_ros.ros.messages import (
     HUMAN_WRENCH_TOPIC,
     STATE_TOPIC,
     STREAM_QOS,
-    make_executor,
-    spin_until,
     stamp_to_ns,
     state_message,
     wrench_message,
 )
-from hvroc_ros.nodes.iiwa_admittance_bridge import COMMAND_ON
-from hvroc_ros.robot.model import ROBOT_CHOICES
+from hvroc_ros.ros.spin import make_executor, spin_until
 
 APPLIED_TOPIC = contract.APPLIED_WRENCH.name
 DIRECT_TOPIC = '/bench/direct_wrench'

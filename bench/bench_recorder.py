@@ -56,7 +56,7 @@ import yaml
 from hvroc_ros import graph
 from hvroc_ros.io.bag import bag_info
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.nodes._ros import (
+from hvroc_ros.ros.messages import (
     AUTOMATION_WRENCH_TOPIC,
     EVENTS_TOPIC,
     HUMAN_WRENCH_TOPIC,
@@ -66,7 +66,7 @@ from hvroc_ros.nodes._ros import (
 )
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionSpec
-from hvroc_ros.session.schedule import ScheduleConfig, TaskSchedule, alternating_targets
+from hvroc_ros.task.schedule import ScheduleConfig, TaskSchedule, alternating_targets
 
 DT = 0.001
 HORIZON = 1000
@@ -85,9 +85,15 @@ import rclpy
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import String
-from hvroc_ros.nodes._ros import (AUTOMATION_WRENCH_TOPIC, EVENTS_TOPIC, HUMAN_WRENCH_TOPIC,
-                                  TARGET_TOPIC, cdr_header_stamp_ns, make_executor)
-from hvroc_ros.nodes.recorder import record_qos
+from hvroc_ros.ros.messages import (
+    AUTOMATION_WRENCH_TOPIC,
+    EVENTS_TOPIC,
+    HUMAN_WRENCH_TOPIC,
+    TARGET_TOPIC,
+    cdr_header_stamp_ns,
+)
+from hvroc_ros.ros.spin import make_executor
+from hvroc_ros.recording.node import record_qos
 
 out = sys.argv[1]
 rclpy.init()

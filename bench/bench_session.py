@@ -40,7 +40,7 @@ from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject, save_subject
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionSpec
-from hvroc_ros.session.timing import bare_loop
+from hvroc_ros.trial.timing import bare_loop
 
 HOLD = 0.05  # s between trials
 
@@ -98,7 +98,7 @@ def session(
 BARE_LOOP = """
 import json, sys, time
 from pathlib import Path
-from hvroc_ros.session.timing import bare_loop
+from hvroc_ros.trial.timing import bare_loop
 log, period, steps = Path(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
 while not (log.exists() and 'starting (realtime)' in log.read_text()):
     time.sleep(0.01)

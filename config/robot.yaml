@@ -1,4 +1,4 @@
-# Parameters of the robot nodes (hvroc_ros.nodes.iiwa_sim, hvroc_ros.nodes.iiwa_admittance_bridge):
+# Parameters of the robot nodes (hvroc_ros.robot.iiwa_sim_node, hvroc_ros.robot.bridge_node):
 # the ONE place their defaults live. dt and seed come from the /** block of config/session.yaml
 # (the session's values; a run file's /** overrides them as for every node). Each node declares
 # these with a ParameterDescriptor (meaning, unit, range) and logs them at startup.

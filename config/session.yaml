@@ -1,4 +1,4 @@
-# Parameters of the live session graph (hvroc_ros.nodes.*): the ONE place their defaults live.
+# Parameters of the live session graph (one block per node of hvroc_ros.graph.NODES): the ONE place their defaults live.
 # Each node declares these with a ParameterDescriptor (meaning, unit, range) and logs them at
 # startup; `hvroc session` writes a run file with the per-run values (subject, gains, seed, mode,
 # bag path) that is loaded after this one. Write doubles with a decimal point (1.0, not 1).
@@ -30,7 +30,7 @@
     min_subscribers: 4            # subscribers of /hvroc/state; a session's run file counts them from the node table
     report_file: ''               # JSON run report; empty: none
     status_file: ''               # JSON live status for the operator console, every 0.5 s; empty: none
-    # Safety envelope (hvroc_ros.session.safety): clamps and logs, never disconnects. The paper's
+    # Safety envelope (hvroc_ros.sim.safety): clamps and logs, never disconnects. The paper's
     # simulated participant pushes up to about 250 N on the 50 kg mass, so 300 N, not less.
     max_human_force: 300.0        # N, largest |f_H| on the mass
     max_automation_force: 2000.0  # N, largest |f_A| on the mass (hvroc_automation's force_limit of 500 N on u_A gives at most 2000 N; lower it for a person)

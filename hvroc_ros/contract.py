@@ -1,11 +1,11 @@
 """The session graph's contract as data: topics, message types, QoS, frames, units, events.
 
 No rclpy here, so that the core-adjacent layers (analysis, replay, the display's scene, the
-runner and the node table) use the same names and values as the nodes. ``hvroc_ros.nodes._ros``
+runner and the node table) use the same names and values as the nodes. ``hvroc_ros.ros.messages``
 turns the QoS data into rclpy profiles.
 
 Topics (world coordinates, SI units; stamps are the nominal step times, see
-:mod:`hvroc_ros.session.events` and docs/architecture.md, 'The time base'):
+:mod:`hvroc_ros.trial.events` and docs/architecture.md, 'The time base'):
 
 ``/hvroc/state`` sensor_msgs/JointState
     name ['x'], position [p], velocity [v], effort [f = f_H + f_A]; one per step.
@@ -151,7 +151,7 @@ PHASES = ('announce', 'start', 'end', 'finished', 'invalid', 'safety')
 TRIAL_FIELDS = ('trial', 'start', 'target', 'condition', 'step', 'due_ns', 'samples', 'dt')
 FINISHED_FIELDS = ('trial', 'step', 'due_ns')
 INVALID_FIELDS = ('trial', 'node', 'reason')
-# The sim's safety envelope held a quantity to a bound (hvroc_ros.session.safety).
+# The sim's safety envelope held a quantity to a bound (hvroc_ros.sim.safety).
 SAFETY_FIELDS = ('node', 'limit', 'stamp_ns', 'value', 'bound')
 _TEXT_FIELDS = ('condition', 'node', 'reason', 'limit')
 _REQUIRED = {'finished': FINISHED_FIELDS, 'invalid': INVALID_FIELDS, 'safety': SAFETY_FIELDS}

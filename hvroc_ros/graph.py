@@ -197,43 +197,43 @@ EMULATOR = 'driver_emulator'
 # ``invalid`` events.
 NODES = (
     NodeSpec(
-        RECORDER, 'recorder', 'hvroc_ros.nodes.recorder', _always,
+        RECORDER, 'recorder', 'hvroc_ros.recording.node', _always,
         publishes=lambda m: (contract.PROGRESS, contract.EVENTS), subscribes=_recorded,
         node_class='Recorder', stop_rank=9,
     ),
     NodeSpec(
-        'task_scheduler', 'task_scheduler', 'hvroc_ros.nodes.task_scheduler', _always,
+        'task_scheduler', 'task_scheduler', 'hvroc_ros.task.node', _always,
         publishes=lambda m: (contract.TARGET, contract.EVENTS, contract.PROGRESS),
         subscribes=lambda m: (contract.STATE, contract.EVENTS),
         node_class='TaskScheduler', stop_rank=1,
     ),
     NodeSpec(
-        'hvroc_automation', 'hvroc_automation', 'hvroc_ros.nodes.hvroc_automation', _always,
+        'hvroc_automation', 'hvroc_automation', 'hvroc_ros.automation.node', _always,
         publishes=lambda m: (contract.AUTOMATION_WRENCH, contract.EVENTS),
         subscribes=lambda m: (contract.STATE, contract.EVENTS),
         node_class='HvrocAutomation', stop_rank=1,
     ),
     NodeSpec(
-        'sim_human', 'sim_human', 'hvroc_ros.nodes.sim_human', lambda m: m.sim_human,
+        'sim_human', 'sim_human', 'hvroc_ros.human.node', lambda m: m.sim_human,
         publishes=lambda m: (_human_force(m), contract.EVENTS),
         subscribes=lambda m: (contract.STATE, contract.EVENTS),
         node_class='SimHuman', stop_rank=1,
     ),
     NodeSpec(
-        'iiwa_sim', 'iiwa_sim', 'hvroc_ros.nodes.iiwa_sim', lambda m: m.robot == 'sim',
+        'iiwa_sim', 'iiwa_sim', 'hvroc_ros.robot.iiwa_sim_node', lambda m: m.robot == 'sim',
         publishes=lambda m: (contract.JOINT_STATES,),
         subscribes=lambda m: (contract.JOINT_COMMANDS, contract.APPLIED_WRENCH),
         node_class='IiwaSim', stop_rank=5,
     ),
     NodeSpec(
-        EMULATOR, 'driver_emulator', 'hvroc_ros.nodes.driver_emulator', lambda m: m.emulate,
+        EMULATOR, 'driver_emulator', 'hvroc_ros.robot.emulator_node', lambda m: m.emulate,
         publishes=_driver_outputs,
         subscribes=lambda m: (*_commands(m), contract.APPLIED_WRENCH),
         node_class='DriverEmulator', stop_rank=5,
     ),
     NodeSpec(
         'iiwa_admittance_bridge', 'iiwa_admittance_bridge',
-        'hvroc_ros.nodes.iiwa_admittance_bridge', lambda m: m.robot != 'none',
+        'hvroc_ros.robot.bridge_node', lambda m: m.robot != 'none',
         publishes=lambda m: (contract.HUMAN_WRENCH, *_commands(m)),
         subscribes=lambda m: (contract.STATE, *_driver_outputs(m)),
         node_class='IiwaAdmittanceBridge', stop_rank=4,
@@ -247,7 +247,7 @@ NODES = (
         node_class='DisplayNode', waited_for=lambda m: not m.sim_human, stop_rank=0,
     ),
     NodeSpec(
-        SIM, 'mass_damper_sim', 'hvroc_ros.nodes.mass_damper_sim', _always,
+        SIM, 'mass_damper_sim', 'hvroc_ros.sim.node', _always,
         publishes=lambda m: (contract.STATE, contract.EVENTS),
         subscribes=lambda m: (
             contract.HUMAN_WRENCH, contract.AUTOMATION_WRENCH, contract.EVENTS, contract.PROGRESS

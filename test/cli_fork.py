@@ -20,7 +20,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 CASE_TIMEOUT_S = 20.0  # a refusal takes a second; more means the command started work
 # What the commands import only once they run (lazily, or in the forked child each time).
-PRELOADED = ('hvroc_ros.workflow', 'hvroc_ros.study.procedure', 'hvroc_ros.nodes.task_scheduler',
+PRELOADED = ('hvroc_ros.offline', 'hvroc_ros.study.procedure', 'hvroc_ros.task.node',
              'hvroc_ros.replay.source', 'hvroc_ros.run.runner')
 
 

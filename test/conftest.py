@@ -38,16 +38,16 @@ SERIAL = (
     'test/display/test_node.py',
     'test/display/test_window_pilot.py',
     'test/display/test_window_manager.py',
-    'test/robot_nodes/test_driver_sessions.py',
-    'test/robot_nodes/test_bridge_zeroing.py',
-    'test/session/test_display_in_session.py',
-    'test/session/test_timing.py',
-    'test/session/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
+    'test/robot/nodes/test_driver_sessions.py',
+    'test/robot/nodes/test_bridge_zeroing.py',
+    'test/run/test_display_in_session.py',
+    'test/trial/test_timing.py',
+    'test/run/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
     # It compares the two transports' round trips, wall-clock medians of the sessions its fixture
     # runs: on a loaded worker the in-process one can come out slower than the DDS one. The
     # module's other test reads the same sessions, so that they run once.
     'test/run/test_inprocess.py',
-    'test/nodes/test_bad_input.py',
+    'test/ros/test_bad_input.py',
     # The recorder's flush timer and a 1 kHz writer killed after a wall-clock wait.
     'test/io/test_bag.py::test_chunks_reach_the_disk_by_time_and_provisional_metadata_follows',
     'test/io/test_bag.py::test_sigkill_loses_at_most_the_last_second_and_repair_recovers_the_rest',
@@ -65,11 +65,11 @@ LONGEST_GROUPS = (
     'test/cohort/test_cohort.py',
     'test/study/test_study_e2e.py::test_study_killed_mid_way_resumes_without_loss_or_duplication',
     'test/cohort/test_cohort.py::test_recorded_blocks_make_a_study_root_of_real_sessions',
-    'test/session/test_session_e2e.py',
+    'test/run/test_session_e2e.py',
     SHARED_STUDY_GROUP,
     'test/study/test_block_quality.py::'
     'test_a_refused_block_stops_the_study_with_one_line_and_is_redone_alone',
-    'test/session/test_session_robot_e2e.py',
+    'test/run/test_session_robot_e2e.py',
     'test/test_bad_input_table.py',
     'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
     'test/core/test_hvroc.py',

@@ -4,7 +4,7 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from hvroc_ros.nodes._ros import make_executor, spin_until
+from hvroc_ros.ros.spin import make_executor, spin_until
 
 
 def settle(executor, seconds: float) -> None:

@@ -189,7 +189,7 @@ def write_ideal_chain_bag(path: Path) -> None:
 
     from hvroc_ros.contract import encode_event
     from hvroc_ros.io.bag import BagWriter
-    from hvroc_ros.session.events import Trial
+    from hvroc_ros.trial.events import Trial
 
     t0, dt_ns, samples = 1_700_000_000_000_000_000, 10_000_000, 100
     trials = [Trial(i, start, -start, 'human', i * samples, t0 + i * samples * dt_ns, samples,

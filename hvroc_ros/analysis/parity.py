@@ -41,7 +41,7 @@ from hvroc_ros import contract
 from hvroc_ros.analysis.segment import segment
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.bag import bag_info, read_messages, require_closed
-from hvroc_ros.session.events import trial_from_event
+from hvroc_ros.trial.events import trial_from_event
 
 GRID_S = 1e-3
 MAX_LAG_S = 0.2

@@ -2,7 +2,7 @@
 
 Every ``/hvroc/state`` message is stamped with the nominal time of its step and every trial's
 events carry its first step's stamp ``due_ns``, its sample time and its number of samples
-(:mod:`hvroc_ros.session.events`), so a state belongs to sample t of a trial exactly when
+(:mod:`hvroc_ros.trial.events`), so a state belongs to sample t of a trial exactly when
 ``stamp = due_ns + t * dt``: no resampling, no kinematic detection. Each trial is re-referenced
 to its own start: p minus the measured p of its first state.
 """
@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hvroc_ros.analysis.recording import load_recording
 from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.bag import require_closed
-from hvroc_ros.session.analysis import load_recording
-from hvroc_ros.session.events import Trial
+from hvroc_ros.trial.events import Trial
 
 CHANNELS = ('p', 'v', 'f')
 

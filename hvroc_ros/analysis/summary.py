@@ -6,10 +6,10 @@ from typing import Any
 
 import numpy as np
 
+from hvroc_ros.analysis.figures import plot_conditions, plot_trials
 from hvroc_ros.analysis.segment import TrialSet
 from hvroc_ros.core.human import SubjectParameters, solve_human
 from hvroc_ros.core.metrics import reach_metrics
-from hvroc_ros.io.figures import plot_conditions, plot_trials
 from hvroc_ros.io.files import private_dir
 
 

@@ -32,11 +32,11 @@ from hvroc_ros.io.hvroc_config import load_hvroc_settings
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.population_file import load_population
 from hvroc_ros.io.session_layout import COHORT_STATE, StudyPaths, sha256_file
+from hvroc_ros.offline import PAPER_TRANSITION
 from hvroc_ros.study.answers import answers_from_dict, write_answers
 from hvroc_ros.study.group import write_group
 from hvroc_ros.study.procedure import ASSISTED
 from hvroc_ros.study.report import write_report
-from hvroc_ros.workflow import PAPER_TRANSITION
 
 TRANSITION_LABEL = f'{PAPER_TRANSITION[0]:+.2f}->{PAPER_TRANSITION[1]:+.2f}'
 

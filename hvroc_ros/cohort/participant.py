@@ -9,10 +9,9 @@ answers and reports.
 Sampled blocks (:func:`run_participant`, ``hvroc power``'s, many times faster): the procedure of
 :mod:`hvroc_ros.study.procedure` with each block simulated by the batched Monte Carlo of
 :mod:`hvroc_ros.core.montecarlo` instead of a session: the same LQS human (the simulated
-participant's model and sampling equations, which the node-side logic of :mod:`hvroc_ros.session`
-runs step by step and the tests show equal to the recorded sessions) and the same automation
-agent, but no nodes, no bag, no robot chain, no saturation of u_A and no trial-start reset (every
-reach starts exactly at rest).
+participant's model and sampling equations, which :mod:`hvroc_ros.human` runs step by step and the
+tests show equal to the recorded sessions) and the same automation agent, but no nodes, no bag, no
+robot chain, no saturation of u_A and no trial-start reset (every reach starts exactly at rest).
 
 Steps: the participant's true parameters drawn from the population; a human-only block;
 identification from it (:func:`hvroc_ros.core.isoc.identify`, started at the population median);

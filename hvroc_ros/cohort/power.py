@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import scipy  # its subpackages load on first use: the CLI starts without them
 
+from hvroc_ros.analysis.figures import plot_power
 from hvroc_ros.cohort.cluster import run_tasks
 from hvroc_ros.cohort.cohort import CohortError, check_participants
 from hvroc_ros.cohort.participant import (
@@ -34,7 +35,6 @@ from hvroc_ros.cohort.participant import (
 )
 from hvroc_ros.core.group_stats import ALPHA, FINDINGS, group_statistics, scale_comparisons
 from hvroc_ros.core.human import solve_human
-from hvroc_ros.io.figures import plot_power
 from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.io.hvroc_config import load_hvroc_settings
 from hvroc_ros.io.paths import config_file

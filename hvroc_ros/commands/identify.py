@@ -9,7 +9,7 @@ from functools import partial
 
 from hvroc_ros.commands._args import add_option, add_subcommand, existing_file, output_file
 from hvroc_ros.commands._run import command
-from hvroc_ros.workflow import PAPER_TRANSITION, identify_from_bags
+from hvroc_ros.offline import PAPER_TRANSITION, identify_from_bags
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:

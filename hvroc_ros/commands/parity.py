@@ -12,10 +12,10 @@ first participant (docs/real_robot.md, 'Parity').
 import argparse
 from pathlib import Path
 
+from hvroc_ros.analysis.figures import plot_parity
 from hvroc_ros.analysis.parity import bag_parity, variance_parity
 from hvroc_ros.commands._args import add_option, add_subcommand, output_file
 from hvroc_ros.commands._run import command
-from hvroc_ros.io.figures import plot_parity
 from hvroc_ros.io.files import write_json
 
 

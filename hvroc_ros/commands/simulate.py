@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     # The JSON holds one condition: the --gains one if given, else human-only.
     document = curves[1] if args.gains is not None else curves[0]
     if args.plot is not None:
-        from hvroc_ros.io.figures import plot_conditions
+        from hvroc_ros.analysis.figures import plot_conditions
 
         plot_conditions(args.plot, curves)
     if args.json is None:

@@ -15,7 +15,7 @@ from hvroc_ros.commands._args import (
 )
 from hvroc_ros.commands._run import command
 from hvroc_ros.io.hvroc_config import VARIANTS
-from hvroc_ros.workflow import synthesize_to_file
+from hvroc_ros.offline import synthesize_to_file
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:

@@ -64,15 +64,10 @@ from hvroc_ros.display.scene import (
 )
 from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.io.node_config import read_instructions
-from hvroc_ros.nodes._params import Param, declare_parameters, log_parameters
-from hvroc_ros.nodes._ros import (
-    EVENTS_QOS,
-    qos_profile,
-    run_node,
-    stop_on_signals,
-    wrench_message,
-)
-from hvroc_ros.session.timing import DurationRecorder, LoopTimer
+from hvroc_ros.ros.messages import EVENTS_QOS, qos_profile, wrench_message
+from hvroc_ros.ros.params import Param, declare_parameters, log_parameters
+from hvroc_ros.ros.spin import run_node, stop_on_signals
+from hvroc_ros.trial.timing import DurationRecorder, LoopTimer
 
 NODE_NAME = 'display'
 SCENE_PARAMETERS = (
@@ -323,7 +318,7 @@ class DisplayNode(Node):
 def _render(node: Node, executor: Executor) -> bool:
     """Drive the display: SIGINT/SIGTERM end the loop between frames; a second one interrupts.
 
-    :func:`~hvroc_ros.nodes._ros.stop_on_signals` replaces rclpy's handlers, so the context is
+    :func:`~hvroc_ros.ros.spin.stop_on_signals` replaces rclpy's handlers, so the context is
     still valid when the frame summary is logged and no ``KeyboardInterrupt`` lands inside
     rclpy's message conversion.
     """

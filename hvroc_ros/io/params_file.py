@@ -3,7 +3,7 @@
 The file is a ROS 2 parameter YAML in the format of ``config/*.yaml``: ``/**/<node>:``,
 ``<node>:`` or the shared ``/**:`` block, each holding ``ros__parameters``. A shared parameter
 applies to every node that declares it. Every value is checked against the node's
-:class:`~hvroc_ros.nodes._params.Param` table (its range, its choices, the item type of a list)
+:class:`~hvroc_ros.ros.params.Param` table (its range, its choices, the item type of a list)
 and against the type of its shipped default, so that a bad file is refused with one line before
 a session starts, instead of by a node half-way through its start-up.
 
@@ -39,7 +39,7 @@ class Table:
     Attributes
     ----------
     module : str
-        Module holding ``PARAMETERS``, a sequence of :class:`~hvroc_ros.nodes._params.Param`.
+        Module holding ``PARAMETERS``, a sequence of :class:`~hvroc_ros.ros.params.Param`.
     configs : tuple of str
         Shipped config files (``config/``) holding the defaults, later ones over earlier ones.
     """

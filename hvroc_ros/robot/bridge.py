@@ -14,7 +14,7 @@ inputs of a hands-off phase and gives their `RestBias`; once set (`Bridge.set_bi
 subtracted from every input, in the input's own terms (joint torques, or the driver's wrench in
 its frame), before the estimate.
 
-Pure: the node (:mod:`hvroc_ros.nodes.iiwa_admittance_bridge`) only translates messages.
+Pure: the node (:mod:`hvroc_ros.robot.bridge_node`) only translates messages.
 """
 
 import math

@@ -66,7 +66,7 @@ from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.params_file import load_params_file
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
-from hvroc_ros.nodes._params import Param
+from hvroc_ros.ros.params import Param
 from hvroc_ros.run.domain import (
     DOMAIN_ENV,
     DomainError,
@@ -84,7 +84,7 @@ from hvroc_ros.run.run_file import (
 )
 from hvroc_ros.run.runner import last_error, node_environment
 from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, check_spec, subject_path
-from hvroc_ros.session.timing import plain_loop_s
+from hvroc_ros.trial.timing import plain_loop_s
 
 NODE_NAME = 'preflight'
 PREFLIGHT_CONFIG = 'preflight.yaml'
@@ -330,7 +330,7 @@ def recorded_rates(
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, Header
 
-    from hvroc_ros.nodes._ros import state_message, wrench_message
+    from hvroc_ros.ros.messages import state_message, wrench_message
 
     driver = mode.driver
     names = list(driver.joint_names) if driver else [f'joint_{i}' for i in range(1, 8)]
@@ -371,7 +371,7 @@ def recorded_rates(
 
 def block_steps(scheduler: Mapping[str, Any]) -> int:
     """Return the steps of one block: its schedule's last step (the task_scheduler's)."""
-    from hvroc_ros.nodes.task_scheduler import build_schedule
+    from hvroc_ros.task.node import build_schedule
 
     return build_schedule(dict(scheduler)).finished_step
 
@@ -453,7 +453,7 @@ class PreflightResult:
 
 def _robot_parameters(node: str, overrides: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     """Return a robot node's parameters: the shipped defaults, then the parameter file's."""
-    from hvroc_ros.nodes._robot import robot_defaults
+    from hvroc_ros.robot.node_base import robot_defaults
 
     return {**robot_defaults(node), **overrides.get(node, {})}
 
@@ -773,17 +773,12 @@ def listen(config: Mapping[str, Any]) -> dict[str, Any]:
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
 
-    from hvroc_ros.nodes._robot import ARM_DRIVER_QOS
-    from hvroc_ros.nodes._ros import (
-        NAME_DISCOVERY_TIMEOUT_S,
-        make_executor,
-        observe_named_endpoints,
-        spin_until,
-        stamp_to_ns,
-    )
-    from hvroc_ros.nodes.iiwa_admittance_bridge import lbr_state_type
     from hvroc_ros.robot.bridge import BiasMeter, JointOrder, bridge_from_parameters
+    from hvroc_ros.robot.bridge_node import lbr_state_type
     from hvroc_ros.robot.model import load_robot
+    from hvroc_ros.robot.node_base import ARM_DRIVER_QOS
+    from hvroc_ros.ros.messages import NAME_DISCOVERY_TIMEOUT_S, stamp_to_ns
+    from hvroc_ros.ros.spin import make_executor, observe_named_endpoints, spin_until
 
     prm = config['bridge']
     robot = load_robot(prm['robot'], prm['urdf_file'])

@@ -13,7 +13,7 @@ import time
 import rclpy
 
 from hvroc_ros import contract
-from hvroc_ros.nodes._ros import observe_endpoints
+from hvroc_ros.ros.spin import observe_endpoints
 
 
 def main(argv: list[str] | None = None) -> int:

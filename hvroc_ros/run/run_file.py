@@ -27,7 +27,7 @@ from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, model_path
 
 PERSON_STARTUP_TIMEOUT_S = 600.0  # a person reads the instructions before pressing a key
 PERSON_SAFETY = 'person_safety.yaml'
-# The sim's envelope (hvroc_ros.session.safety.SafetyLimits), the automation's own saturation
+# The sim's envelope (hvroc_ros.sim.safety.SafetyLimits), the automation's own saturation
 # of its command and the bridge's flange limits.
 SAFETY_PARAMETERS = {
     graph.SIM: ('max_human_force', 'max_automation_force', 'max_speed', 'workspace_limit',
@@ -266,7 +266,7 @@ def safety_limits(spec: SessionSpec, parameters: dict) -> dict[str, Any]:
             limits[node] = {name: laid[name] for name in names}
     bridge = limits.get('iiwa_admittance_bridge')
     if bridge is not None:
-        # The bridge's own choice (hvroc_ros/nodes/iiwa_admittance_bridge.py): a driver with a
+        # The bridge's own choice (hvroc_ros/robot/bridge_node.py): a driver with a
         # force input of its own gets driver_max_axis_speed.
         input_kind = parameters['/**/iiwa_admittance_bridge']['ros__parameters'].get(
             'input_kind', shipped['iiwa_admittance_bridge']['input_kind'])

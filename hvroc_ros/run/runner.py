@@ -53,7 +53,7 @@ from hvroc_ros.run.spec import (
     check_spec,
 )
 from hvroc_ros.run.summary import summarise, telemetry
-from hvroc_ros.session.quality import RunQuality
+from hvroc_ros.trial.quality import RunQuality
 
 DRAIN_S = 0.5  # after the sim's last step, before the recorder is stopped
 TRACEBACK_LAST_LINE = re.compile(r'^[A-Za-z_][\w.]*(Error|Exception): ')
@@ -118,7 +118,7 @@ def node_environment(spec: SessionSpec) -> dict[str, str]:
 
 
 INPROCESS = 'inprocess'  # the one process of the in-process transport (and its log's name)
-INPROCESS_MODULE = 'hvroc_ros.nodes.inprocess'
+INPROCESS_MODULE = 'hvroc_ros.ros.inprocess'
 
 
 def process_names(spec: SessionSpec) -> tuple[str, str]:

@@ -82,7 +82,7 @@ class SessionSpec:
         ``fullscreen``).
     transport : str
         ``dds``: one process per node over DDS; ``inprocess``: the same nodes in one process,
-        messages handed over in memory (lockstep only; :mod:`hvroc_ros.nodes.inprocess`).
+        messages handed over in memory (lockstep only; :mod:`hvroc_ros.ros.inprocess`).
     pilot_input : str, optional
         A pilot session: a person drives the mass with ``mouse``, ``gamepad`` or ``keyboard``
         through the display window, realtime, no robot (:mod:`hvroc_ros.display.pilot_input`).

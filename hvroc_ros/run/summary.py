@@ -2,16 +2,16 @@
 
 The counts (trials, steps, messages, errors, invalid trials) are the bag's, never the report's:
 after a kill the sim may have written no report, and what the summary promises must be what the
-bag holds. The per-trial data quality is :mod:`hvroc_ros.session.quality`'s.
+bag holds. The per-trial data quality is :mod:`hvroc_ros.trial.quality`'s.
 """
 
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from hvroc_ros.analysis.recording import load_recording, trial_positions
 from hvroc_ros.io.bag import BagError, bag_info
-from hvroc_ros.session.analysis import load_recording, trial_positions
-from hvroc_ros.session.quality import RunQuality, assess
+from hvroc_ros.trial.quality import RunQuality, assess
 
 
 @dataclass(frozen=True)

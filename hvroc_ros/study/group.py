@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from hvroc_ros.analysis.figures import plot_paired
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.group_stats import (
     FINDINGS,
@@ -27,7 +28,6 @@ from hvroc_ros.core.group_stats import (
     scale_comparisons,
 )
 from hvroc_ros.io.dataset_files import write_dataset_files, write_tsv
-from hvroc_ros.io.figures import plot_paired
 from hvroc_ros.io.files import private_dir, write_json, write_text
 from hvroc_ros.io.session_layout import LayoutError, StudyPaths, validate_pseudonym
 from hvroc_ros.study.answers import AnswersFileError, answers_filename, read_answers

@@ -57,14 +57,7 @@ from hvroc_ros.io.session_layout import (
     validate_pseudonym,
 )
 from hvroc_ros.io.subject_file import load_subject
-from hvroc_ros.run.console import OperatorConsole
-from hvroc_ros.run.runner import run_session
-from hvroc_ros.run.spec import SessionSpec, check_spec
-from hvroc_ros.study.answers import answers_filename, read_answers, write_answers
-from hvroc_ros.study.forms import administer
-from hvroc_ros.study.report import write_report
-from hvroc_ros.study.simulated_answers import simulate_condition
-from hvroc_ros.workflow import (
+from hvroc_ros.offline import (
     PAPER_TRANSITION,
     identification_steps,
     identify_from_bags,
@@ -72,6 +65,13 @@ from hvroc_ros.workflow import (
     synthesis_steps,
     synthesize_to_file,
 )
+from hvroc_ros.run.console import OperatorConsole
+from hvroc_ros.run.runner import run_session
+from hvroc_ros.run.spec import SessionSpec, check_spec
+from hvroc_ros.study.answers import answers_filename, read_answers, write_answers
+from hvroc_ros.study.forms import administer
+from hvroc_ros.study.report import write_report
+from hvroc_ros.study.simulated_answers import simulate_condition
 
 STATE_FILE = STUDY_STATE
 ASSISTED = ('high', 'low')
@@ -235,7 +235,7 @@ def check_study_spec(spec: StudySpec) -> None:
     ------
     SubjectFileError, StudyError
     """
-    from hvroc_ros.nodes.task_scheduler import build_schedule  # the node's own sequence rule
+    from hvroc_ros.task.node import build_schedule  # the node's own sequence rule
 
     if spec.transport == 'inprocess' and (not spec.sim_human or spec.display):
         raise StudyError(

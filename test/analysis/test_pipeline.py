@@ -92,7 +92,7 @@ def test_analyze_equals_an_independent_reading_and_agrees_with_the_core(human_ba
 def test_identify_synthesize_and_assisted_session(finished_study, tmp_path):
     # The shared study (test/shared_study.py) identified its participant from its human-only
     # bag and synthesised both gains with the functions `hvroc identify` and `hvroc synthesize`
-    # call (hvroc_ros.workflow); those commands' own runs: test_window_pilot.py (identify) and
+    # call (hvroc_ros.offline); those commands' own runs: test_window_pilot.py (identify) and
     # the test below (synthesize). Here: what they wrote, and an assisted session on it.
     out, printed = finished_study
     analysed = HUMAN_TRIALS // 2  # every other trial is the -0.12 -> +0.12 m reach

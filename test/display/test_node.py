@@ -32,8 +32,8 @@ from hvroc_ros import contract
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.display.node import NODE_NAME, PARAMETERS, SCENE_PARAMETERS, DisplayNode
 from hvroc_ros.display.scene import Block, SceneConfig, SceneError, world_to_px_x
-from hvroc_ros.nodes._params import node_defaults
-from hvroc_ros.nodes._ros import EVENTS_QOS, qos_profile
+from hvroc_ros.ros.messages import EVENTS_QOS, qos_profile
+from hvroc_ros.ros.params import node_defaults
 
 pytestmark = pytest.mark.ros
 

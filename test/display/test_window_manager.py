@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from hvroc_ros.analysis.recording import load_recording
 from hvroc_ros.display.break_screen import CAPTION, scene_config
 from hvroc_ros.display.scene import Palette
 from hvroc_ros.io.bag_reader import read_messages
 from hvroc_ros.io.node_config import node_defaults
-from hvroc_ros.session.analysis import load_recording
 from test.display.xvfb import (
     SCREEN,
     STALL_ERRORS,

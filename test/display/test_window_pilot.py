@@ -31,12 +31,12 @@ from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import String
 
 from hvroc_ros import contract
+from hvroc_ros.analysis.recording import load_recording
 from hvroc_ros.display.scene import Palette
 from hvroc_ros.io.bag_reader import load_metadata, read_messages
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.subject_file import load_subject
-from hvroc_ros.nodes._ros import EVENTS_QOS
-from hvroc_ros.session.analysis import load_recording
+from hvroc_ros.ros.messages import EVENTS_QOS
 from test.display.xvfb import STALL_ERRORS, find_window, screen_env, x_server, xdotool
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -13,7 +13,7 @@ import pytest
 from hvroc_ros.analysis.parity import ForceSeries, window_parity
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.robot.bridge import Bridge
-from hvroc_ros.robot.driver_emulator import EmulatedArm, EmulatorSettings
+from hvroc_ros.robot.emulator import EmulatedArm, EmulatorSettings
 from hvroc_ros.robot.model import flange_jacobian, load_iiwa14, start_configuration
 from hvroc_ros.robot.tracking import horizontal_task_axis
 from hvroc_ros.robot.wrench import damped_flange_wrench

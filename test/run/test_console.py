@@ -23,14 +23,14 @@ from hvroc_ros.core.isoc import IdentificationSettings
 from hvroc_ros.io.bag import bag_info
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.session_layout import run_paths
-from hvroc_ros.run.console import PLAIN_PERIOD_S, OperatorConsole
-from hvroc_ros.run.run_file import status_path
-from hvroc_ros.workflow import (
+from hvroc_ros.offline import (
     identification_steps,
     identify_from_bags,
     synthesis_steps,
     synthesize_to_file,
 )
+from hvroc_ros.run.console import PLAIN_PERIOD_S, OperatorConsole
+from hvroc_ros.run.run_file import status_path
 
 PANE = (120, 40)  # columns, rows of the tmux window: the panel is drawn for this width
 TRIALS = 100  # in-process lockstep: 15,000 steps, a few seconds, so several panel updates

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from test.session.test_session_e2e import read_bag
+from test.run.test_session_e2e import read_bag
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 # The two sessions started together overlap for most of their length at any count; their

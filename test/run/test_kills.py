@@ -22,6 +22,7 @@ from mcap_ros2.reader import read_ros2_messages
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
+from hvroc_ros import graph
 from hvroc_ros.io.bag import BagWriter, bag_info, needs_repair
 
 NODES = ('recorder', 'mass_damper_sim', 'sim_human', 'task_scheduler', 'hvroc_automation')
@@ -97,7 +98,7 @@ def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_pat
         time.sleep(0.02)
     time.sleep(1.0)  # about 1 s into stepping
     pids = node_processes(params)
-    module = f'hvroc_ros.nodes.{node}'
+    module = graph.node(node).module
     assert session.poll() is None and module in pids, 'the session ended before the kill'
     killed = time.monotonic()
     os.kill(pids[module], signal.SIGKILL)

@@ -14,7 +14,7 @@ from hvroc_ros.run.run_file import run_parameters
 from hvroc_ros.run.runner import last_error, node_environment
 from hvroc_ros.run.spec import SessionError, SessionSpec, check_spec
 from test.display.xvfb import NO_X_SERVER, screen_env
-from test.session.helpers import SUBJECT_FILE, other_subject, paper_subject, write_test_gains
+from test.helpers import SUBJECT_FILE, other_subject, paper_subject, write_test_gains
 
 REPO = Path(__file__).resolve().parents[2]
 

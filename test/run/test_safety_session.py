@@ -17,7 +17,7 @@ from mcap_ros2.reader import read_ros2_messages
 
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionSpec
-from test.session.helpers import write_test_gains
+from test.helpers import write_test_gains
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 LIMITS = {'max_human_force': 120.0, 'max_automation_force': 4.0, 'max_speed': 0.45,

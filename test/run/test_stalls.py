@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hvroc_ros.session.analysis import load_recording, trial_positions
+from hvroc_ros.analysis.recording import load_recording, trial_positions
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 STALL_S = 2.5
@@ -59,7 +59,7 @@ def stalled_session(out: Path, module: str, *mode: str, trials: int = 12):
 
 def test_a_stalled_recorder_loses_nothing_in_lockstep(tmp_path):
     code, output, report, recording = stalled_session(
-        tmp_path, 'hvroc_ros.nodes.recorder', trials=30  # 4,500 steps: still stepping at 4.5 s
+        tmp_path, 'hvroc_ros.recording.node', trials=30  # 4,500 steps: still stepping at 4.5 s
     )
     assert code == 0, output
     assert report['follower_stalls'] >= 1  # the sim waited for it
@@ -69,7 +69,7 @@ def test_a_stalled_recorder_loses_nothing_in_lockstep(tmp_path):
 
 def test_a_stalled_recorder_in_realtime_marks_the_trials_it_lost(tmp_path):
     code, output, report, recording = stalled_session(
-        tmp_path, 'hvroc_ros.nodes.recorder', '--realtime', trials=6
+        tmp_path, 'hvroc_ros.recording.node', '--realtime', trials=6
     )
     lost = report['steps'] + 1 - len(recording.states)
     run = json.loads((tmp_path / 'sub-P01' / 'ses-01' / 'session.json').read_text())['runs'][0]
@@ -97,7 +97,7 @@ def test_a_stalled_recorder_in_realtime_marks_the_trials_it_lost(tmp_path):
 def test_a_stalled_participant_spoils_trials_not_the_block(tmp_path):
     """A 2.5 s stop of the participant mid-block: its trials are marked, topped up, left out."""
     code, output, report, recording = stalled_session(
-        tmp_path, 'hvroc_ros.nodes.sim_human', '--realtime'
+        tmp_path, 'hvroc_ros.human.node', '--realtime'
     )
     invalid = recording.invalid
     assert report['finished'] and invalid, 'the stall hit no trial'
@@ -141,7 +141,7 @@ def test_a_stalled_participant_spoils_trials_not_the_block(tmp_path):
 
 def test_a_stalled_sim_in_realtime_ends_with_a_timing_warning_and_its_telemetry(tmp_path):
     code, output, report, _ = stalled_session(
-        tmp_path, 'hvroc_ros.nodes.mass_damper_sim', '--realtime', trials=6
+        tmp_path, 'hvroc_ros.sim.node', '--realtime', trials=6
     )
     timing, steps = report['timing'], report['steps']
     period_ms = report['dt'] * 1e3

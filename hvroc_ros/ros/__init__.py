@@ -1,0 +1,1 @@
+"""rclpy plumbing shared by every node."""

@@ -1,0 +1,188 @@
+"""The contract in rclpy terms: topic names, QoS profiles, stamps and the message builders."""
+
+import struct
+from collections.abc import Callable
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from rclpy.node import Node
+from rclpy.qos import (
+    QoSDurabilityPolicy,
+    QoSHistoryPolicy,
+    QoSProfile,
+    QoSReliabilityPolicy,
+)
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
+
+from hvroc_ros import contract
+from hvroc_ros.trial.events import InvalidTrials, TrialClock, take_event
+
+STATE_TOPIC = contract.STATE.name
+
+HUMAN_WRENCH_TOPIC = contract.HUMAN_WRENCH.name
+
+AUTOMATION_WRENCH_TOPIC = contract.AUTOMATION_WRENCH.name
+
+TARGET_TOPIC = contract.TARGET.name
+
+EVENTS_TOPIC = contract.EVENTS.name
+
+PROGRESS_TOPIC = contract.PROGRESS.name
+
+JOINT_NAME = contract.JOINT_NAME
+
+WORLD_FRAME = contract.WORLD_FRAME
+
+NS_PER_S = contract.NS_PER_S
+
+CONTRACT_TYPES = {topic.name: topic.type for topic in contract.SESSION_TOPICS}
+
+
+def qos_profile(qos: contract.Qos) -> QoSProfile:
+    """Return the rclpy profile of a contract QoS (KEEP_LAST)."""
+    return QoSProfile(
+        history=QoSHistoryPolicy.KEEP_LAST,
+        depth=qos.depth,
+        reliability=QoSReliabilityPolicy[qos.reliability.upper()],
+        durability=QoSDurabilityPolicy[qos.durability.upper()],
+    )
+
+
+STREAM_QOS = qos_profile(contract.STREAM_QOS)
+
+EVENTS_QOS = qos_profile(contract.EVENTS_QOS)
+
+LATCHED_QOS = qos_profile(contract.LATCHED_QOS)
+
+
+class InvalidTrialReporter:
+    """Publishes a node's own events: ``invalid`` ones, and the sim's ``safety`` ones.
+
+    ``invalid`` events come from :class:`hvroc_ros.trial.events.InvalidTrials`.
+
+    The publisher is created at the first event, not before: the node's own events subscription
+    would otherwise count it as the scheduler in the start-up wait. Events are latched, so the
+    recorder gets one published before it has matched the new publisher.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.trials = InvalidTrials(node.get_name())
+        self.pub = None
+
+    def take_event(self, clock: TrialClock, text: str, error: Callable[[str], None]) -> None:
+        """Take one event message into ``clock``; mark the trials it refused.
+
+        A refused announcement spoils its trial only: a warning and the trial marked invalid.
+        Any other problem with the message is not trial-bound and goes to ``error``.
+        """
+        problem = take_event(clock, text)
+        refused, clock.refused = clock.refused, []
+        if problem and refused:
+            self.node.get_logger().warning(problem)
+        elif problem:
+            error(problem)
+        for trial in refused:
+            self.mark(trial, f'announcement refused: {problem}')
+
+    def mark(self, trial: int, reason: str) -> None:
+        """Report ``trial`` as invalid, once."""
+        text = self.trials.mark(trial, reason)
+        if text is not None:
+            self.publish(text)
+
+    def publish(self, text: str) -> None:
+        """Publish one event of this node (``invalid``, or the sim's ``safety``)."""
+        if self.pub is None:
+            self.pub = self.node.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
+        self.pub.publish(String(data=text))
+
+
+# The session's own nodes were matched a moment ago; their names follow within about a second.
+NAME_DISCOVERY_TIMEOUT_S = 5.0
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """Return a builtin_interfaces/Time as integer ns."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def cdr_header_stamp_ns(data: bytes) -> int:
+    """Return header.stamp [ns] of a serialised message that starts with a std_msgs/Header.
+
+    CDR: a 4-byte encapsulation header (byte 1: 0 big, 1 little endian), then int32 sec and
+    uint32 nanosec.
+    """
+    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return sec * NS_PER_S + nanosec
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Return integer ns as a builtin_interfaces/Time."""
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def state_message(stamp_ns: int, p: float, v: float, f: float) -> JointState:
+    """Build the ``/hvroc/state`` message."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.name = [JOINT_NAME]
+    msg.position = [float(p)]
+    msg.velocity = [float(v)]
+    msg.effort = [float(f)]
+    return msg
+
+
+def read_state(msg: JointState) -> tuple[int, float, float, float]:
+    """Return (stamp ns, p, v, f) of a state message.
+
+    Raises
+    ------
+    ValueError
+        If position, velocity or effort does not hold exactly one value.
+    """
+    if not (len(msg.position) == len(msg.velocity) == len(msg.effort) == 1):
+        raise ValueError(
+            'state: expected one position, velocity and effort, got '
+            f'{len(msg.position)}, {len(msg.velocity)}, {len(msg.effort)}'
+        )
+    return stamp_to_ns(msg.header.stamp), msg.position[0], msg.velocity[0], msg.effort[0]
+
+
+def wrench_message(stamp_ns: int, force_x: float) -> WrenchStamped:
+    """Build a force message (force.x [N], world frame)."""
+    msg = WrenchStamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.wrench.force.x = float(force_x)
+    return msg
+
+
+def read_wrench(msg: WrenchStamped) -> tuple[int, float]:
+    """Return (stamp ns, force.x) of a force message."""
+    return stamp_to_ns(msg.header.stamp), msg.wrench.force.x
+
+
+def target_message(stamp_ns: int, target: float) -> PointStamped:
+    """Build the active-target message (point.x [m])."""
+    msg = PointStamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.point.x = float(target)
+    return msg
+
+
+def progress_message(stamp_ns: int, node_name: str) -> Header:
+    """Build a follower's progress report."""
+    return Header(stamp=ns_to_stamp(stamp_ns), frame_id=node_name)
+
+
+def event_message(text: str) -> String:
+    """Wrap one JSON event."""
+    return String(data=text)
+
+
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # what rmw reports before a node's name is discovered

@@ -1,0 +1,115 @@
+"""Shared by test/session and test/nodes: the paper subject, a test gains file, a pure loop."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from hvroc_ros.automation.controller import TrialAutomation
+from hvroc_ros.contract import decode_event, dt_to_ns, encode_event
+from hvroc_ros.core.automation import (
+    AutomationGains,
+    automation_estimator,
+    automation_lqr,
+)
+from hvroc_ros.core.human import HumanModel, SubjectParameters, solve_human
+from hvroc_ros.human.participant import HumanSide, SimulatedParticipant
+from hvroc_ros.io.gains_file import save_gains
+from hvroc_ros.io.paths import config_file
+from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.sim.plant import SplitForcePlant
+from hvroc_ros.task.schedule import EventCursor, ScheduleConfig, TaskSchedule
+from hvroc_ros.trial.events import TrialClock
+
+SUBJECT_FILE = config_file('subject_paper.yaml')
+# Fixed automation weights for tests (no synthesis needed): running (q_p, q_v), terminal.
+RUNNING_WEIGHTS = (1e6, 0.0)
+TERMINAL_WEIGHTS = (1e8, 1e5)
+MEASUREMENT_STD = (1e-4, 1e-3)  # m, m/s: the automation estimator's assumed sensor noise
+
+
+def paper_subject() -> SubjectParameters:
+    return load_subject(SUBJECT_FILE).subject
+
+
+def fixed_weight_gains(model: HumanModel) -> AutomationGains:
+    """Automation gains from fixed weights (automation_lqr + automation_estimator)."""
+    L_A = automation_lqr(model.plant, RUNNING_WEIGHTS, TERMINAL_WEIGHTS, model.subject.horizon)
+    K_A = automation_estimator(
+        model.plant, model.problem, model.solution.L, model.moments, np.array(MEASUREMENT_STD)
+    )
+    return AutomationGains(L_A, K_A, model.solution.L)
+
+
+def write_test_gains(
+    path: Path, subject: SubjectParameters | None = None, variability: str | None = 'low'
+) -> Path:
+    """Save test gains made for ``subject`` (default the paper's) to ``path``."""
+    subject = subject or paper_subject()
+    metadata = {} if variability is None else {'variability': variability}
+    save_gains(path, fixed_weight_gains(solve_human(subject)), subject, metadata)
+    return path
+
+
+def other_subject() -> SubjectParameters:
+    """A subject that differs from the paper's in its effort weight only."""
+    subject = paper_subject()
+    return replace(subject, R=subject.R * 2)
+
+
+def pure_session(
+    model: HumanModel,
+    gains: AutomationGains | None,
+    n_trials: int,
+    seed: int,
+    hold: float = 0.05,
+    force_limit: float = 500.0,
+) -> tuple[list, np.ndarray, dict]:
+    """The node logic of one lockstep session without ROS: returns trials, p (n, N), states."""
+    subject = model.subject
+    targets = [0.12 if j % 2 == 0 else -0.12 for j in range(n_trials)]
+    schedule = TaskSchedule(
+        ScheduleConfig(
+            targets,
+            -0.12,
+            subject.horizon,
+            subject.dt,
+            hold=hold,
+            condition='low' if gains else 'human',
+        )
+    )
+    cursor = EventCursor(schedule, 0)
+    sim_clock, human_clock, auto_clock = (TrialClock(subject.dt) for _ in range(3))
+    plant = SplitForcePlant(
+        model.plant, -0.12, (subject.sigma[0], subject.sigma[1]), np.random.default_rng([seed, 1])
+    )
+    human = HumanSide(
+        SimulatedParticipant(model, np.random.default_rng([seed, 2])),
+        human_clock,
+        reset_at_start=True,
+    )
+    automation = TrialAutomation(model.plant, gains, auto_clock, force_limit)
+    dt_ns = dt_to_ns(subject.dt)
+    states = {}
+    k = 0
+    while True:
+        stamp = k * dt_ns
+        for phase, fields in cursor.due(k):
+            event = decode_event(encode_event(phase, fields))
+            for clock in (sim_clock, human_clock, auto_clock):
+                clock.add(event)
+        sim_clock.observe(stamp)
+        states[stamp] = (plant.p, plant.v, plant.effort)
+        if sim_clock.is_finished(stamp):
+            break
+        f_H = human.on_state(stamp, plant.p, plant.v, plant.effort)
+        u_A = automation.on_state(stamp, plant.p, plant.v)
+        where = sim_clock.locate(stamp)
+        plant.step(u_A, f_H, noisy=where is not None and where.t < where.trial.samples - 1)
+        starting = sim_clock.starting_at(stamp + dt_ns)
+        if starting is not None:
+            plant.reset(starting.start)
+        k += 1
+    trials = [t for t in schedule.trials() if t.analysed]
+    p = np.array([[states[t.due_ns + i * dt_ns][0] for i in range(t.samples)] for t in trials])
+    return trials, p - p[:, :1], states
