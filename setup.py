@@ -47,7 +47,7 @@ setup(
             'driver_emulator = hvroc_ros.robot.emulator_node:main',
             'iiwa_admittance_bridge = hvroc_ros.robot.bridge_node:main',
             'hvroc_display = hvroc_ros.display.node:main',
-            'hvroc_questionnaire = hvroc_ros.commands.questionnaire:main',
+            'hvroc_questionnaire = hvroc_ros.cli:questionnaire_main',
         ],
     },
 )

@@ -12,7 +12,7 @@ Per bag and rate, three child processes, each from a cold start:
 
 - ``bare``: ``wait_until`` over the precomputed deadlines (no ROS, no bag reading);
 - ``read``: the same loop fed by ``BagSource.messages`` (bag reading, no ROS);
-- ``replay``: ``python -m hvroc_ros.commands.replay`` with this process subscribed to
+- ``replay``: ``python -m hvroc_ros replay`` with this process subscribed to
   /hvroc/state (publisher-side lateness from its summary line, plus receive intervals here).
 
 Lateness = time the loop reached the deadline minus the deadline. Receive intervals (from the
@@ -142,7 +142,7 @@ def run_replay(bag, rate):
         )
     env = dict(os.environ, PYTHONPATH=str(REPO))
     child_process = subprocess.Popen(
-        [sys.executable, '-m', 'hvroc_ros.commands.replay', str(bag), '--rate', str(rate),
+        [sys.executable, '-m', 'hvroc_ros', 'replay', str(bag), '--rate', str(rate),
          '--delay', '10'],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )

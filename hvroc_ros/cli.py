@@ -46,5 +46,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     return args.run(args)
 
 
+def questionnaire_main() -> int:
+    """Console script ``hvroc_questionnaire``, the same as ``hvroc questionnaire``."""
+    return main(['questionnaire', *sys.argv[1:]])
+
+
 if __name__ == '__main__':
     sys.exit(main())

@@ -228,7 +228,7 @@ def test_a_missing_required_option_and_an_unknown_command_fail(parser):
 
 
 def test_the_sample_parameter_file_of_the_lab_day_loads(tmp_path):
-    from hvroc_ros.io.params_file import load_params_file
+    from hvroc_ros.run.params_file import load_params_file
 
     text = (DOCS / 'lab_day.md').read_text(encoding='utf-8')
     blocks = re.findall(r'```yaml\n(.*?)```', text, flags=re.DOTALL)

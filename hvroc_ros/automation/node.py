@@ -82,7 +82,7 @@ class HvrocAutomation(StateAnswerer):
         if problem:
             self._error(problem)
         self.get_logger().info(f'subject {path}; gains: {description}')
-        self.side = TrialAutomation(
+        self.agent = TrialAutomation(
             build_plant(subject.plant), gains, TrialClock(subject.dt, self.params['condition']),
             self.params['force_limit'],
         )
@@ -91,7 +91,7 @@ class HvrocAutomation(StateAnswerer):
     @property
     def active(self) -> bool:
         """True if gains are loaded (the output can be non-zero)."""
-        return self.side.gains is not None
+        return self.agent.gains is not None
 
 
 def main(args: list[str] | None = None) -> None:

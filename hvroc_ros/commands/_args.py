@@ -17,9 +17,9 @@ from typing import Any, NoReturn, TypeVar
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.graph import PILOT_INPUTS
 from hvroc_ros.io.hvroc_config import MAX_SEED
-from hvroc_ros.io.params_file import ParamsFileError, load_params_file
 from hvroc_ros.io.session_layout import LayoutError, validate_pseudonym
 from hvroc_ros.io.subject_file import MAX_HORIZON, check_horizon
+from hvroc_ros.run.params_file import ParamsFileError, load_params_file
 from hvroc_ros.run.spec import TRANSPORTS
 
 T = TypeVar('T')

@@ -7,7 +7,7 @@ holds whether it is called by ``hvroc``, by ``python -m hvroc_ros.commands.<name
 import argparse
 import functools
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -58,10 +58,3 @@ def output_root(path: Path) -> Iterator[Path]:
             except OSError:  # something was written into it: keep it and its parents
                 break
         raise
-
-
-def run_alone(name: str, argv: Sequence[str] | None = None) -> int:
-    """Run subcommand ``name`` as ``hvroc name ...`` (for ``python -m`` of a command module)."""
-    from hvroc_ros.cli import main  # the cli imports the command modules
-
-    return main([name, *(sys.argv[1:] if argv is None else argv)])

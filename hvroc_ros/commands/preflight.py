@@ -8,11 +8,9 @@ in force; the record goes to DIR/preflight/.
 """
 
 import argparse
-import sys
-from collections.abc import Sequence
 
 from hvroc_ros.commands._args import NEW_FOLDERS, add_driver_options, add_option, add_subcommand
-from hvroc_ros.commands._run import command, output_root, run_alone
+from hvroc_ros.commands._run import command, output_root
 from hvroc_ros.graph import DISPLAY_MODES
 
 
@@ -63,11 +61,3 @@ def run(args: argparse.Namespace) -> int:
     print(result.verdict)
     return 0 if result.go else 1
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Standalone entry point (``python -m hvroc_ros.commands.preflight``)."""
-    return run_alone('preflight', argv)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -7,13 +7,12 @@ nothing. Also a console script of its own, so that a questionnaire station needs
 
 import argparse
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from hvroc_ros.commands._args import add_subcommand, seed
-from hvroc_ros.commands._run import command, run_alone
+from hvroc_ros.commands._run import command
 from hvroc_ros.study.answers import write_answers
 from hvroc_ros.study.forms import administer
 from hvroc_ros.study.simulated_answers import simulate_condition
@@ -61,11 +60,3 @@ def run(args: argparse.Namespace) -> int:
     print(f'\nwrote {path}\nscores: {scores}')
     return 0
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Console script ``hvroc_questionnaire`` (``python -m hvroc_ros.commands.questionnaire``)."""
-    return run_alone('questionnaire', argv)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

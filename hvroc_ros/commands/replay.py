@@ -8,11 +8,9 @@ them as if live. For human topics only (to drive a running automation node, whic
 """
 
 import argparse
-import sys
-from collections.abc import Sequence
 
 from hvroc_ros.commands._args import add_subcommand, from_args
-from hvroc_ros.commands._run import command, run_alone
+from hvroc_ros.commands._run import command
 from hvroc_ros.replay.schedule import (
     DEFAULT_CLOCK_HZ,
     MAX_CLOCK_HZ,
@@ -64,11 +62,3 @@ def run(args: argparse.Namespace) -> int:
     print(report.summary(), flush=True)
     return 0
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``hvroc replay`` on its own (``python -m hvroc_ros.commands.replay BAG ...``)."""
-    return run_alone('replay', argv)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -7,7 +7,6 @@ lockstep only), record it as a rosbag2 bag and print a one-line summary.
 
 import argparse
 import sys
-from collections.abc import Sequence
 
 from hvroc_ros.commands._args import (
     NEW_FOLDERS,
@@ -19,7 +18,7 @@ from hvroc_ros.commands._args import (
     positive_float,
     positive_int,
 )
-from hvroc_ros.commands._run import command, output_root, run_alone
+from hvroc_ros.commands._run import command, output_root
 from hvroc_ros.contract import CONDITIONS
 from hvroc_ros.graph import DISPLAY_MODES, default_display
 from hvroc_ros.run.console import OperatorConsole, output_mode
@@ -160,11 +159,3 @@ def run(args: argparse.Namespace) -> int:
     print(result.summary)
     return 0 if result.ok else 1
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Standalone entry point (``python -m hvroc_ros.commands.session``)."""
-    return run_alone('session', argv)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -89,24 +89,24 @@ def build_plant(parameters: PlantParameters | None = None) -> Plant:
     Plant
         Frozen matrices; see :class:`Plant` for shapes.
     """
-    prm = parameters or PlantParameters()
-    dt = prm.dt
+    params = parameters or PlantParameters()
+    dt = params.dt
     A = np.eye(N_STATES)
     A[P, V] = dt
-    A[V, V] = 1.0 - dt * prm.damping / prm.mass
-    A[V, F] = dt / prm.mass
-    A[F, F] = 1.0 - dt / prm.tau2
-    A[F, G] = dt / prm.tau2
-    A[G, G] = 1.0 - dt / prm.tau1
+    A[V, V] = 1.0 - dt * params.damping / params.mass
+    A[V, F] = dt / params.mass
+    A[F, F] = 1.0 - dt / params.tau2
+    A[F, G] = dt / params.tau2
+    A[G, G] = 1.0 - dt / params.tau1
     B_H = np.zeros((N_STATES, 1))
-    B_H[G, 0] = dt / prm.tau1
+    B_H[G, 0] = dt / params.tau1
     B_A = np.zeros((N_STATES, 1))
     B_A[F, 0] = 1.0
     H_H = np.eye(3, N_STATES)
     H_A = np.eye(2, N_STATES)
     for matrix in (A, B_H, B_A, H_H, H_A):
         matrix.setflags(write=False)
-    return Plant(prm, A, B_H, B_A, H_H, H_A)
+    return Plant(params, A, B_H, B_A, H_H, H_A)
 
 
 def error_coordinates() -> np.ndarray:

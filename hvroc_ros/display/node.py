@@ -45,7 +45,6 @@ from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import Executor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
@@ -64,6 +63,7 @@ from hvroc_ros.display.scene import (
 )
 from hvroc_ros.io.files import private_dir, write_json
 from hvroc_ros.io.node_config import read_instructions
+from hvroc_ros.ros.bus import BusNode, NodeBase
 from hvroc_ros.ros.messages import EVENTS_QOS, qos_profile, wrench_message
 from hvroc_ros.ros.params import Param, declare_parameters, log_parameters
 from hvroc_ros.ros.spin import run_node, stop_on_signals
@@ -104,7 +104,7 @@ PARAMETERS = (
 )
 
 
-class DisplayNode(Node):
+class DisplayNode(NodeBase):
     """Falling-block participant display (see the module docstring for its topics).
 
     Raises
@@ -118,7 +118,7 @@ class DisplayNode(Node):
         try:
             self._setup()
         except Exception:
-            Node.destroy_node(self)  # no display yet; free the node's handles, then re-raise
+            NodeBase.destroy_node(self)  # no display yet; free the node's handles, then re-raise
             raise
 
     def _setup(self) -> None:
@@ -315,7 +315,7 @@ class DisplayNode(Node):
         super().destroy_node()
 
 
-def _render(node: Node, executor: Executor) -> bool:
+def _render(node: BusNode, executor: Executor) -> bool:
     """Drive the display: SIGINT/SIGTERM end the loop between frames; a second one interrupts.
 
     :func:`~hvroc_ros.ros.spin.stop_on_signals` replaces rclpy's handlers, so the context is

@@ -54,7 +54,7 @@ class SimHuman(StateAnswerer):
             f'LQS solved in {model.solution.iterations} iterations'
         )
         rng = np.random.default_rng([self.params['seed'], RNG_STREAM])
-        self.side = HumanSide(
+        self.agent = HumanSide(
             SimulatedParticipant(model, rng),
             TrialClock(subject.dt, self.params['condition']),
             reset_at_start=self.params['reset_at_trial_start'],

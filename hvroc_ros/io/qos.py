@@ -16,7 +16,7 @@ writes each offered profile as a mapping with string enums and ``{sec, nsec}`` d
       liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
       avoid_ros_namespace_conventions: false
 
-rclpy is imported lazily, inside :func:`qos_to_rclpy` only, so this module works without ROS.
+No rclpy here: :func:`hvroc_ros.ros.messages.qos_to_rclpy` makes the rclpy profile.
 """
 
 from collections.abc import Mapping, Sequence
@@ -58,7 +58,8 @@ def _time_from_ns(nanoseconds: int) -> QosTime:
     return QosTime(sec, nsec)
 
 
-def _time_to_ns(value: QosTime) -> int:
+def time_to_ns(value: QosTime) -> int:
+    """Return a rosbag2 duration in nanoseconds, infinite capped as rosbag2 writes it."""
     return min(value.sec * NS_PER_S + value.nsec, DURATION_INFINITE_NS)
 
 
@@ -177,43 +178,6 @@ def qos_from_rclpy(profile: Any) -> Qos:
         )
     except (AttributeError, ValueError, TypeError) as exc:
         raise QosError(f'cannot convert {profile!r} to a rosbag2 QoS entry: {exc!r}') from None
-
-
-def qos_to_rclpy(qos: Qos, *, default_depth: int = DEFAULT_DEPTH) -> Any:
-    """Convert ``Qos`` to an ``rclpy.qos.QoSProfile`` (imports rclpy).
-
-    A history that discovery reported as ``unknown`` (with depth 0) or ``system_default`` becomes
-    KEEP_LAST ``default_depth``, as rosbag2 playback does (``Rosbag2QoS::default_history``); an
-    ``unknown`` liveliness becomes ``system_default``. Durations are copied, infinite included.
-    """
-    from rclpy.duration import Duration
-    from rclpy.qos import (
-        DurabilityPolicy,
-        HistoryPolicy,
-        LivelinessPolicy,
-        QoSProfile,
-        ReliabilityPolicy,
-    )
-
-    history, depth = HistoryPolicy(qos.history.value), int(qos.depth)
-    if qos.history in (QosHistory.UNKNOWN, QosHistory.SYSTEM_DEFAULT) or (
-        qos.history == QosHistory.KEEP_LAST and depth <= 0
-    ):
-        history, depth = HistoryPolicy.KEEP_LAST, default_depth
-    liveliness = qos.liveliness
-    if liveliness in (QosLiveliness.UNKNOWN, QosLiveliness.MANUAL_BY_NODE):
-        liveliness = QosLiveliness.SYSTEM_DEFAULT
-    return QoSProfile(
-        history=history,
-        depth=depth,
-        reliability=ReliabilityPolicy(qos.reliability.value),
-        durability=DurabilityPolicy(qos.durability.value),
-        deadline=Duration(nanoseconds=_time_to_ns(qos.deadline)),
-        lifespan=Duration(nanoseconds=_time_to_ns(qos.lifespan)),
-        liveliness=LivelinessPolicy(liveliness.value),
-        liveliness_lease_duration=Duration(nanoseconds=_time_to_ns(qos.liveliness_lease_duration)),
-        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions),
-    )
 
 
 def default_qos() -> Qos:

@@ -23,15 +23,15 @@ import time
 from typing import Any
 
 import rclpy
-from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Header, String
 
 from hvroc_ros.contract import dt_to_ns
 from hvroc_ros.io.bag import BagError, BagWriter
-from hvroc_ros.io.qos import qos_from_rclpy, qos_to_rclpy, subscription_qos
+from hvroc_ros.io.qos import qos_from_rclpy, subscription_qos
 from hvroc_ros.io.status_file import StatusFile
+from hvroc_ros.ros.bus import NodeBase
 from hvroc_ros.ros.messages import (
     CONTRACT_TYPES,
     EVENTS_TOPIC,
@@ -42,6 +42,7 @@ from hvroc_ros.ros.messages import (
     InvalidTrialReporter,
     cdr_header_stamp_ns,
     progress_message,
+    qos_to_rclpy,
 )
 from hvroc_ros.ros.params import Param, declare_parameters, log_parameters
 from hvroc_ros.ros.spin import run_node, spin_forever
@@ -103,7 +104,7 @@ def _custom_data(text: str) -> dict[str, str]:
     return out
 
 
-class Recorder(Node):
+class Recorder(NodeBase):
     """The recorder node; the bag is open from construction until :meth:`destroy_node`."""
 
     def __init__(self, **node_kwargs: object) -> None:

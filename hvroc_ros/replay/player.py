@@ -30,7 +30,6 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 from hvroc_ros.contract import NS_PER_S
-from hvroc_ros.io.qos import qos_to_rclpy
 from hvroc_ros.replay.schedule import (
     CLOCK_TOPIC,
     LATE_THRESHOLD_NS,
@@ -46,6 +45,7 @@ from hvroc_ros.replay.schedule import (
     with_clock,
 )
 from hvroc_ros.replay.source import BagSource
+from hvroc_ros.ros.messages import qos_to_rclpy
 
 MATCH_POLL_S = 0.01  # period [s] of the matched-subscription check during the delay
 # Fast DDS matches the two ends of a topic one at a time: a subscriber can still be matching the

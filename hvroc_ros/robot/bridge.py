@@ -483,15 +483,15 @@ class BiasMeter:
         )
 
 
-def axis_speed(prm: Mapping[str, Any]) -> float:
+def axis_speed(params: Mapping[str, Any]) -> float:
     """Return the bridge's largest commanded flange speed [m/s]: a driver's is its own."""
     # A driver's joints are limited for real: config/robot.yaml says why 0.5 m/s.
-    driver = prm['input_kind'] != 'joint_states'
-    return prm['driver_max_axis_speed' if driver else 'max_axis_speed']
+    driver = params['input_kind'] != 'joint_states'
+    return params['driver_max_axis_speed' if driver else 'max_axis_speed']
 
 
-def bridge_from_parameters(robot: RobotModel, prm: Mapping[str, Any]) -> Bridge:
-    """Return the bridge that the ``iiwa_admittance_bridge`` parameters ``prm`` describe.
+def bridge_from_parameters(robot: RobotModel, params: Mapping[str, Any]) -> Bridge:
+    """Return the bridge that the ``iiwa_admittance_bridge`` parameters ``params`` describe.
 
     The node's and preflight's (which measures the rest bias and the start pose as the bridge
     will see them).
@@ -502,20 +502,20 @@ def bridge_from_parameters(robot: RobotModel, prm: Mapping[str, Any]) -> Bridge:
         A bad or singular start pose, a task direction that is not a horizontal 3-vector.
     """
     q0 = start_configuration(
-        robot, prm['start_positions'], sigma_min_threshold=prm['sigma_min_threshold']
+        robot, params['start_positions'], sigma_min_threshold=params['sigma_min_threshold']
     )
     axis = horizontal_task_axis(
-        robot, robot.create_data(), q0, unit_direction(prm['task_direction'], 'task_direction')
+        robot, robot.create_data(), q0, unit_direction(params['task_direction'], 'task_direction')
     )
-    tolerance = prm['ik_tolerance']
+    tolerance = params['ik_tolerance']
     settings = BridgeSettings(
-        sigma_min_threshold=prm['sigma_min_threshold'],
-        force_dead_band=prm['force_dead_band'],
-        torque_dead_band=prm['torque_dead_band'],
-        axis_limit=prm['axis_limit'],
-        max_axis_step=axis_speed(prm) * prm['dt'],
+        sigma_min_threshold=params['sigma_min_threshold'],
+        force_dead_band=params['force_dead_band'],
+        torque_dead_band=params['torque_dead_band'],
+        axis_limit=params['axis_limit'],
+        max_axis_step=axis_speed(params) * params['dt'],
         ik=IKSettings(
-            max_iterations=prm['ik_max_iterations'],
+            max_iterations=params['ik_max_iterations'],
             position_tolerance=tolerance,
             orientation_tolerance=tolerance,
         ),

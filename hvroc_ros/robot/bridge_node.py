@@ -86,7 +86,6 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -102,6 +101,7 @@ from hvroc_ros.robot.bridge import (
 )
 from hvroc_ros.robot.node_base import DRIVER_PARAMETERS, DT_PARAMETER, ROBOT_PARAMETERS, RobotNode
 from hvroc_ros.robot.wrench import WrenchQuality
+from hvroc_ros.ros.bus import PublisherPort
 from hvroc_ros.ros.messages import read_state, stamp_to_ns, wrench_message
 from hvroc_ros.ros.params import RT_PRIO, Param
 from hvroc_ros.ros.spin import (
@@ -229,18 +229,18 @@ def lbr_state_type() -> type:
 class IiwaAdmittanceBridge(RobotNode):
     """The admittance bridge node; call :meth:`connect` with its executor, then spin."""
 
-    GOING_ON = 'following'
+    ON_STARTUP_TIMEOUT = 'following'
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, PARAMETERS, **node_kwargs)
-        prm, robot = self.params, self.robot
-        self.separate_input = prm['input_kind'] != 'joint_states'
-        self.axis_speed = axis_speed(prm)
+        params, robot = self.params, self.robot
+        self.separate_input = params['input_kind'] != 'joint_states'
+        self.axis_speed = axis_speed(params)
         self.last_command_ns: int | None = None  # when the newest command was computed
-        self.bridge = bridge_from_parameters(robot, prm)
+        self.bridge = bridge_from_parameters(robot, params)
         axis = self.bridge.axis
-        self.order = JointOrder(prm['driver_joint_names'] or robot.joint_names)
-        self.on_joint_states = prm['command_on'] == 'joint_states'
+        self.order = JointOrder(params['driver_joint_names'] or robot.joint_names)
+        self.on_joint_states = params['command_on'] == 'joint_states'
         # A driver's joint states give q only; the force comes on input_topic at the newest q.
         self.newest_q: np.ndarray | None = None
         self.input_sub = None
@@ -256,26 +256,26 @@ class IiwaAdmittanceBridge(RobotNode):
         self.get_logger().info(
             f'{robot.name}: flange {robot.ee_frame}, task axis through '
             f'{np.round(axis.origin, 6).tolist()} m along {axis.direction.tolist()}, commands '
-            f'on each {prm["command_on"].replace("_", " ")}'
+            f'on each {params["command_on"].replace("_", " ")}'
         )
         self.wrench_pub = self._stream_publisher(WrenchStamped, 'human_wrench_topic')
         self.command_pub = self._arm_publisher(Float64MultiArray, 'command_topic')
-        self.quality = WrenchQuality(prm['sigma_min_threshold'])
-        if prm['diagnostics_period'] > 0:
+        self.quality = WrenchQuality(params['sigma_min_threshold'])
+        if params['diagnostics_period'] > 0:
             self.diagnostics_pub = self.create_publisher(
                 DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_DEPTH
             )
-            self.create_timer(prm['diagnostics_period'], self._publish_diagnostics)
+            self.create_timer(params['diagnostics_period'], self._publish_diagnostics)
         self.state_sub = None
         self.joint_states_sub = None
         self.meter: BiasMeter | None = None  # during the zeroing phase only
         self.force_bias: dict[str, Any] | None = None
 
-    def _outputs(self) -> list[tuple[Publisher, int, str]]:
-        prm = self.params
+    def _outputs(self) -> list[tuple[PublisherPort, int, str]]:
+        params = self.params
         return [
-            (self.wrench_pub, prm['min_wrench_subscribers'], prm['human_wrench_topic']),
-            (self.command_pub, prm['min_command_subscribers'], prm['command_topic']),
+            (self.wrench_pub, params['min_wrench_subscribers'], params['human_wrench_topic']),
+            (self.command_pub, params['min_command_subscribers'], params['command_topic']),
         ]
 
     def _subscribe_input(self) -> Any:
@@ -330,10 +330,10 @@ class IiwaAdmittanceBridge(RobotNode):
             self._zero(executor)
         matched = super().connect(executor)
         if self.separate_input:
-            prm = self.params
+            params = self.params
             self._wait_for_driver(executor, [
-                (self.joint_states_sub, prm['joint_states_topic']),
-                (self.input_sub, prm['input_topic']),
+                (self.joint_states_sub, params['joint_states_topic']),
+                (self.input_sub, params['input_topic']),
             ])
         return matched
 
@@ -343,26 +343,27 @@ class IiwaAdmittanceBridge(RobotNode):
         On subscriptions of the phase's own, before any to the state exists: the sim, which
         waits for the bridge's, does not step meanwhile.
         """
-        prm = self.params
+        params = self.params
         joint_states = self._arm_subscription(
             JointState, 'joint_states_topic', self._on_rest_joint_state
         )
         forces = self._subscribe_input()
         self._wait_for_driver(
-            executor, [(joint_states, prm['joint_states_topic']), (forces, prm['input_topic'])]
+            executor,
+            [(joint_states, params['joint_states_topic']), (forces, params['input_topic'])],
         )
-        kind = 'wrench' if prm['input_kind'] == 'wrench' else 'joint_torques'
-        self.meter = BiasMeter(self.bridge, kind, prm['wrench_frame'])
+        kind = 'wrench' if params['input_kind'] == 'wrench' else 'joint_torques'
+        self.meter = BiasMeter(self.bridge, kind, params['wrench_frame'])
         started = time.monotonic()
         spin_until(
-            executor, lambda: time.monotonic() - started >= prm['zero_duration'], poll_s=0.02
+            executor, lambda: time.monotonic() - started >= params['zero_duration'], poll_s=0.02
         )
         meter, self.meter = self.meter, None
         self.destroy_subscription(joint_states)
         self.destroy_subscription(forces)
         if meter.samples < MIN_BIAS_SAMPLES:
             self._error(
-                f'zeroing: {meter.samples} force inputs in {prm["zero_duration"]} s (need '
+                f'zeroing: {meter.samples} force inputs in {params["zero_duration"]} s (need '
                 f'{MIN_BIAS_SAMPLES}); the force estimate is not zeroed'
             )
             return
@@ -372,21 +373,21 @@ class IiwaAdmittanceBridge(RobotNode):
             self._error(f'zeroing: {error}; the force estimate is not zeroed')
             return
         self.bridge.set_bias(bias)
-        self.force_bias = {**bias.as_record(), 'duration': prm['zero_duration']}
+        self.force_bias = {**bias.as_record(), 'duration': params['zero_duration']}
         self.get_logger().info(
             f'zeroed: rest bias {bias.magnitude:.2f} N at the flange ({bias.along:+.2f} N along '
             f'the task axis, noise {bias.noise_along:.2f} N) from {bias.samples} inputs, '
             'subtracted from now on'
         )
-        reference = prm['reference_bias']
+        reference = params['reference_bias']
         if reference:
             drift = bias.drift(reference)
             self.force_bias.update(reference=list(reference), drift=drift)
-            if drift > prm['bias_drift_max']:
+            if drift > params['bias_drift_max']:
                 self.get_logger().warning(
                     f'rest bias drifted {drift:.2f} N from the reference '
                     f'{np.round(reference, 2).tolist()} N (bias_drift_max '
-                    f'{prm["bias_drift_max"]} N): check the tool, the load data and the pose'
+                    f'{params["bias_drift_max"]} N): check the tool, the load data and the pose'
                 )
 
     # -- callbacks ---------------------------------------------------------------------------
@@ -581,7 +582,7 @@ class IiwaAdmittanceBridge(RobotNode):
 
     def _publish_diagnostics(self) -> None:
         """Say how good the newest wrench estimate's pose is (ROS diagnostics, one status)."""
-        quality, prm = self.quality, self.params
+        quality, params = self.quality, self.params
         near = quality.estimates > 0 and quality.is_near_singular(quality.sigma_min)
         if self._refusing:
             level, message = DiagnosticStatus.ERROR, 'near a singularity: estimates refused'
@@ -591,9 +592,10 @@ class IiwaAdmittanceBridge(RobotNode):
             level, message = DiagnosticStatus.OK, 'wrench estimate well conditioned'
         values = {
             'sigma_min': quality.sigma_min, 'condition_number': quality.condition,
-            'near_singular': near, 'sigma_min_threshold': prm['sigma_min_threshold'],
-            'force_dead_band': prm['force_dead_band'], 'torque_dead_band': prm['torque_dead_band'],
-            'filter': 'none (the driver\'s, if any, comes before)', 'input': prm['input_kind'],
+            'near_singular': near, 'sigma_min_threshold': params['sigma_min_threshold'],
+            'force_dead_band': params['force_dead_band'],
+            'torque_dead_band': params['torque_dead_band'],
+            'filter': 'none (the driver\'s, if any, comes before)', 'input': params['input_kind'],
             'estimates': quality.estimates, 'refused': quality.refused,
             'near_singular_estimates': quality.near_singular,
         }

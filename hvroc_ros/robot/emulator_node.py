@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import Executor
-from rclpy.publisher import Publisher
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -47,6 +47,7 @@ from hvroc_ros.robot.node_base import (
 )
 from hvroc_ros.robot.tracking import unit_direction
 from hvroc_ros.robot.wrench import WRENCH_SIZE
+from hvroc_ros.ros.bus import PublisherPort
 from hvroc_ros.ros.messages import ns_to_stamp
 from hvroc_ros.ros.params import RT_PRIO, Param
 from hvroc_ros.ros.spin import request_realtime_priority, run_node, spin_until, stop_on_signals
@@ -97,43 +98,43 @@ PARAMETERS = (
 class DriverEmulator(RobotNode):
     """The driver emulator node; call :meth:`connect` with its executor, then spin."""
 
-    GOING_ON = 'driving'
+    ON_STARTUP_TIMEOUT = 'driving'
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, PARAMETERS, **node_kwargs)
-        prm, robot = self.params, self.robot
-        if prm['input_kind'] not in ('joint_torques', 'wrench'):
+        params, robot = self.params, self.robot
+        if params['input_kind'] not in ('joint_torques', 'wrench'):
             raise HvrocError(
-                f'input_kind {prm["input_kind"]!r}: emulated are joint_torques and wrench'
+                f'input_kind {params["input_kind"]!r}: emulated are joint_torques and wrench'
             )
         settings = EmulatorSettings(
-            period=prm['period'],
-            command_time_constant=prm['command_time_constant'],
-            velocity_limit_scale=prm['velocity_limit_scale'],
-            torque_noise_std=prm['torque_noise_std'],
-            torque_bias=tuple(prm['torque_bias']),
-            torque_cutoff_frequency=prm['torque_cutoff_frequency'],
-            output=prm['input_kind'],
-            wrench_frame=prm['wrench_frame'],
-            wrench_damping=prm['wrench_damping'],
-            force_dead_band=prm['force_dead_band'],
-            torque_dead_band=prm['torque_dead_band'],
-            delay_cycles=round(prm['transport_delay'] / prm['period']),
+            period=params['period'],
+            command_time_constant=params['command_time_constant'],
+            velocity_limit_scale=params['velocity_limit_scale'],
+            torque_noise_std=params['torque_noise_std'],
+            torque_bias=tuple(params['torque_bias']),
+            torque_cutoff_frequency=params['torque_cutoff_frequency'],
+            output=params['input_kind'],
+            wrench_frame=params['wrench_frame'],
+            wrench_damping=params['wrench_damping'],
+            force_dead_band=params['force_dead_band'],
+            torque_dead_band=params['torque_dead_band'],
+            delay_cycles=round(params['transport_delay'] / params['period']),
         )
-        noisy = prm['torque_noise_std'] > 0
+        noisy = params['torque_noise_std'] > 0
         self.arm = EmulatedArm(
             robot,
             settings,
-            q0=start_configuration(robot, prm['start_positions']),
-            rng=np.random.default_rng([prm['seed'], RNG_STREAM]) if noisy else None,
+            q0=start_configuration(robot, params['start_positions']),
+            rng=np.random.default_rng([params['seed'], RNG_STREAM]) if noisy else None,
         )
-        self.joint_names = list(prm['driver_joint_names'] or robot.joint_names)
-        self.direction = unit_direction(prm['task_direction'], 'task_direction')
+        self.joint_names = list(params['driver_joint_names'] or robot.joint_names)
+        self.direction = unit_direction(params['task_direction'], 'task_direction')
         self.base_frame = base_frame(robot)
         self.applied = np.zeros(WRENCH_SIZE)
         self.published = 0
         self.joint_states_pub = self._arm_publisher(JointState, 'joint_states_topic')
-        input_type = JointState if prm['input_kind'] == 'joint_torques' else WrenchStamped
+        input_type = JointState if params['input_kind'] == 'joint_torques' else WrenchStamped
         self.input_pub = self._arm_publisher(input_type, 'input_topic')
         # From the start, as a driver's controller: the bridge waits for this subscription
         # before it takes the joint states that this node waits for.
@@ -141,14 +142,18 @@ class DriverEmulator(RobotNode):
             Float64MultiArray, 'command_topic', self._on_command
         )
         self.wrench_sub = None
-        self.timer = None
+        self.timer: Timer | None = None
         self.last_cycle_ns: int | None = None
 
-    def _outputs(self) -> list[tuple[Publisher, int, str]]:
-        prm = self.params
+    def _outputs(self) -> list[tuple[PublisherPort, int, str]]:
+        params = self.params
         return [
-            (self.joint_states_pub, prm['min_joint_state_subscribers'], prm['joint_states_topic']),
-            (self.input_pub, prm['min_input_subscribers'], prm['input_topic']),
+            (
+                self.joint_states_pub,
+                params['min_joint_state_subscribers'],
+                params['joint_states_topic'],
+            ),
+            (self.input_pub, params['min_input_subscribers'], params['input_topic']),
         ]
 
     def _subscribe_inputs(self) -> None:

@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
-from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -45,6 +44,7 @@ from hvroc_ros.robot.node_base import (
     RobotNode,
 )
 from hvroc_ros.robot.tracking import unit_direction
+from hvroc_ros.ros.bus import PublisherPort
 from hvroc_ros.ros.params import Param
 from hvroc_ros.ros.spin import run_node
 
@@ -68,18 +68,18 @@ PARAMETERS = (
 class IiwaSim(RobotNode):
     """The simulated arm node; call :meth:`connect` with its executor, then spin."""
 
-    GOING_ON = 'answering'
+    ON_STARTUP_TIMEOUT = 'answering'
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, PARAMETERS, **node_kwargs)
-        prm, robot = self.params, self.robot
-        q0 = start_configuration(robot, prm['start_positions'])
-        noisy = prm['torque_noise_std'] > 0
-        rng = np.random.default_rng([prm['seed'], RNG_STREAM]) if noisy else None
+        params, robot = self.params, self.robot
+        q0 = start_configuration(robot, params['start_positions'])
+        noisy = params['torque_noise_std'] > 0
+        rng = np.random.default_rng([params['seed'], RNG_STREAM]) if noisy else None
         self.sim = RobotSim(
-            robot, prm['dt'], q0=q0, torque_noise_std=prm['torque_noise_std'], rng=rng
+            robot, params['dt'], q0=q0, torque_noise_std=params['torque_noise_std'], rng=rng
         )
-        self.direction = unit_direction(prm['task_direction'], 'task_direction')
+        self.direction = unit_direction(params['task_direction'], 'task_direction')
         self.base_frame = base_frame(robot)
         self.joint_names = list(robot.joint_names)
         self.answered = 0
@@ -94,9 +94,9 @@ class IiwaSim(RobotNode):
         )
         self.wrench_sub = None
 
-    def _outputs(self) -> list[tuple[Publisher, int, str]]:
-        prm = self.params
-        return [(self.joint_states_pub, prm['min_subscribers'], prm['joint_states_topic'])]
+    def _outputs(self) -> list[tuple[PublisherPort, int, str]]:
+        params = self.params
+        return [(self.joint_states_pub, params['min_subscribers'], params['joint_states_topic'])]
 
     def _subscribe_inputs(self) -> None:
         self.wrench_sub = self._stream_subscription(

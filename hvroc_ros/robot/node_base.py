@@ -12,15 +12,13 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import Executor
-from rclpy.node import Node
-from rclpy.publisher import Publisher
-from rclpy.subscription import Subscription
 
 from hvroc_ros.driver_profiles import DRIVER_QOS
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.robot.arm_sim import applied_wrench
 from hvroc_ros.robot.model import ROBOT_CHOICES, load_robot
+from hvroc_ros.ros.bus import NodeBase, PublisherPort, SubscriptionPort
 from hvroc_ros.ros.messages import STREAM_QOS, qos_profile
 from hvroc_ros.ros.params import GRAPH_NODES, Param, declare_parameters, log_parameters
 from hvroc_ros.ros.spin import connect_when_matched
@@ -128,16 +126,19 @@ class LogThrottle:
         return self._held.pop(key, 0)
 
 
-class RobotNode(Node):
+class RobotNode(NodeBase):
     """Base of both robot nodes: parameters, the arm, throttled errors, the start-up wait.
 
     A subclass declares ``startup_timeout`` among its ``parameters`` (after
     :data:`ROBOT_PARAMETERS`), creates its publishers, and implements ``_outputs`` and
-    ``_subscribe_inputs`` for :meth:`connect`; ``GOING_ON`` says what it does if the wait
+    ``_subscribe_inputs`` for :meth:`connect`; ``ON_STARTUP_TIMEOUT`` says what it does if the wait
     times out.
     """
 
-    GOING_ON = 'going on'
+    ON_STARTUP_TIMEOUT = 'going on'
+    # Set by each subclass from its parameters: the task axis in the robot's base frame.
+    base_frame: np.ndarray
+    direction: np.ndarray
 
     def __init__(self, node_name: str, parameters: Sequence[Param], **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
@@ -170,18 +171,18 @@ class RobotNode(Node):
             self._outputs(),
             self.params['startup_timeout'],
             self._subscribe_inputs,
-            lambda problem: self._error(f'{problem}; {self.GOING_ON} anyway'),
+            lambda problem: self._error(f'{problem}; {self.ON_STARTUP_TIMEOUT} anyway'),
             graph_nodes=self.params['graph_nodes'],
             node=self,
         )
 
-    def _stream_publisher(self, msg_type: type, topic_parameter: str) -> Publisher:
+    def _stream_publisher(self, msg_type: type, topic_parameter: str) -> PublisherPort:
         """Return a publisher on the topic a parameter names, with the contract's stream QoS."""
         return self.create_publisher(msg_type, self.params[topic_parameter], STREAM_QOS)
 
     def _stream_subscription(
         self, msg_type: type, topic_parameter: str, callback: Callable[[Any], None]
-    ) -> Subscription:
+    ) -> SubscriptionPort:
         """Return a subscription to the topic a parameter names, with the stream QoS."""
         return self.create_subscription(
             msg_type, self.params[topic_parameter], callback, STREAM_QOS
@@ -210,19 +211,19 @@ class RobotNode(Node):
         """Return the QoS of the arm's topics: a driver's (``driver_qos``) or the stream's."""
         return ARM_DRIVER_QOS if self.params.get('driver_qos') else STREAM_QOS
 
-    def _arm_publisher(self, msg_type: type, topic_parameter: str) -> Publisher:
+    def _arm_publisher(self, msg_type: type, topic_parameter: str) -> PublisherPort:
         """Return a publisher on one of the arm's topics (joint states, commands, input)."""
         return self.create_publisher(msg_type, self.params[topic_parameter], self._arm_qos())
 
     def _arm_subscription(
         self, msg_type: type, topic_parameter: str, callback: Callable[[Any], None]
-    ) -> Subscription:
+    ) -> SubscriptionPort:
         """Return a subscription to one of the arm's topics."""
         return self.create_subscription(
             msg_type, self.params[topic_parameter], callback, self._arm_qos()
         )
 
-    def _outputs(self) -> list[tuple[Publisher, int, str]]:
+    def _outputs(self) -> list[tuple[PublisherPort, int, str]]:
         """Return (publisher, minimum of subscribers, topic) of each output to wait for."""
         raise NotImplementedError
 

@@ -1,16 +1,16 @@
 """What sim_human and hvroc_automation share: they answer each state with a force.
 
 Each has one WrenchStamped output, follows the trial announcements on ``/hvroc/task/events`` into
-its ``side.clock`` (a :class:`hvroc_ros.trial.events.TrialClock`) and answers every
-``/hvroc/state``; only how the force is computed differs (``side.on_state``). A state that is not
-finite is never computed from: the side abandons the trial and the answer is 0 N.
+its ``agent.clock`` (a :class:`hvroc_ros.trial.events.TrialClock`) and answers every
+``/hvroc/state``; only how the force is computed differs (``agent.on_state``). A state that is not
+finite is never computed from: the agent abandons the trial and the answer is 0 N.
 """
 
 from collections.abc import Sequence
+from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import Executor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -18,6 +18,7 @@ from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.ros.bus import NodeBase
 from hvroc_ros.ros.messages import (
     EVENTS_QOS,
     EVENTS_TOPIC,
@@ -33,24 +34,25 @@ from hvroc_ros.trial.guards import all_finite
 from hvroc_ros.trial.quality import NON_FINITE_STATE
 
 
-class StateAnswerer(Node):
+class StateAnswerer(NodeBase):
     """Base of the answering nodes.
 
     A subclass passes its parameter specs (with ``subject_file``, ``min_subscribers`` and
     ``startup_timeout``), sets
-    ``self.side`` (with a ``clock``, ``on_state(stamp, *measured)``, ``abandon(stamp)``,
+    ``self.agent`` (with a ``clock``, ``on_state(stamp, *measured)``, ``abandon(stamp)``,
     ``issues``, ``warnings`` and ``spoiled``) and calls :meth:`open_ports`. An issue is logged
     as an error; a spoiled trial is logged as a warning and marked invalid.
 
     Attributes
     ----------
     measured : int
-        How many of (p, v, f) the side takes.
+        How many of (p, v, f) the agent takes.
     on_invalid : str
         What a non-finite state makes the node do, for the log.
     """
 
     measured = 3
+    agent: Any  # the subclass's pure logic: the participant model or the automation
     on_invalid = 'output 0 N'
 
     def __init__(self, node_name: str, parameters: Sequence[Param], **node_kwargs: object) -> None:
@@ -102,7 +104,7 @@ class StateAnswerer(Node):
         self.get_logger().error(text)
 
     def _on_event(self, msg: String) -> None:
-        self.invalid.take_event(self.side.clock, msg.data, self._error)
+        self.invalid.take_event(self.agent.clock, msg.data, self._error)
 
     def _on_state(self, msg: JointState) -> None:
         try:
@@ -112,9 +114,9 @@ class StateAnswerer(Node):
             return
         values = state[: self.measured]
         valid = all_finite(*values)
-        force = self.side.on_state(stamp_ns, *values) if valid else self.side.abandon(stamp_ns)
-        if not valid and (where := self.side.clock.locate(stamp_ns)) is not None:
-            self.side.spoiled.append(
+        force = self.agent.on_state(stamp_ns, *values) if valid else self.agent.abandon(stamp_ns)
+        if not valid and (where := self.agent.clock.locate(stamp_ns)) is not None:
+            self.agent.spoiled.append(
                 (where.trial.index, f'{NON_FINITE_STATE}: at t = {where.t}; {self.on_invalid}')
             )
         if valid != self._valid_state:
@@ -125,14 +127,14 @@ class StateAnswerer(Node):
                 self.get_logger().warning(
                     f'state stamped {stamp_ns} ns is not finite {tuple(values)}; {self.on_invalid}'
                 )
-        for issue in self.side.issues:
+        for issue in self.agent.issues:
             self._error(issue)
-        for warning in self.side.warnings:
+        for warning in self.agent.warnings:
             self.get_logger().warning(warning)
-        for trial, reason in self.side.spoiled:  # a trial-bound fault: the trial is marked
+        for trial, reason in self.agent.spoiled:  # a trial-bound fault: the trial is marked
             self.get_logger().warning(f'trial {trial}: {reason}')
             self.invalid.mark(trial, reason)
-        self.side.issues.clear()
-        self.side.warnings.clear()
-        self.side.spoiled.clear()
+        self.agent.issues.clear()
+        self.agent.warnings.clear()
+        self.agent.spoiled.clear()
         self.pub.publish(wrench_message(stamp_ns, force))

@@ -24,7 +24,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -116,8 +116,17 @@ class Bus:
         """Take a node's endpoints out of the graph (and what is queued for it)."""
         for table in (self.publishers, self.subscriptions):
             for topic, endpoints in table.items():
-                table[topic] = [e for e in endpoints if e.node_name != node_name]
+                table[topic] = [e for e in endpoints if e.node_name != node_name]  # type: ignore[misc]
         self.queue = deque((sub, msg) for sub, msg in self.queue if sub.node_name != node_name)
+
+    def remove_subscription(self, subscription: 'BusSubscription') -> bool:
+        """Take one subscription out of the graph (and what is queued for it); False if absent."""
+        endpoints = self.subscriptions.get(subscription.topic_name, [])
+        if subscription not in endpoints:
+            return False
+        endpoints.remove(subscription)
+        self.queue = deque((sub, msg) for sub, msg in self.queue if sub is not subscription)
+        return True
 
     def publish(self, topic: str, msg: Any) -> None:
         """Queue ``msg`` for each subscription of ``topic``, serialised once for raw ones."""
@@ -209,8 +218,17 @@ def _qos(qos_profile: Any) -> QoSProfile:
     return QoSProfile(depth=qos_profile) if isinstance(qos_profile, int) else qos_profile
 
 
-class BusEndpoints:
-    """Mixin before a node class: its endpoints and logs go to ``bus`` instead of DDS."""
+if TYPE_CHECKING:  # to a type checker the mixin is an rclpy Node: super() and get_name resolve
+    _MixinBase = Node
+else:
+    _MixinBase = object
+
+
+class BusEndpoints(_MixinBase):
+    """Mixin before a node class: its endpoints and logs go to ``bus`` instead of DDS.
+
+    It implements every call of :class:`hvroc_ros.ros.bus.Transport` itself.
+    """
 
     bus: Bus
 
@@ -236,6 +254,10 @@ class BusEndpoints:
         )
         self.bus.add(subscription)
         return subscription
+
+    def destroy_subscription(self, subscription: Any) -> bool:
+        """Take one subscription off the bus (``Node.destroy_subscription``)."""
+        return self.bus.remove_subscription(subscription)
 
     def get_publishers_info_by_topic(self, topic: str, no_mangle: bool = False) -> list:
         """Return the bus's publishers of ``topic``."""
@@ -282,7 +304,7 @@ class BusExecutor:
             self.timers.spin_once(timeout_sec=timeout_sec)
 
 
-def node_class(spec: graph.NodeSpec) -> type[Node]:
+def node_class(spec: graph.NodeSpec) -> type[Any]:
     """Return the node class of a table entry, with the bus endpoints mixed in."""
     module = importlib.import_module(spec.module)
     cls = getattr(module, spec.node_class)
@@ -300,7 +322,7 @@ def run_graph(names: Sequence[str]) -> bool:
         raise graph.GraphError('the in-process transport runs no display and no robot driver')
     bus = Bus()
     executor = BusExecutor(bus)
-    built: dict[str, Node] = {}
+    built: dict[str, Any] = {}
     finished = False
     try:
         for spec in graph.nodes(mode):

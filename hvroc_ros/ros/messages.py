@@ -2,50 +2,45 @@
 
 import struct
 from collections.abc import Callable
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, WrenchStamped
-from rclpy.node import Node
+from rclpy.duration import Duration
 from rclpy.qos import (
-    QoSDurabilityPolicy,
-    QoSHistoryPolicy,
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
     QoSProfile,
-    QoSReliabilityPolicy,
+    ReliabilityPolicy,
 )
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros import contract
+from hvroc_ros.io.qos import DEFAULT_DEPTH, Qos, QosHistory, QosLiveliness, time_to_ns
+from hvroc_ros.ros.bus import BusNode, PublisherPort
 from hvroc_ros.trial.events import InvalidTrials, TrialClock, take_event
 
 STATE_TOPIC = contract.STATE.name
-
 HUMAN_WRENCH_TOPIC = contract.HUMAN_WRENCH.name
-
 AUTOMATION_WRENCH_TOPIC = contract.AUTOMATION_WRENCH.name
-
 TARGET_TOPIC = contract.TARGET.name
-
 EVENTS_TOPIC = contract.EVENTS.name
-
 PROGRESS_TOPIC = contract.PROGRESS.name
-
 JOINT_NAME = contract.JOINT_NAME
-
 WORLD_FRAME = contract.WORLD_FRAME
-
 NS_PER_S = contract.NS_PER_S
-
 CONTRACT_TYPES = {topic.name: topic.type for topic in contract.SESSION_TOPICS}
 
 
 def qos_profile(qos: contract.Qos) -> QoSProfile:
     """Return the rclpy profile of a contract QoS (KEEP_LAST)."""
     return QoSProfile(
-        history=QoSHistoryPolicy.KEEP_LAST,
+        history=HistoryPolicy.KEEP_LAST,
         depth=qos.depth,
-        reliability=QoSReliabilityPolicy[qos.reliability.upper()],
-        durability=QoSDurabilityPolicy[qos.durability.upper()],
+        reliability=ReliabilityPolicy[qos.reliability.upper()],
+        durability=DurabilityPolicy[qos.durability.upper()],
     )
 
 
@@ -66,10 +61,10 @@ class InvalidTrialReporter:
     recorder gets one published before it has matched the new publisher.
     """
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: BusNode) -> None:
         self.node = node
         self.trials = InvalidTrials(node.get_name())
-        self.pub = None
+        self.pub: PublisherPort | None = None
 
     def take_event(self, clock: TrialClock, text: str, error: Callable[[str], None]) -> None:
         """Take one event message into ``clock``; mark the trials it refused.
@@ -186,3 +181,31 @@ def event_message(text: str) -> String:
 
 
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # what rmw reports before a node's name is discovered
+
+
+def qos_to_rclpy(qos: Qos, *, default_depth: int = DEFAULT_DEPTH) -> Any:
+    """Convert ``Qos`` to an ``rclpy.qos.QoSProfile`` (the rosbag2 entry as rclpy takes it).
+
+    A history that discovery reported as ``unknown`` (with depth 0) or ``system_default`` becomes
+    KEEP_LAST ``default_depth``, as rosbag2 playback does (``Rosbag2QoS::default_history``); an
+    ``unknown`` liveliness becomes ``system_default``. Durations are copied, infinite included.
+    """
+    history, depth = HistoryPolicy(qos.history.value), int(qos.depth)
+    if qos.history in (QosHistory.UNKNOWN, QosHistory.SYSTEM_DEFAULT) or (
+        qos.history == QosHistory.KEEP_LAST and depth <= 0
+    ):
+        history, depth = HistoryPolicy.KEEP_LAST, default_depth
+    liveliness = qos.liveliness
+    if liveliness in (QosLiveliness.UNKNOWN, QosLiveliness.MANUAL_BY_NODE):
+        liveliness = QosLiveliness.SYSTEM_DEFAULT
+    return QoSProfile(
+        history=history,
+        depth=depth,
+        reliability=ReliabilityPolicy(qos.reliability.value),
+        durability=DurabilityPolicy(qos.durability.value),
+        deadline=Duration(nanoseconds=time_to_ns(qos.deadline)),
+        lifespan=Duration(nanoseconds=time_to_ns(qos.lifespan)),
+        liveliness=LivelinessPolicy(liveliness.value),
+        liveliness_lease_duration=Duration(nanoseconds=time_to_ns(qos.liveliness_lease_duration)),
+        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions),
+    )

@@ -15,11 +15,11 @@ from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.io.node_config import SESSION_CONFIG, node_defaults
+from hvroc_ros.ros.bus import BusNode
 
 _ARRAY_TYPES = {float: Parameter.Type.DOUBLE_ARRAY, str: Parameter.Type.STRING_ARRAY}
 
@@ -70,7 +70,7 @@ def _descriptor(spec: Param, default: Any) -> ParameterDescriptor:
 
 
 def declare_parameters(
-    node: Node, specs: Sequence[Param], *, defaults: Mapping[str, Any] | None = None
+    node: BusNode, specs: Sequence[Param], *, defaults: Mapping[str, Any] | None = None
 ) -> dict[str, Any]:
     """Declare ``specs`` on ``node`` with their shipped defaults and return the values.
 
@@ -96,6 +96,10 @@ def declare_parameters(
         default = shipped[spec.name]
         descriptor = _descriptor(spec, default)
         if isinstance(default, list) and not default:
+            if spec.item_type is None:  # rclpy cannot tell the type of an empty list
+                raise ParameterError(
+                    f'{node.get_name()}.{spec.name}: an empty list default needs item_type'
+                )
             node.declare_parameter(spec.name, _ARRAY_TYPES[spec.item_type], descriptor)
         else:
             node.declare_parameter(spec.name, default, descriptor)
@@ -113,7 +117,7 @@ def declare_parameters(
     return values
 
 
-def log_parameters(node: Node, specs: Sequence[Param], values: Mapping[str, Any]) -> None:
+def log_parameters(node: BusNode, specs: Sequence[Param], values: Mapping[str, Any]) -> None:
     """Log every parameter once at startup: ``name = value  (description)``."""
     lines = [f'{spec.name} = {values[spec.name]!r}  ({spec.description})' for spec in specs]
     node.get_logger().info('parameters:\n  ' + '\n  '.join(lines))

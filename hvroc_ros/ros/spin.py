@@ -13,10 +13,10 @@ from collections.abc import Callable, Iterable, Sequence
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 
 from hvroc_ros import contract, graph
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.ros.bus import BusNode, PublisherPort, SubscriptionPort
 from hvroc_ros.ros.messages import NAME_DISCOVERY_TIMEOUT_S, UNKNOWN_NODE
 
 EXECUTOR_ENV = 'HVROC_EXECUTOR'
@@ -53,7 +53,7 @@ def spin_until(
     return done()
 
 
-def request_realtime_priority(node: Node, priority: int) -> bool:
+def request_realtime_priority(node: BusNode, priority: int) -> bool:
     """Ask the kernel to run this process SCHED_FIFO at ``priority`` (1-99; 0: do not ask).
 
     As lbr_fri_ros2_stack's ``rt_prio``: a realtime loop that other processes cannot preempt
@@ -96,22 +96,22 @@ def stop_on_signals() -> Callable[[], bool]:
     return lambda: bool(asked)
 
 
-def spin_forever(node: Node, executor: Executor) -> bool:
+def spin_forever(node: BusNode, executor: Executor) -> bool:
     """Drive a node until SIGINT, SIGTERM or shutdown, ending between callbacks."""
     spin_until(executor, stop_on_signals())
     return True
 
 
-def spin_connected(node: Node, executor: Executor) -> bool:
+def spin_connected(node: BusNode, executor: Executor) -> bool:
     """Let a session node subscribe once its outputs are matched (``node.connect``), then spin."""
     node.connect(executor)  # type: ignore[attr-defined]
     return spin_forever(node, executor)
 
 
 def run_node(
-    factory: Callable[[], Node],
+    factory: Callable[[], BusNode],
     args: list[str] | None = None,
-    drive: Callable[[Node, Executor], bool] = spin_connected,
+    drive: Callable[[BusNode, Executor], bool] = spin_connected,
 ) -> bool:
     """Run one node in the ros2/demos Jazzy form: init, build, drive, destroy, try_shutdown.
 
@@ -137,7 +137,9 @@ def run_node(
     return result
 
 
-def matched(publishers: Iterable[tuple[object, int]], subscriptions: Iterable[object]) -> bool:
+def matched(
+    publishers: Iterable[tuple[PublisherPort, int]], subscriptions: Iterable[SubscriptionPort]
+) -> bool:
     """Return whether each publisher has its minimum of subscribers and each subscription one."""
     return all(pub.get_subscription_count() >= n for pub, n in publishers) and all(
         sub.get_publisher_count() >= 1 for sub in subscriptions
@@ -146,9 +148,9 @@ def matched(publishers: Iterable[tuple[object, int]], subscriptions: Iterable[ob
 
 def wait_for_subscribers(
     executor: Executor,
-    outputs: Iterable[tuple[object, int, str]],
+    outputs: Iterable[tuple[PublisherPort, int, str]],
     timeout_s: float,
-    inputs: Iterable[tuple[object, str]] = (),
+    inputs: Iterable[tuple[SubscriptionPort, str]] = (),
 ) -> str | None:
     """Spin until every output has its minimum of subscribers (the start-up order).
 
@@ -188,7 +190,7 @@ class ForeignGraphError(HvrocError, RuntimeError):
 
 
 def foreign_endpoints_seen(
-    node: Node, executor: Executor, graph_nodes: Sequence[str]
+    node: BusNode, executor: Executor, graph_nodes: Sequence[str]
 ) -> list[str]:
     """Return the live graph's endpoints on contract topics that the node table does not allow.
 
@@ -208,7 +210,7 @@ def foreign_endpoints_seen(
     return graph.foreign_endpoints(graph.mode_from_nodes(graph_nodes), observed)
 
 
-def refuse_foreign(node: Node, executor: Executor, graph_nodes: Sequence[str]) -> None:
+def refuse_foreign(node: BusNode, executor: Executor, graph_nodes: Sequence[str]) -> None:
     """Raise ForeignGraphError if another graph shares the domain, before the node subscribes.
 
     A second session's nodes would otherwise answer the first session's states and announce
@@ -230,7 +232,7 @@ def connect_when_matched(
     *,
     inputs: Iterable[tuple[object, str]] = (),
     graph_nodes: Sequence[str] = (),
-    node: Node | None = None,
+    node: BusNode | None = None,
 ) -> bool:
     """Call ``subscribe`` once the outputs (and inputs) have matched, or after the timeout.
 
@@ -248,7 +250,7 @@ def connect_when_matched(
     return problem is None
 
 
-def observe_endpoints(node: Node, topics: Iterable[str]) -> dict[str, tuple[list, list]]:
+def observe_endpoints(node: BusNode, topics: Iterable[str]) -> dict[str, tuple[list, list]]:
     """Return, per topic, the node names of its publishers and subscribers in the live graph."""
     return {
         topic: (
@@ -260,7 +262,7 @@ def observe_endpoints(node: Node, topics: Iterable[str]) -> dict[str, tuple[list
 
 
 def observe_named_endpoints(
-    node: Node, executor: Executor, topics: Iterable[str], timeout_s: float
+    node: BusNode, executor: Executor, topics: Iterable[str], timeout_s: float
 ) -> tuple[dict[str, tuple[list, list]], int]:
     """Like :func:`observe_endpoints`, once every endpoint's node name is known.
 

@@ -63,7 +63,6 @@ from hvroc_ros.display.render import screen_problem
 from hvroc_ros.driver_profiles import DriverProfile
 from hvroc_ros.io.files import private_dir, write_json, write_text
 from hvroc_ros.io.node_config import node_defaults
-from hvroc_ros.io.params_file import load_params_file
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.ros.params import Param
@@ -74,6 +73,7 @@ from hvroc_ros.run.domain import (
     probe,
     session_domain,
 )
+from hvroc_ros.run.params_file import load_params_file
 from hvroc_ros.run.processes import NodeProcesses
 from hvroc_ros.run.run_file import (
     SAFETY_PARAMETERS,
@@ -780,13 +780,13 @@ def listen(config: Mapping[str, Any]) -> dict[str, Any]:
     from hvroc_ros.ros.messages import NAME_DISCOVERY_TIMEOUT_S, stamp_to_ns
     from hvroc_ros.ros.spin import make_executor, observe_named_endpoints, spin_until
 
-    prm = config['bridge']
-    robot = load_robot(prm['robot'], prm['urdf_file'])
-    bridge = bridge_from_parameters(robot, prm)
-    order = JointOrder(prm['driver_joint_names'] or robot.joint_names)
-    kind = prm['input_kind']
+    params = config['bridge']
+    robot = load_robot(params['robot'], params['urdf_file'])
+    bridge = bridge_from_parameters(robot, params)
+    order = JointOrder(params['driver_joint_names'] or robot.joint_names)
+    kind = params['input_kind']
     meter = BiasMeter(bridge, 'wrench' if kind == 'wrench' else 'joint_torques',
-                      prm['wrench_frame'])
+                      params['wrench_frame'])
     states_topic, input_topic = config['joint_states_topic'], config['input_topic']
     arrivals: dict[str, list[float]] = {states_topic: [], input_topic: []}
     stamps: dict[str, list[float]] = {states_topic: [], input_topic: []}

@@ -20,9 +20,9 @@ from hvroc_ros import contract, graph
 from hvroc_ros.driver_profiles import DriverProfile
 from hvroc_ros.io.files import write_text
 from hvroc_ros.io.node_config import SHARED_KEY, node_defaults
-from hvroc_ros.io.params_file import ParamsFileError, file_blocks, load_params_file
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.run.params_file import ParamsFileError, file_blocks, load_params_file
 from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, model_path
 
 PERSON_STARTUP_TIMEOUT_S = 600.0  # a person reads the instructions before pressing a key

@@ -37,7 +37,6 @@ import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
 from rclpy.executors import Executor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
@@ -46,6 +45,7 @@ from hvroc_ros.contract import CONDITIONS, dt_to_ns, encode_event
 from hvroc_ros.core.plant import PlantParameters, build_plant
 from hvroc_ros.io.files import write_json
 from hvroc_ros.io.status_file import StatusFile
+from hvroc_ros.ros.bus import NodeBase
 from hvroc_ros.ros.messages import (
     AUTOMATION_WRENCH_TOPIC,
     EVENTS_QOS,
@@ -175,34 +175,37 @@ PARAMETERS = (
 )
 
 
-class MassDamperSim(Node):
+class MassDamperSim(NodeBase):
     """The simulated mass-damper node; call :meth:`run` with the executor it was added to."""
 
     def __init__(self, **node_kwargs: object) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.params = declare_parameters(self, PARAMETERS)
         log_parameters(self, PARAMETERS, self.params)
-        prm = self.params
-        unknown = sorted(set(prm['lockstep_inputs']) - set(INPUTS))
+        params = self.params
+        unknown = sorted(set(params['lockstep_inputs']) - set(INPUTS))
         if unknown:
             raise ValueError(f'lockstep_inputs: unknown {unknown}; known {list(INPUTS)}')
-        noise = (prm['noise_p'], prm['noise_v'])
+        noise = (params['noise_p'], params['noise_v'])
         plant = build_plant(
             PlantParameters(
-                dt=prm['dt'], mass=prm['mass'], damping=prm['damping'], tau2=prm['tau2']
+                dt=params['dt'],
+                mass=params['mass'],
+                damping=params['damping'],
+                tau2=params['tau2'],
             )
         )
-        rng = np.random.default_rng([prm['seed'], RNG_STREAM]) if any(noise) else None
-        self.plant = SplitForcePlant(plant, prm['initial_position'], noise, rng)
+        rng = np.random.default_rng([params['seed'], RNG_STREAM]) if any(noise) else None
+        self.plant = SplitForcePlant(plant, params['initial_position'], noise, rng)
         self.noisy = any(noise)
-        self.dt_ns = dt_to_ns(prm['dt'])
-        self.trial_clock = TrialClock(prm['dt'], prm['condition'])
+        self.dt_ns = dt_to_ns(params['dt'])
+        self.trial_clock = TrialClock(params['dt'], params['condition'])
         self.inputs = {
-            'human': InputGuard('human force', round(prm['input_timeout'] * 1e9)),
-            'automation': InputGuard('automation input', round(prm['input_timeout'] * 1e9)),
+            'human': InputGuard('human force', round(params['input_timeout'] * 1e9)),
+            'automation': InputGuard('automation input', round(params['input_timeout'] * 1e9)),
         }
         self.followers = FollowerWindow(
-            prm['lockstep_followers'], prm['follower_window'] * self.dt_ns
+            params['lockstep_followers'], params['follower_window'] * self.dt_ns
         )
         self.errors = 0
         self.late_inputs = dict.fromkeys(INPUTS, 0)
@@ -211,28 +214,33 @@ class MassDamperSim(Node):
         self.epoch_ns = 0
         self.loop_timer = LoopTimer(self.dt_ns)
         self.deadlines = TrialDeadlines(
-            self.dt_ns, prm['deadline_miss_budget'], round(prm['deadline_gap_max'] * 1e9)
+            self.dt_ns, params['deadline_miss_budget'], round(params['deadline_gap_max'] * 1e9)
         )
         # Per input: lockstep, the round trip from a state's publication to its answer;
         # realtime, the age of the value each step holds.
         self.delays = {name: DurationRecorder() for name in INPUTS}
         self.published_ns = 0
         self.baseline: dict | None = None
-        self.status = StatusFile(prm['status_file'])
+        self.status = StatusFile(params['status_file'])
         self.current_trial: Location | None = None  # the newest trial stepped in
         self._rate_mark = (time.monotonic_ns(), 0)  # (time, step) of the last status
         self._p99_mark = 0  # loop timer steps at the last status
         self.started_ns = 0
         self.safety = SafetyEnvelope(
-            SafetyLimits(prm['max_human_force'], prm['max_automation_force'], prm['max_speed'],
-                         prm['workspace_limit'], prm['watchdog_ramp']),
-            prm['dt'],
+            SafetyLimits(
+                params['max_human_force'],
+                params['max_automation_force'],
+                params['max_speed'],
+                params['workspace_limit'],
+                params['watchdog_ramp'],
+            ),
+            params['dt'],
         )
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_QOS)
         self.input_subs = [
             self.create_subscription(
                 WrenchStamped,
-                prm['human_wrench_topic'],
+                params['human_wrench_topic'],
                 lambda msg: self._on_input('human', msg),
                 STREAM_QOS,
             ),

@@ -26,11 +26,11 @@ import math
 
 from geometry_msgs.msg import PointStamped
 from rclpy.executors import Executor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros.contract import CONDITIONS, EventError, decode_event, encode_event
+from hvroc_ros.ros.bus import NodeBase
 from hvroc_ros.ros.messages import (
     EVENTS_QOS,
     EVENTS_TOPIC,
@@ -126,7 +126,7 @@ def build_schedule(params: dict) -> TaskSchedule:
     )
 
 
-class TaskScheduler(Node):
+class TaskScheduler(NodeBase):
     """The task scheduler node."""
 
     def __init__(self, **node_kwargs: object) -> None:

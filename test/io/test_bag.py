@@ -45,9 +45,9 @@ from hvroc_ros.io.qos import (
     qos_from_dict,
     qos_from_rclpy,
     qos_to_dict,
-    qos_to_rclpy,
     subscription_qos,
 )
+from hvroc_ros.ros.messages import qos_to_rclpy
 
 REPO = Path(__file__).resolve().parents[2]
 T0 = 1_700_000_000_000_000_000  # ns

@@ -1,9 +1,9 @@
 """``hvroc replay`` over real DDS: a child process replays a bag, this process subscribes.
 
-The child is ``python -m hvroc_ros.commands.replay`` (the CLI entry until ``hvroc`` lists the
-subcommand). It inherits this session's ROS_DOMAIN_ID and localhost-only discovery from
-``test/conftest.py``. Receive times are the middleware's reception timestamps
-(``MessageInfo['received_timestamp']``), so a late executor in this process does not count.
+The child is ``python -m hvroc_ros replay``. It inherits this session's ROS_DOMAIN_ID and
+localhost-only discovery from ``test/conftest.py``. Receive times are the middleware's reception
+timestamps (``MessageInfo['received_timestamp']``), so a late executor in this process does not
+count.
 
 Timing is judged by medians and shares, never by the maximum (the VM stalls for tens of ms now
 and then, and other engineers' processes share its two cores). Asserted: the median ratio of
@@ -120,7 +120,7 @@ def receiver():
 
 def start_replay(bag, *argv):
     env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED='1')
-    command = [sys.executable, '-m', 'hvroc_ros.commands.replay', str(bag), *argv]
+    command = [sys.executable, '-m', 'hvroc_ros', 'replay', str(bag), *argv]
     return subprocess.Popen(
         command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO
     )

@@ -14,8 +14,8 @@ from sensor_msgs.msg import JointState
 
 from hvroc_ros.commands import replay as replay_command
 from hvroc_ros.io.bag import BagError, BagWriter
-from hvroc_ros.io.qos import qos_to_rclpy
 from hvroc_ros.replay import BagSource, ReplayError, message_class
+from hvroc_ros.ros.messages import qos_to_rclpy
 from test.replay.bags import EVENTS, N_STATE, STATE, T0, WRENCH
 
 REPO = Path(__file__).resolve().parents[2]
@@ -144,7 +144,7 @@ def test_the_module_entry_point_exits_2_for_an_unknown_topic_and_a_bad_rate(sess
         (['--rate', '-1'], 'rate must be finite and > 0'),
     ):
         done = subprocess.run(
-            [sys.executable, '-m', 'hvroc_ros.commands.replay', str(session_bag.path), *argv],
+            [sys.executable, '-m', 'hvroc_ros', 'replay', str(session_bag.path), *argv],
             capture_output=True,
             text=True,
             env=env,

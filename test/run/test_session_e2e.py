@@ -242,7 +242,8 @@ def test_cli_runs_a_short_session(tmp_path):
     command = [
         sys.executable,
         '-m',
-        'hvroc_ros.commands.session',
+        'hvroc_ros',
+        'session',
         '--participant',
         'C01',
         '--condition',

@@ -405,7 +405,7 @@ def test_hvroc_questionnaire_subcommand(tmp_path, capsys):
 def _run_forms(args, stdin_text):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.run(
-        [sys.executable, '-m', 'hvroc_ros.commands.questionnaire', *args],
+        [sys.executable, '-m', 'hvroc_ros', 'questionnaire', *args],
         input=stdin_text,
         capture_output=True,
         text=True,

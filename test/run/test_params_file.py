@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hvroc_ros.io.params_file import ParamsFileError, load_params_file
 from hvroc_ros.io.session_layout import run_paths
+from hvroc_ros.run.params_file import ParamsFileError, load_params_file
 from hvroc_ros.run.run_file import PERSON_STARTUP_TIMEOUT_S, run_parameters
 from hvroc_ros.run.spec import SessionSpec, subject_path
 from hvroc_ros.study.procedure import STATE_FILE, Study, StudyError, StudySpec
