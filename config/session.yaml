@@ -46,6 +46,7 @@
 /**/sim_human:
   ros__parameters:
     subject_file: ''              # empty: config/subject_paper.yaml
+    subject_model: ''             # the run file's copy of the model (empty: read subject_file)
     wrench_topic: /hvroc/human/wrench
     reset_at_trial_start: true    # relax the muscle filter for each trial's first sample
     min_subscribers: 2            # subscribers of the output (run file: from the node table)
@@ -54,6 +55,7 @@
 /**/hvroc_automation:
   ros__parameters:
     subject_file: ''              # empty: config/subject_paper.yaml
+    subject_model: ''             # the run file's copy of the model (empty: read subject_file)
     gains_file: ''                # empty: zero output (condition human)
     force_limit: 500.0            # N, saturation of u_A (u_A enters f_A; steady f_A = u_A tau2/dt)
     min_subscribers: 2            # subscribers of the output (run file: from the node table)

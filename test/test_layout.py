@@ -178,3 +178,11 @@ def test_the_checks_report_a_misplaced_module_and_an_upward_import():
     assert 'hvroc_ros.sim.safety (used only by mass_damper_sim)' in moved
     arrow = {'hvroc_ros.io.files': {'hvroc_ros.analysis.parity'}}
     assert upward_imports(arrow) == ['hvroc_ros.io.files -> hvroc_ros.analysis.parity']
+
+
+def test_the_architecture_page_names_every_folder_and_top_level_module():
+    page = (REPO / 'docs' / 'architecture.md').read_text()
+    folders = {p.parent.name + '/' for p in PACKAGE.glob('*/__init__.py')}
+    modules = {p.name for p in PACKAGE.glob('*.py') if p.name != '__init__.py'}
+    unnamed = sorted(name for name in folders | modules if f'`{name}`' not in page)
+    assert not unnamed, f'docs/architecture.md does not name {unnamed}'

@@ -20,7 +20,7 @@ from hvroc_ros.core.automation import AutomationGains
 from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.core.plant import build_plant
 from hvroc_ros.io.gains_file import GainsFileError, load_gains
-from hvroc_ros.ros.answerer import StateAnswerer
+from hvroc_ros.ros.answerer import SUBJECT_MODEL, StateAnswerer
 from hvroc_ros.ros.messages import AUTOMATION_WRENCH_TOPIC
 from hvroc_ros.ros.params import GRAPH_NODES, Param
 from hvroc_ros.ros.spin import run_node
@@ -29,6 +29,7 @@ from hvroc_ros.trial.events import TrialClock
 NODE_NAME = 'hvroc_automation'
 PARAMETERS = (
     Param('subject_file', "Subject YAML the gains must have been made for (empty: the paper's)"),
+    SUBJECT_MODEL,
     Param('gains_file', 'Automation gains (.npz from hvroc synthesize); empty: zero output'),
     Param('condition', 'Session condition: human (zero output), high or low', choices=CONDITIONS),
     Param('force_limit', 'Saturation of u_A [N]', 1e-3, 1e6),

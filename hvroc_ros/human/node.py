@@ -16,7 +16,7 @@ import numpy as np
 from hvroc_ros.contract import CONDITIONS
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.human.participant import HumanSide, SimulatedParticipant
-from hvroc_ros.ros.answerer import StateAnswerer
+from hvroc_ros.ros.answerer import SUBJECT_MODEL, StateAnswerer
 from hvroc_ros.ros.params import GRAPH_NODES, Param
 from hvroc_ros.ros.spin import run_node
 from hvroc_ros.trial.events import TrialClock
@@ -27,6 +27,7 @@ PARAMETERS = (
     Param('condition', 'Session condition; a trial announced for another is refused',
           choices=CONDITIONS),
     Param('subject_file', "Subject YAML of the simulated participant (empty: the paper's)"),
+    SUBJECT_MODEL,
     Param('seed', "Seed of the participant's noise generator [-]", 0, 2**31 - 1),
     Param('wrench_topic', "Topic the participant's force is published on (WrenchStamped)"),
     Param(

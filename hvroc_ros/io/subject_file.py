@@ -209,6 +209,27 @@ def load_subject(path: str | Path) -> SubjectFile:
     return SubjectFile(loaded.subject, loaded.metadata, path)
 
 
+def subject_text(subject: SubjectParameters) -> str:
+    """Return the model keys of a subject as YAML text (what the run file hands the nodes)."""
+    return yaml.safe_dump(
+        subject_to_dict(subject), sort_keys=False, default_flow_style=True, width=10**6
+    ).strip()
+
+
+def subject_from_text(text: str, source: str) -> SubjectParameters:
+    """Parse and validate :func:`subject_text`'s YAML; errors name ``source``."""
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise SubjectFileError(f'{source}: not YAML: {error}') from None
+    if not isinstance(document, dict):
+        raise SubjectFileError(f'{source}: expected a mapping of the model keys')
+    try:
+        return subject_from_dict(document).subject
+    except SubjectFileError as error:
+        raise SubjectFileError(f'{source}: {error}') from None
+
+
 def subject_to_dict(subject: SubjectParameters) -> dict[str, Any]:
     """Return the model keys of a subject as plain YAML-ready types."""
     plant = subject.plant

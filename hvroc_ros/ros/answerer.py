@@ -17,7 +17,7 @@ from std_msgs.msg import String
 from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.io.subject_file import load_subject, subject_from_text
 from hvroc_ros.ros.bus import NodeBase
 from hvroc_ros.ros.messages import (
     EVENTS_QOS,
@@ -32,6 +32,10 @@ from hvroc_ros.ros.params import Param, declare_parameters, log_parameters
 from hvroc_ros.ros.spin import connect_when_matched
 from hvroc_ros.trial.guards import all_finite
 from hvroc_ros.trial.quality import NON_FINITE_STATE
+
+SUBJECT_MODEL = Param(
+    'subject_model', 'The subject model as YAML, set by the run file (empty: read subject_file)'
+)
 
 
 class StateAnswerer(NodeBase):
@@ -64,8 +68,14 @@ class StateAnswerer(NodeBase):
         self._valid_state = True
 
     def load_subject(self) -> tuple[str, SubjectParameters]:
-        """Return the path and the content of ``subject_file`` (default: the paper's subject)."""
+        """Return the path and the model of the subject.
+
+        The model is the run file's ``subject_model`` when it has one (the session read the
+        file once, before starting the nodes), else ``subject_file`` (default: the paper's).
+        """
         path = self.params['subject_file'] or str(config_file(DEFAULT_SUBJECT_FILE))
+        if text := self.params['subject_model']:
+            return path, subject_from_text(text, f'subject_model of {path}')
         return path, load_subject(path).subject
 
     def open_ports(self, output_topic: str) -> None:

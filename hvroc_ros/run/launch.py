@@ -94,9 +94,9 @@ def launch_plan(values: Mapping[str, str]) -> list[LaunchNode]:
     order, the sim last.
     """
     spec = spec_from_arguments(values)
-    subject_path = check_spec(spec)
+    inputs = check_spec(spec)
     bag = Path(values['bag']).resolve()
     private_dir(bag.parent)
     params = Path(f'{bag}_params.yaml')
-    write_run_parameters(spec, subject_path, params, bag, Path(f'{bag}_report.json'))
+    write_run_parameters(spec, inputs, params, bag, Path(f'{bag}_report.json'))
     return [LaunchNode(node.name, node.executable, params) for node in graph.nodes(spec.mode)]

@@ -21,9 +21,9 @@ from hvroc_ros.driver_profiles import DriverProfile
 from hvroc_ros.io.files import write_text
 from hvroc_ros.io.node_config import SHARED_KEY, node_defaults
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.io.subject_file import subject_text
 from hvroc_ros.run.params_file import ParamsFileError, file_blocks, load_params_file
-from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, model_path
+from hvroc_ros.run.spec import ROBOT_CONFIG, SessionInputs, SessionSpec
 
 PERSON_STARTUP_TIMEOUT_S = 600.0  # a person reads the instructions before pressing a key
 PERSON_SAFETY = 'person_safety.yaml'
@@ -115,7 +115,7 @@ def _refuse_set_twice(
         )
 
 
-def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Path) -> dict:
+def run_parameters(spec: SessionSpec, inputs: SessionInputs, bag: Path, report: Path) -> dict:
     """Return the run's parameter file content (``{"/**/<node>": {"ros__parameters": ...}}``).
 
     Raises
@@ -123,7 +123,7 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     ParamsFileError
         The params file is bad, or sets a parameter the session sets itself.
     """
-    subject = load_subject(subject_path).subject
+    subject = inputs.subject
     plant = subject.plant
     mode = spec.mode
     names = [node.name for node in graph.nodes(mode)]
@@ -154,7 +154,8 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
             'status_file': str(status_path(report, graph.SIM)),
         },
         '/**/hvroc_automation': {
-            'subject_file': str(model_path(spec)),
+            'subject_file': str(inputs.model_path),
+            'subject_model': subject_text(inputs.model),
             'gains_file': str(spec.gains.resolve()) if spec.gains else '',
             'min_subscribers': waits('hvroc_automation', contract.AUTOMATION_WRENCH),
         },
@@ -183,7 +184,8 @@ def run_parameters(spec: SessionSpec, subject_path: Path, bag: Path, report: Pat
     if 'sim_human' in names:
         force = graph.node('sim_human').publishes(mode)[0]
         params['/**/sim_human'] = {
-            'subject_file': str(subject_path),
+            'subject_file': str(inputs.subject_path),
+            'subject_model': subject_text(inputs.subject),
             'wrench_topic': force.name,
             'min_subscribers': waits('sim_human', force),
         }
@@ -314,12 +316,12 @@ def run_record(spec: SessionSpec, parameters: dict) -> dict[str, Any]:
 
 
 def write_run_parameters(
-    spec: SessionSpec, subject_path: Path, path: Path, bag: Path, report: Path
+    spec: SessionSpec, inputs: SessionInputs, path: Path, bag: Path, report: Path
 ) -> dict:
     """Write the run file of ``spec`` to ``path`` and return its content.
 
-    ``subject_path`` is :func:`check_spec`'s.
+    ``inputs`` are :func:`check_spec`'s.
     """
-    parameters = run_parameters(spec, subject_path, bag, report)
+    parameters = run_parameters(spec, inputs, bag, report)
     write_text(path, yaml.safe_dump(parameters, sort_keys=False))
     return parameters

@@ -49,6 +49,7 @@ from hvroc_ros.run.spec import (
     DISCOVERY_ENV,
     DISCOVERY_RANGES,
     SessionError,
+    SessionInputs,
     SessionSpec,
     check_spec,
 )
@@ -233,19 +234,19 @@ def run_session(spec: SessionSpec, console: OperatorConsole | None = None) -> Se
     SessionError, HvrocError
         Invalid spec or layout, or a domain holding another graph (before anything is started).
     """
-    subject_path = check_spec(spec)
+    inputs = check_spec(spec)
     env = node_environment(spec)
     if spec.transport == 'inprocess':
         # No message crosses DDS; without discovery the process neither hears nor disturbs
         # another graph, so no domain of its own is needed.
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
-        return _run(spec, subject_path, env, env.get('ROS_DOMAIN_ID', '0'), console)
+        return _run(spec, inputs, env, env.get('ROS_DOMAIN_ID', '0'), console)
     with session_domain(spec.mode, env, choose=spec.on_this_machine) as domain:
-        return _run(spec, subject_path, env, domain, console)
+        return _run(spec, inputs, env, domain, console)
 
 
 def _run(
-    spec: SessionSpec, subject_path: Path, env: dict[str, str], domain: str,
+    spec: SessionSpec, inputs: SessionInputs, env: dict[str, str], domain: str,
     console: OperatorConsole | None,
 ) -> SessionResult:
     mode = spec.mode
@@ -261,7 +262,7 @@ def _run(
     run, bag = allocate_run(session_dir)
     paths = run_paths(session_dir, run)
     report_file = paths.report
-    parameters = write_run_parameters(spec, subject_path, paths.params, bag, report_file)
+    parameters = write_run_parameters(spec, inputs, paths.params, bag, report_file)
     processes = NodeProcesses(paths.params, private_dir(paths.logs), env)
     record = run_record(spec, parameters)
     update_run(

@@ -7,10 +7,11 @@ from typing import Any
 
 from hvroc_ros import contract
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.display.render import gamepad_count, screen_problem
 from hvroc_ros.driver_profiles import DriverProfile, DriverProfileError, load_profile
 from hvroc_ros.graph import GraphError, Mode, mode_from_options
-from hvroc_ros.io.gains_file import load_gains
+from hvroc_ros.io.gains_file import GainsFile, load_gains
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
@@ -181,8 +182,44 @@ def check_driver(profile: DriverProfile) -> None:
         )
 
 
-def check_spec(spec: SessionSpec) -> Path:
-    """Validate a spec before anything is started; return the subject file path.
+@dataclass(frozen=True)
+class SessionInputs:
+    """A session's input files, each read and checked once (:func:`check_spec`).
+
+    The run file, the runner and the summary take them from here; the run file passes the
+    models on to the nodes, so no node reads the subject file again.
+    """
+
+    subject_path: Path
+    subject: SubjectParameters
+    model_path: Path
+    model: SubjectParameters
+    gains: GainsFile | None
+
+
+def load_inputs(spec: SessionSpec) -> SessionInputs:
+    """Read the subject, the automation's model (the same file is read once) and the gains."""
+    path, model_file = subject_path(spec), model_path(spec)
+    subject = load_subject(path).subject
+    model = subject if model_file == path else load_subject(model_file).subject
+    if (model.dt, model.horizon) != (subject.dt, subject.horizon):
+        raise SessionError(
+            f'the automation model runs at dt {model.dt} s, N {model.horizon} but the session '
+            f'at dt {subject.dt} s, N {subject.horizon}'
+        )
+    gains = None
+    if spec.gains is not None:
+        gains = load_gains(spec.gains, model)  # GainsFileError names the mismatch
+        variability = gains.metadata.get('variability')
+        if variability is not None and variability != spec.condition:
+            raise SessionError(
+                f'{spec.gains}: made for variability {variability!r}, not {spec.condition!r}'
+            )
+    return SessionInputs(path, subject, model_file, model, gains)
+
+
+def check_spec(spec: SessionSpec) -> SessionInputs:
+    """Validate a spec before anything is started; return its inputs, read once.
 
     Raises
     ------
@@ -230,23 +267,9 @@ def check_spec(spec: SessionSpec) -> Path:
         raise SessionError(f'--display {spec.display}: {problem}')
     if spec.discovery not in (None, 'inherit', *DISCOVERY_RANGES):
         raise SessionError(f'discovery: expected one of {sorted(DISCOVERY_RANGES)} or inherit')
-    path = subject_path(spec)
-    subject = load_subject(path).subject
-    model = load_subject(model_path(spec)).subject
-    if (model.dt, model.horizon) != (subject.dt, subject.horizon):
-        raise SessionError(
-            f'the automation model runs at dt {model.dt} s, N {model.horizon} but the session '
-            f'at dt {subject.dt} s, N {subject.horizon}'
-        )
-    if spec.gains is not None:
-        loaded = load_gains(spec.gains, model)  # GainsFileError names the mismatch
-        variability = loaded.metadata.get('variability')
-        if variability is not None and variability != spec.condition:
-            raise SessionError(
-                f'{spec.gains}: made for variability {variability!r}, not {spec.condition!r}'
-            )
+    inputs = load_inputs(spec)
     if spec.params_file is not None:
         from hvroc_ros.run.run_file import run_parameters  # run_file imports this module
 
-        run_parameters(spec, path, Path('bag'), Path('report.json'))
-    return path
+        run_parameters(spec, inputs, Path('bag'), Path('report.json'))
+    return inputs

@@ -16,7 +16,7 @@ import yaml
 from hvroc_ros.io.session_layout import run_paths
 from hvroc_ros.run.params_file import ParamsFileError, load_params_file
 from hvroc_ros.run.run_file import PERSON_STARTUP_TIMEOUT_S, run_parameters
-from hvroc_ros.run.spec import SessionSpec, subject_path
+from hvroc_ros.run.spec import SessionSpec, load_inputs
 from hvroc_ros.study.procedure import STATE_FILE, Study, StudyError, StudySpec
 from test.cli_fork import REPO, run_case, start_driver
 
@@ -201,7 +201,7 @@ def test_a_shared_value_gives_way_where_the_session_sets_one_node_but_never_for_
         # A person at the screen: the session gives the sim time to read the instructions.
         spec = SessionSpec('P01', 'human', tmp_path, sim_human=False, lockstep=False,
                            display='headless', params_file=lab)
-        run_file = run_parameters(spec, subject_path(spec), tmp_path / 'bag', tmp_path / 'r')
+        run_file = run_parameters(spec, load_inputs(spec), tmp_path / 'bag', tmp_path / 'r')
         return tuple(run_file[f'/**/{node}']['ros__parameters']
                      for node in ('mass_damper_sim', 'task_scheduler'))
 

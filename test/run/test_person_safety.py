@@ -17,7 +17,7 @@ from hvroc_ros.io.paths import config_file
 from hvroc_ros.run.console import OperatorConsole
 from hvroc_ros.run.run_file import run_parameters, safety_limits
 from hvroc_ros.run.runner import run_session
-from hvroc_ros.run.spec import SessionSpec, subject_path
+from hvroc_ros.run.spec import SessionSpec, load_inputs
 
 PROFILE = yaml.safe_load(config_file('person_safety.yaml').read_text())
 PERSON = PROFILE['/**/mass_damper_sim']['ros__parameters']
@@ -32,7 +32,7 @@ def driver_spec(tmp_path, **values) -> SessionSpec:
 
 
 def sim_parameters(spec: SessionSpec) -> dict:
-    return run_parameters(spec, subject_path(spec), spec.out / 'bag', spec.out / 'r.json')
+    return run_parameters(spec, load_inputs(spec), spec.out / 'bag', spec.out / 'r.json')
 
 
 def test_the_profile_is_far_below_the_simulation_caps_and_the_hand_limit():

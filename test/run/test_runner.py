@@ -12,9 +12,9 @@ from hvroc_ros.commands.session import add_parser, configure_parser, run, spec_f
 from hvroc_ros.io.gains_file import GainsFileError
 from hvroc_ros.run.run_file import run_parameters
 from hvroc_ros.run.runner import last_error, node_environment
-from hvroc_ros.run.spec import SessionError, SessionSpec, check_spec
+from hvroc_ros.run.spec import SessionError, SessionSpec, check_spec, load_inputs
 from test.display.xvfb import NO_X_SERVER, screen_env
-from test.helpers import SUBJECT_FILE, other_subject, paper_subject, write_test_gains
+from test.helpers import other_subject, paper_subject, write_test_gains
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -115,7 +115,7 @@ def test_run_parameters_take_the_model_from_the_subject(tmp_path):
         seed=7,
         overrides={'task_scheduler': {'hold_time': 0.1}},
     )
-    params = run_parameters(spec, SUBJECT_FILE, tmp_path / 'bag', tmp_path / 'r.json')
+    params = run_parameters(spec, load_inputs(spec), tmp_path / 'bag', tmp_path / 'r.json')
     shared = params['/**']['ros__parameters']
     sim = params['/**/mass_damper_sim']['ros__parameters']
     scheduler = params['/**/task_scheduler']['ros__parameters']
@@ -129,7 +129,7 @@ def test_run_parameters_take_the_model_from_the_subject(tmp_path):
     # loop (the default), the admittance bridge follow the state.
     assert sim['reset_at_trial_start'] and sim['lockstep'] and sim['min_subscribers'] == 5
     direct = run_parameters(
-        replace(spec, robot=False), SUBJECT_FILE, tmp_path / 'bag', tmp_path / 'r.json'
+        replace(spec, robot=False), load_inputs(spec), tmp_path / 'bag', tmp_path / 'r.json'
     )
     assert direct['/**/mass_damper_sim']['ros__parameters']['min_subscribers'] == 4
     assert params['/**/sim_human']['ros__parameters']['wrench_topic'] == '/iiwa/ee_wrench_applied'
@@ -140,9 +140,10 @@ def test_run_parameters_take_the_model_from_the_subject(tmp_path):
         'trials': 12,
         'hold_time': 0.1,
     }
+    person_spec = SessionSpec('P01', 'human', tmp_path, sim_human=False, lockstep=False)
     person = run_parameters(
-        SessionSpec('P01', 'human', tmp_path, sim_human=False, lockstep=False),
-        SUBJECT_FILE,
+        person_spec,
+        load_inputs(person_spec),
         tmp_path,
         tmp_path,
     )
