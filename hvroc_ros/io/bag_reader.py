@@ -7,8 +7,9 @@ so compare decoded values, never bytes.
 Padding pitfall [checked here]: Fast-CDR (rclpy, i.e. what the ROS graph sends) aligns an EMPTY
 sequence of 8-byte elements (``JointState.velocity = []``, ``Float64MultiArray.data = []``) after
 its length field; rosbags 0.11.9 does not, so ``deserialize_cdr`` fails with "CDR message size
-mismatch". ``mcap_ros2`` and rclpy read both forms. :func:`read_messages` therefore retries such a
-message through ``mcap_ros2`` (decode, re-encode without that padding) and then rosbags.
+mismatch". ``mcap_ros2`` and rclpy read both forms. :func:`read_messages` therefore decodes such a
+message with ``mcap_ros2``'s public decoder and gives it the rosbags message type, so every
+message of a topic has the same class whatever its bytes.
 """
 
 from collections.abc import Iterable, Iterator, Mapping
@@ -16,7 +17,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.interfaces import Nodetype
 
 from hvroc_ros.io.bag_mcap import STATE_KEY, BagError, BagTopic
 from hvroc_ros.io.qos import QosError, load_offered_qos
@@ -129,24 +134,46 @@ def bag_info(path: str | Path) -> BagInfo:
         raise BagError(f'{Path(path) / "metadata.yaml"} is malformed: {exc!r}') from None
 
 
+# rosbags' numeric arrays are numpy arrays of these; strings and messages stay lists.
+_NUMPY_TYPES = {
+    'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'int8': np.int8, 'uint8': np.uint8,
+    'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32, 'uint32': np.uint32,
+    'int64': np.int64, 'uint64': np.uint64, 'float32': np.float32, 'float64': np.float64,
+}
+
+
 class _PaddingFallback:
-    """Re-encode Fast-CDR bytes that rosbags rejects via mcap_ros2, per message type (cached)."""
+    """Decode Fast-CDR bytes that rosbags rejects with ``mcap_ros2``, as rosbags messages."""
 
     def __init__(self, typestore: Any) -> None:  # rosbags Typestore
         self._typestore = typestore
-        self._codecs: dict[str, tuple[Any, Any]] = {}
+        self._factory = DecoderFactory()
+        self._decoders: dict[str, Any] = {}
 
     def deserialize(self, raw: bytes, msgtype: str, msgdef: str) -> object:
-        from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
-
-        if msgtype not in self._codecs:
+        if msgtype not in self._decoders:
             text = msgdef or self._typestore.generate_msgdef(msgtype, ros_version=2)[0]
-            self._codecs[msgtype] = (
-                generate_dynamic(msgtype, text)[msgtype],
-                serialize_dynamic(msgtype, text)[msgtype],
-            )
-        decode, encode = self._codecs[msgtype]
-        return self._typestore.deserialize_cdr(encode(decode(raw)), msgtype)
+            # the factory caches its decoders by schema id: one id per type
+            schema_id = len(self._decoders) + 1
+            schema = Schema(id=schema_id, name=msgtype, encoding='ros2msg', data=text.encode())
+            self._decoders[msgtype] = self._factory.decoder_for('cdr', schema)
+        return self._message(self._decoders[msgtype](raw), msgtype)
+
+    def _message(self, decoded: Any, msgtype: str) -> object:
+        _, fields = self._typestore.fielddefs[msgtype]
+        values = {name: self._value(getattr(decoded, name), kind) for name, kind in fields}
+        return self._typestore.types[msgtype](**values)
+
+    def _value(self, value: Any, kind: tuple) -> Any:
+        nodetype, details = kind
+        if nodetype == Nodetype.NAME:
+            return self._message(value, details)
+        if nodetype in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+            (item_type, item_details), _ = details
+            if item_type == Nodetype.BASE and item_details[0] in _NUMPY_TYPES:
+                return np.array(value, dtype=_NUMPY_TYPES[item_details[0]])
+            return [self._value(item, (item_type, item_details)) for item in value]
+        return value
 
 
 def read_messages(

@@ -17,7 +17,6 @@ Subscriptions ask for reliable delivery with a deep history (``RECORD_DEPTH``) s
 of this process drops nothing; latched topics (events, target, rosout) also get their history.
 """
 
-import importlib
 import sys
 import time
 from typing import Any
@@ -41,6 +40,7 @@ from hvroc_ros.ros.messages import (
     TARGET_TOPIC,
     InvalidTrialReporter,
     cdr_header_stamp_ns,
+    message_class,
     progress_message,
     qos_to_rclpy,
 )
@@ -75,11 +75,6 @@ PARAMETERS = (
     ),
 )
 
-
-def message_class(msgtype: str) -> type:
-    """Import the Python class of ``pkg/msg/Type``."""
-    package, _, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
 def record_qos(*, latched: bool) -> QoSProfile:

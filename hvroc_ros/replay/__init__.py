@@ -16,7 +16,7 @@ from hvroc_ros.replay.schedule import (
     timeline,
     wait_until,
 )
-from hvroc_ros.replay.source import BagSource, OpenBag, ReplayTopic, message_class
+from hvroc_ros.replay.source import BagSource, OpenBag, ReplayTopic
 
 __all__ = [
     'BagSource',
@@ -27,7 +27,6 @@ __all__ = [
     'ReplayReport',
     'ReplayTopic',
     'Schedule',
-    'message_class',
     'relative_deadlines',
     'select_topics',
     'timeline',

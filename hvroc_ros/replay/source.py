@@ -5,7 +5,6 @@ with ``rosbags`` (split files and both storage plugins work) as the bytes that w
 and are never decoded.
 """
 
-import importlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,41 +14,7 @@ from rosbags.interfaces import Qos
 from hvroc_ros.io.bag import BagError, BagInfo, bag_info
 from hvroc_ros.io.qos import playback_qos
 from hvroc_ros.replay.schedule import ReplayError, select_topics
-
-
-def message_class(msgtype: str) -> type:
-    """Import the generated Python class of a ROS 2 message type.
-
-    Parameters
-    ----------
-    msgtype : str
-        ``pkg/msg/Type``, as a bag stores it (e.g. ``sensor_msgs/msg/JointState``).
-
-    Returns
-    -------
-    type
-        The class (e.g. ``sensor_msgs.msg.JointState``).
-
-    Raises
-    ------
-    ReplayError
-        If the name is malformed or the package is not importable in this environment.
-    """
-    parts = msgtype.split('/')
-    if len(parts) != 3 or parts[1] != 'msg' or not all(parts):
-        raise ReplayError(f'message type must look like pkg/msg/Type, got {msgtype!r}')
-    package, _, name = parts
-    try:
-        module = importlib.import_module(f'{package}.msg')
-    except ImportError:
-        raise ReplayError(
-            f'message type {msgtype} is not importable here (no module {package}.msg): '
-            f'build or source the package that provides it'
-        ) from None
-    cls = getattr(module, name, None)
-    if not isinstance(cls, type) or not hasattr(cls, 'get_fields_and_field_types'):
-        raise ReplayError(f'module {package}.msg has no message class {name}')
-    return cls
+from hvroc_ros.ros.messages import MessageTypeError, message_class
 
 
 @dataclass(frozen=True)
@@ -119,7 +84,7 @@ class BagSource:
             entry = self.info.topics[name]
             try:
                 cls = message_class(entry.msgtype)
-            except ReplayError as exc:
+            except MessageTypeError as exc:
                 if requested is not None:
                     raise ReplayError(f'cannot replay {name}: {exc}') from None
                 skipped.append(name)

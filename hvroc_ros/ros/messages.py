@@ -1,5 +1,6 @@
 """The contract in rclpy terms: topic names, QoS profiles, stamps and the message builders."""
 
+import importlib
 import struct
 from collections.abc import Callable
 from typing import Any
@@ -18,6 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from hvroc_ros import contract
+from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.qos import DEFAULT_DEPTH, Qos, QosHistory, QosLiveliness, time_to_ns
 from hvroc_ros.ros.bus import BusNode, PublisherPort
 from hvroc_ros.trial.events import InvalidTrials, TrialClock, take_event
@@ -209,3 +211,42 @@ def qos_to_rclpy(qos: Qos, *, default_depth: int = DEFAULT_DEPTH) -> Any:
         liveliness_lease_duration=Duration(nanoseconds=time_to_ns(qos.liveliness_lease_duration)),
         avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions),
     )
+
+
+class MessageTypeError(HvrocError, ValueError):
+    """A message type name that this environment cannot import."""
+
+
+def message_class(msgtype: str) -> type:
+    """Import the generated Python class of a ROS 2 message type.
+
+    Parameters
+    ----------
+    msgtype : str
+        ``pkg/msg/Type``, as a bag stores it (e.g. ``sensor_msgs/msg/JointState``).
+
+    Returns
+    -------
+    type
+        The class (e.g. ``sensor_msgs.msg.JointState``).
+
+    Raises
+    ------
+    MessageTypeError
+        If the name is malformed or the package is not importable in this environment.
+    """
+    parts = msgtype.split('/')
+    if len(parts) != 3 or parts[1] != 'msg' or not all(parts):
+        raise MessageTypeError(f'message type must look like pkg/msg/Type, got {msgtype!r}')
+    package, _, name = parts
+    try:
+        module = importlib.import_module(f'{package}.msg')
+    except ImportError:
+        raise MessageTypeError(
+            f'message type {msgtype} is not importable here (no module {package}.msg): '
+            f'build or source the package that provides it'
+        ) from None
+    cls = getattr(module, name, None)
+    if not isinstance(cls, type) or not hasattr(cls, 'get_fields_and_field_types'):
+        raise MessageTypeError(f'module {package}.msg has no message class {name}')
+    return cls

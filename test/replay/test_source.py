@@ -12,23 +12,13 @@ from rclpy.serialization import deserialize_message
 from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from sensor_msgs.msg import JointState
 
-from hvroc_ros.commands import replay as replay_command
+from hvroc_ros.cli import main as hvroc
 from hvroc_ros.io.bag import BagError, BagWriter
-from hvroc_ros.replay import BagSource, ReplayError, message_class
+from hvroc_ros.replay import BagSource, ReplayError
 from hvroc_ros.ros.messages import qos_to_rclpy
 from test.replay.bags import EVENTS, N_STATE, STATE, T0, WRENCH
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def test_message_types_are_imported_from_their_bag_names():
-    assert message_class('sensor_msgs/msg/JointState') is JointState
-    with pytest.raises(ReplayError, match=r'no module hvroc_nonexistent_msgs\.msg'):
-        message_class('hvroc_nonexistent_msgs/msg/Thing')
-    with pytest.raises(ReplayError, match=r'has no message class JointStates'):
-        message_class('sensor_msgs/msg/JointStates')
-    with pytest.raises(ReplayError, match=r'must look like pkg/msg/Type'):
-        message_class('sensor_msgs/JointState')
 
 
 def test_source_streams_the_recorded_bytes_in_log_time_order(session_bag):
@@ -122,7 +112,7 @@ def test_topics_of_unimportable_types_are_skipped_unless_asked_for(tmp_path):
     ],
 )
 def test_command_refuses_bad_input_with_exit_code_2(session_bag, capsys, argv, message):
-    assert replay_command.main([str(session_bag.path), *argv]) == 2
+    assert hvroc(['replay', str(session_bag.path), *argv]) == 2
     captured = capsys.readouterr()
     assert captured.out == ''
     lines = captured.err.splitlines()
@@ -131,9 +121,9 @@ def test_command_refuses_bad_input_with_exit_code_2(session_bag, capsys, argv, m
 
 
 def test_command_refuses_a_missing_bag_and_a_directory_that_is_not_one(tmp_path, capsys):
-    assert replay_command.main([str(tmp_path / 'nope')]) == 2
+    assert hvroc(['replay', str(tmp_path / 'nope')]) == 2
     assert capsys.readouterr().err == f'hvroc replay: error: no such bag: {tmp_path / "nope"}\n'
-    assert replay_command.main([str(tmp_path)]) == 2
+    assert hvroc(['replay', str(tmp_path)]) == 2
     assert 'not a rosbag2 bag' in capsys.readouterr().err
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from hvroc_ros import cli
-from hvroc_ros.commands import questionnaire as questionnaire_command
+from hvroc_ros.cli import main as hvroc
 from hvroc_ros.io.session_layout import LayoutError
 from hvroc_ros.study.answers import (
     AnswersFileError,
@@ -365,8 +365,9 @@ def test_answers_filename_refuses_identifying_labels():
 def test_main_sim_human_reproducible(tmp_path):
     for out in ('a', 'b'):
         assert (
-            questionnaire_command.main(
+            hvroc(
                 [
+                    'questionnaire',
                     '--participant',
                     'P07',
                     '--condition',
@@ -389,7 +390,7 @@ def test_main_sim_human_reproducible(tmp_path):
 def test_hvroc_questionnaire_subcommand(tmp_path, capsys):
     args = ['--participant', 'P07', '--condition', 'low', '--sim-human', '--seed', '5']
     assert cli.main(['questionnaire', *args, '--out', str(tmp_path / 'a')]) == 0
-    assert questionnaire_command.main([*args, '--out', str(tmp_path / 'b')]) == 0
+    assert hvroc(['questionnaire', *args, '--out', str(tmp_path / 'b')]) == 0
     name = answers_filename('P07', 'low')
     first, second = read_answers(tmp_path / 'a' / name), read_answers(tmp_path / 'b' / name)
     assert [r.answers for r in first.responses] == [r.answers for r in second.responses]
