@@ -1,4 +1,9 @@
-"""The contract in rclpy terms: topic names, QoS profiles, stamps and the message builders."""
+"""The contract in rclpy terms.
+
+Topic names, QoS profiles (and the conversion of a bag's QoS entry), stamps, the builders and
+readers of the session's messages, message classes by type name, and the publisher of a node's
+own ``invalid`` and ``safety`` events.
+"""
 
 import importlib
 import struct
@@ -96,10 +101,6 @@ class InvalidTrialReporter:
         self.pub.publish(String(data=text))
 
 
-# The session's own nodes were matched a moment ago; their names follow within about a second.
-NAME_DISCOVERY_TIMEOUT_S = 5.0
-
-
 def stamp_to_ns(stamp: Time) -> int:
     """Return a builtin_interfaces/Time as integer ns."""
     return stamp.sec * NS_PER_S + stamp.nanosec
@@ -180,9 +181,6 @@ def progress_message(stamp_ns: int, node_name: str) -> Header:
 def event_message(text: str) -> String:
     """Wrap one JSON event."""
     return String(data=text)
-
-
-UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # what rmw reports before a node's name is discovered
 
 
 def qos_to_rclpy(qos: Qos, *, default_depth: int = DEFAULT_DEPTH) -> Any:

@@ -17,9 +17,11 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from hvroc_ros import contract, graph
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.ros.bus import BusNode, PublisherPort, SubscriptionPort
-from hvroc_ros.ros.messages import NAME_DISCOVERY_TIMEOUT_S, UNKNOWN_NODE
 
 EXECUTOR_ENV = 'HVROC_EXECUTOR'
+# The session's own nodes were matched a moment ago; their names follow within about a second.
+NAME_DISCOVERY_TIMEOUT_S = 5.0
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # what rmw reports before a node's name is discovered
 
 
 def make_executor() -> Executor:

@@ -777,8 +777,13 @@ def listen(config: Mapping[str, Any]) -> dict[str, Any]:
     from hvroc_ros.robot.bridge_node import lbr_state_type
     from hvroc_ros.robot.model import load_robot
     from hvroc_ros.robot.node_base import ARM_DRIVER_QOS
-    from hvroc_ros.ros.messages import NAME_DISCOVERY_TIMEOUT_S, stamp_to_ns
-    from hvroc_ros.ros.spin import make_executor, observe_named_endpoints, spin_until
+    from hvroc_ros.ros.messages import stamp_to_ns
+    from hvroc_ros.ros.spin import (
+        NAME_DISCOVERY_TIMEOUT_S,
+        make_executor,
+        observe_named_endpoints,
+        spin_until,
+    )
 
     params = config['bridge']
     robot = load_robot(params['robot'], params['urdf_file'])
