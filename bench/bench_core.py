@@ -4,8 +4,9 @@ Each optimised routine runs against a plain per-step reference written here (exp
 the noise channels, inverse matrices, the closed loop rebuilt every step), in the same run, so the
 ratio is what the vectorised code buys on this machine. The batched solve's cost per problem is
 the floor of a solve here: what the identification's and the synthesis's loops can reach at best.
-The functions return their figures (bench/run_all.py collects them); run alone, this script
-prints them. Run: .venv/bin/python bench/bench_core.py
+The syntheses are timed one variant at a time and both side by side, as the study runs them
+(the participant waits for these). The functions return their figures (bench/run_all.py collects
+them); run alone, this script prints them. Run: .venv/bin/python bench/bench_core.py
 """
 
 import statistics
@@ -14,13 +15,15 @@ import time
 import numpy as np
 
 from hvroc_ros.core.human import HumanModel, SubjectParameters, human_problem, solve_human
-from hvroc_ros.core.hvroc import synthesize
+from hvroc_ros.core.hvroc import synthesize, synthesize_variants
 from hvroc_ros.core.isoc import parameters_to_vector, vector_to_parameters
 from hvroc_ros.core.lqs import LQSProblem, solve_lqs, solve_lqs_batch
 from hvroc_ros.core.moments import human_loop, propagate_moments
 from hvroc_ros.io.hvroc_config import load_hvroc_settings
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
+
+VARIANTS = ('high', 'low')
 
 
 def reference_controller(p, K):
@@ -160,6 +163,20 @@ def synthesis_figure(model: HumanModel, variant: str) -> dict:
     }
 
 
+def wait_synthesis_figure(model: HumanModel, workers: int = 2) -> dict:
+    """Seconds of both variants' syntheses as the study runs them: side by side in ``workers``
+    processes (``synthesize_variants``), with the shipped settings."""
+    settings = {variant: load_hvroc_settings(config_file('hvroc.yaml'), variant)
+                for variant in VARIANTS}
+    started = time.perf_counter()
+    results = synthesize_variants(model, settings, workers=workers)
+    return {
+        'seconds': time.perf_counter() - started,
+        'evaluations': {variant: result.evaluations for variant, result in results.items()},
+        'workers': workers,
+    }
+
+
 def main():
     subject = load_subject(config_file('subject_paper.yaml')).subject
     lqs = lqs_figures(subject)
@@ -175,11 +192,14 @@ def main():
           f'(loop build {1e3 * moments["build_s"]:.2f} ms); plain reference '
           f'{1e3 * reference_s:.2f} ms; speed-up {reference_s / total_s:.2f}x')
     model = solve_human(subject)
-    for variant in ('high', 'low'):
+    for variant in VARIANTS:
         figure = synthesis_figure(model, variant)
         print(f'HVROC synthesis {variant}: {figure["seconds"]:.1f} s, {figure["evaluations"]} '
               f'evaluations, {1e3 * figure["seconds"] / figure["evaluations"]:.2f} ms each '
               f'(workers={figure["workers"]})')
+    together = wait_synthesis_figure(model)
+    print(f'HVROC synthesis of both variants side by side ({together["workers"]} processes): '
+          f'{together["seconds"]:.1f} s')
 
 
 if __name__ == '__main__':

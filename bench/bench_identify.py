@@ -7,7 +7,8 @@ timed in the same run, so the figure can be read as "identification costs this m
 solves", and the plain-loop baseline b before and after. :func:`identification_figures` returns
 the figures of one trial count (bench/run_all.py collects them); run alone, this script prints
 them, each count's time against the 75-trial time, and the participant's wait: identification
-from 75 analysed reaches and both syntheses of the identified model, as the study runs them.
+from 75 analysed reaches and both syntheses of the identified model, side by side as the study
+runs them.
 Run: .venv/bin/python bench/bench_identify.py
 """
 
@@ -16,7 +17,7 @@ import time
 
 import numpy as np
 from baseline import python_loop_s
-from bench_core import batched_solve_s, synthesis_figure
+from bench_core import batched_solve_s, wait_synthesis_figure
 
 from hvroc_ros.core.human import HumanModel, SubjectParameters, human_problem, solve_human
 from hvroc_ros.core.isoc import (
@@ -110,16 +111,15 @@ def main():
         f'{n} trials {f["seconds"] / reference_s:.2f}' for n, f in figures.items()
     ))
     identified = solve_human(figures[STUDY_TRIALS]['result'].subject)
-    synthesis = {variant: synthesis_figure(identified, variant) for variant in ('high', 'low')}
-    wait_s = reference_s + sum(f['seconds'] for f in synthesis.values())
+    synthesis = wait_synthesis_figure(identified)
+    wait_s = reference_s + synthesis['seconds']
     baseline_after = python_loop_s()
     b = 0.5 * (baseline_before + baseline_after)
     print(
         f"the participant's wait from {STUDY_TRIALS} analysed reaches: {wait_s:.1f} s "
-        f'= {wait_s / b:.1f} b (identification {reference_s:.1f} s, synthesis '
-        + ', '.join(f'{v} {f["seconds"]:.1f} s' for v, f in synthesis.items())
-        + f'); b = {b:.2f} s, the plain loop {baseline_before:.2f} s before and '
-        f'{baseline_after:.2f} s after'
+        f'= {wait_s / b:.1f} b (identification {reference_s:.1f} s, both syntheses side by '
+        f'side in {synthesis["workers"]} processes {synthesis["seconds"]:.1f} s); b = {b:.2f} s, '
+        f'the plain loop {baseline_before:.2f} s before and {baseline_after:.2f} s after'
     )
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from baseline import python_loop_s
 from bench_cohort import cohort_s
-from bench_core import batched_solve_s, lqs_figures, synthesis_figure
+from bench_core import batched_solve_s, lqs_figures, synthesis_figure, wait_synthesis_figure
 from bench_identify import identification_figures
 from bench_session import command_s, make_gains, realtime, startup_figures, transport_rates
 
@@ -91,11 +91,12 @@ def measure(plan: Plan, root: Path) -> dict:
         figures['identification'][n_trials] = figure
         say(f'identification from {n_trials} trials {figure["seconds"]:.1f} s')
     # The participant waits for the identification and then for both syntheses, of the
-    # identified model, as the study runs them.
+    # identified model, side by side as the study runs them.
     identified = solve_human(figures['identification'][IDENTIFICATION_TRIALS]['result'].subject)
     figures['synthesis'] = {
         variant: synthesis_figure(identified, variant) for variant in ('high', 'low')
     }
+    figures['wait_synthesis'] = wait_synthesis_figure(identified)
     say('synthesis ' + ', '.join(f'{v} {f["seconds"]:.1f} s'
                                  for v, f in figures['synthesis'].items()))
     figures['lockstep'] = transport_rates(root, plan.lockstep_trials)
@@ -259,24 +260,26 @@ class Page:
         return lines
 
     def synthesis(self) -> list[str]:
-        synthesis = self.figures['synthesis']
-        wait_s = self.figures['identification'][IDENTIFICATION_TRIALS]['seconds'] + sum(
-            f['seconds'] for f in synthesis.values()
-        )
+        synthesis, together = self.figures['synthesis'], self.figures['wait_synthesis']
+        wait_s = (self.figures['identification'][IDENTIFICATION_TRIALS]['seconds']
+                  + together['seconds'])
         return [
             "## HVROC synthesis and the participant's wait",
             '',
             f'Each variant synthesised for the model identified from {IDENTIFICATION_TRIALS} '
-            "trials, with the shipped settings (config/hvroc.yaml). The participant's wait "
-            'between the human-only block and the first assisted block is the identification '
-            'and both syntheses, one after the other as the study runs them; the goal is at '
-            'most 10 baseline loops.',
+            "trials, with the shipped settings (config/hvroc.yaml), alone and both side by side "
+            f"in {together['workers']} processes. The participant's wait between the human-only "
+            'block and the first assisted block is the identification and both syntheses side '
+            'by side, as the study runs them; the goal is at most 10 baseline loops.',
             '',
             *table(('Figure', 'Value', 'Baseline loops', 'Evaluations', 'Per evaluation'), [
                 *((f'Synthesis {variant} ({f["workers"]} worker)', value_s(f['seconds']),
                    self.loops(f['seconds']), f['evaluations'],
                    value_s(f['seconds'] / f['evaluations']))
                   for variant, f in synthesis.items()),
+                (f'Both side by side ({together["workers"]} processes)',
+                 value_s(together['seconds']), self.loops(together['seconds']),
+                 sum(together['evaluations'].values()), ''),
                 ("The participant's wait", value_s(wait_s), self.loops(wait_s), '', ''),
             ]),
         ]

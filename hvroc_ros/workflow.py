@@ -16,7 +16,7 @@ from hvroc_ros.analysis.segment import segment
 from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.human import solve_human
-from hvroc_ros.core.hvroc import HvrocResult, ratios_with_gains, synthesize
+from hvroc_ros.core.hvroc import HvrocResult, ratios_with_gains, synthesize_variants
 from hvroc_ros.core.isoc import (
     IdentificationResult,
     IdentificationSettings,
@@ -180,31 +180,63 @@ def synthesize_to_file(
         What the gains file records besides the arrays (weights, objective, ratios, settings,
         time to target, wall time).
     """
+    return synthesize_to_files(subject_file, {variability: out}, config=config,
+                               overrides=overrides, progress=progress)[variability]
+
+
+def synthesize_to_files(
+    subject_file: Path,
+    outs: dict[str, Path],
+    *,
+    config: Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, tuple[HvrocResult, dict[str, Any]]]:
+    """Synthesise the gains of each variability in ``outs`` for a subject file; write each file.
+
+    The variants run side by side in up to ``workers`` processes, with the results they have
+    one after the other (:func:`synthesize_variants`); ``progress`` is told the steps done over
+    all of them (the sum of their :func:`synthesis_steps`). Each file's wall time is that of
+    the variants synthesised together.
+
+    Returns
+    -------
+    dict
+        Per variability, the result and metadata :func:`synthesize_to_file` returns.
+    """
     subject = load_subject(subject_file).subject
-    settings = load_hvroc_settings(config or config_file('hvroc.yaml'), variability, overrides)
+    settings = {
+        variability: load_hvroc_settings(config or config_file('hvroc.yaml'), variability,
+                                         overrides)
+        for variability in outs
+    }
     started = time.perf_counter()
     model = solve_human(subject)
-    result = synthesize(model, settings, progress=progress)
+    results = synthesize_variants(model, settings, workers=workers, progress=progress)
     elapsed = time.perf_counter() - started
     reach = model.problem.x0[P_REF]
-    metadata = {
-        'variability': variability,
-        'weights_log10': result.log10_weights.tolist(),
-        'weights_names': ['q_p', 'q_v', 'q_pN', 'q_vN'],
-        'r_A': 1.0,
-        'objective': result.objective,
-        'ratios': result.ratios.__dict__,
-        'time_to_target': time_to_target(result.moments.mean[:, P], reach, subject.dt),
-        'settings': {
-            name: (value.tolist() if hasattr(value, 'tolist') else value)
-            for name, value in settings.__dict__.items()
-        },
-        'subject_file': str(subject_file),
-        'evaluations': result.evaluations,
-        'seconds': elapsed,
-    }
-    save_gains(out, result.gains, subject, metadata)
-    return result, metadata
+    made = {}
+    for variability, result in results.items():
+        metadata = {
+            'variability': variability,
+            'weights_log10': result.log10_weights.tolist(),
+            'weights_names': ['q_p', 'q_v', 'q_pN', 'q_vN'],
+            'r_A': 1.0,
+            'objective': result.objective,
+            'ratios': result.ratios.__dict__,
+            'time_to_target': time_to_target(result.moments.mean[:, P], reach, subject.dt),
+            'settings': {
+                name: (value.tolist() if hasattr(value, 'tolist') else value)
+                for name, value in settings[variability].__dict__.items()
+            },
+            'subject_file': str(subject_file),
+            'evaluations': result.evaluations,
+            'seconds': elapsed,
+        }
+        save_gains(outs[variability], result.gains, subject, metadata)
+        made[variability] = (result, metadata)
+    return made
 
 
 def predicted_peak_ratios(

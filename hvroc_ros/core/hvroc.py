@@ -12,8 +12,10 @@ sum_t E[u_H,t^2] of the human-alone model as the effort scale. The decision vari
 log10 of the automation's LQR weights [q_p, q_v, q_pN, q_vN] with r_A = 1.
 """
 
-from collections.abc import Callable
+import multiprocessing
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 
 import numpy as np
 import scipy  # its subpackages load on first use: the CLI starts without them
@@ -343,6 +345,114 @@ def synthesize(
     # Worker processes evaluate copies of the objective; scipy counts theirs (not a batch's).
     in_workers = 0 if settings.workers == 1 else int(result.nfev)
     return objective.result(np.asarray(best.x), objective.evaluations + in_workers)
+
+
+def synthesize_variants(
+    model: HumanModel,
+    settings: Mapping[str, HvrocSettings],
+    *,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, HvrocResult]:
+    """Synthesise several variants (e.g. 'high' and 'low') for one model, side by side.
+
+    Parameters
+    ----------
+    model : HumanModel
+    settings : mapping
+        The settings of each variant, by name.
+    workers : int
+        Processes at most: with more than one, this process synthesises the first share of the
+        variants and processes forked from it the others (each variant's search is Python
+        around small matrices, so threads would not run them side by side; a fork inherits the
+        model instead of rebuilding it). Where fork is not available they run one after the
+        other here.
+    progress : callable, optional
+        Told the steps done over all variants (each variant's generations and polish, as
+        :func:`synthesize` counts them) whenever one of them moves on.
+
+    Returns
+    -------
+    dict
+        The :func:`synthesize` result of each variant, in the order of ``settings``: the same
+        for any ``workers``.
+    """
+    names = list(settings)
+    done = dict.fromkeys(names, 0)
+
+    def advance(name: str, steps: int) -> None:
+        done[name] = steps
+        if progress is not None:
+            progress(sum(done.values()))
+
+    forking = 'fork' in multiprocessing.get_all_start_methods()
+    processes = min(max(workers, 1), len(names)) if forking else 1
+    shares = [names[index::processes] for index in range(processes)]
+    results: dict[str, HvrocResult] = {}
+    children: list[tuple[multiprocessing.Process, Connection, list[str]]] = []
+
+    def pending(share: list[str]) -> bool:
+        return not all(name in results for name in share)
+
+    def take(receiver: Connection) -> None:
+        """Take one message of a child: its progress, a result or the error that stopped it."""
+        try:
+            kind, name, payload = receiver.recv()
+        except EOFError:
+            raise RuntimeError('a synthesis process ended without its result') from None
+        if kind == 'error':
+            raise payload
+        if kind == 'progress':
+            advance(name, payload)
+        else:
+            results[name] = payload
+
+    try:
+        for share in shares[1:]:
+            context = multiprocessing.get_context('fork')
+            receiver, sender = context.Pipe(duplex=False)
+            child = context.Process(
+                target=_synthesize_share, args=({n: settings[n] for n in share}, model, sender)
+            )
+            child.start()
+            sender.close()
+            children.append((child, receiver, share))
+        for name in shares[0]:
+
+            def own(steps: int, name: str = name) -> None:
+                advance(name, steps)
+                for _, receiver, share in children:  # the children's progress, as it comes
+                    while pending(share) and receiver.poll():
+                        take(receiver)
+
+            results[name] = synthesize(model, settings[name], progress=own)
+        for _, receiver, share in children:
+            while pending(share):
+                take(receiver)
+    finally:
+        for child, receiver, _ in children:
+            receiver.close()
+            if child.is_alive():
+                child.terminate()
+            child.join()
+    return {name: results[name] for name in names}
+
+
+def _synthesize_share(
+    settings: Mapping[str, HvrocSettings], model: HumanModel, sender: Connection
+) -> None:
+    """In a forked process: synthesise each variant, sending progress and results to the parent."""
+    try:
+        for name, variant in settings.items():
+
+            def report(steps: int, name: str = name) -> None:
+                sender.send(('progress', name, steps))
+
+            sender.send(('result', name, synthesize(model, variant, progress=report)))
+    except BaseException as error:  # the parent raises it: the study stops as if run here
+        sender.send(('error', '', error))
+    finally:
+        sender.close()
 
 
 def end_variance_floor(plant: Plant, Omega_xi: np.ndarray) -> float:

@@ -70,7 +70,7 @@ from hvroc_ros.workflow import (
     identify_from_bags,
     predicted_peak_ratios,
     synthesis_steps,
-    synthesize_to_file,
+    synthesize_to_files,
 )
 
 STATE_FILE = STUDY_STATE
@@ -501,19 +501,30 @@ class Study:
         self._write_state(self.state)
 
     def _step(self, name: str, action: Callable[[], dict[str, Any]]) -> dict[str, Any]:
-        step = self.state['steps'].get(name, {})
-        if step.get('done'):
-            return step
-        if step.get('started'):
-            self.say(f'{name}: was interrupted; doing it again')
-        start_time = utc_now()
-        self.state['steps'][name] = {'started': True, 'start_time': start_time}
-        self._save()
-        outputs = action()
-        self.state['steps'][name] = {'started': True, 'done': True, **outputs,
-                                     'start_time': start_time, 'end_time': utc_now()}
-        self._save()
-        return self.state['steps'][name]
+        return self._steps((name,), lambda _: {name: action()})[name]
+
+    def _steps(
+        self, names: tuple[str, ...],
+        action: Callable[[list[str]], dict[str, dict[str, Any]]],
+    ) -> dict[str, dict[str, Any]]:
+        """Do the steps of ``names`` not done yet together: ``action(todo)`` gives each output."""
+        steps = self.state['steps']
+        todo = [name for name in names if not steps.get(name, {}).get('done')]
+        if todo:
+            for name in todo:
+                if steps.get(name, {}).get('started'):
+                    self.say(f'{name}: was interrupted; doing it again')
+            start_time = utc_now()
+            for name in todo:
+                steps[name] = {'started': True, 'start_time': start_time}
+            self._save()
+            outputs = action(todo)
+            end_time = utc_now()
+            for name in todo:
+                steps[name] = {'started': True, 'done': True, **outputs[name],
+                               'start_time': start_time, 'end_time': end_time}
+            self._save()
+        return {name: steps[name] for name in names}
 
     def _preflight(self) -> None:
         """With a robot driver, check that it is fit before the first block left to record.
@@ -581,19 +592,22 @@ class Study:
                                progress=advance)
         return {'subject': str(out), 'figure': str(figure)}
 
-    def _synthesize(self, variability: str) -> dict[str, Any]:
-        out = self.paths.gains(variability)
+    def _synthesize(self, steps: list[str]) -> dict[str, dict[str, Any]]:
+        """Synthesise the gains of the synthesis ``steps``, side by side: the participant waits."""
+        variabilities = [step.removeprefix('synthesis_') for step in steps]
+        outs = {variability: self.paths.gains(variability) for variability in variabilities}
         subject = Path(self.state['steps']['identification']['subject'])
         overrides = synthesis_overrides(self.spec)
-        steps = synthesis_steps(variability, overrides=overrides)
-        with self.console.task(f'synthesis {variability}', steps) as advance:
-            result, _ = synthesize_to_file(
-                subject, variability, out, overrides=overrides, progress=advance
-            )
-        ratios = result.ratios
-        self.say(f'{variability}: peak-variance ratio {ratios.peak_var:.3f}, end-variance ratio '
-                 f'{ratios.end_var:.3f} (model); wrote {out}')
-        return {'gains': str(out), 'gains_sha256': sha256_file(out)}
+        total = sum(synthesis_steps(v, overrides=overrides) for v in variabilities)
+        with self.console.task(f'synthesis {" and ".join(variabilities)}', total) as advance:
+            made = synthesize_to_files(subject, outs, overrides=overrides,
+                                       workers=len(outs), progress=advance)
+        for variability, (result, _) in made.items():
+            ratios = result.ratios
+            self.say(f'{variability}: peak-variance ratio {ratios.peak_var:.3f}, end-variance '
+                     f'ratio {ratios.end_var:.3f} (model); wrote {outs[variability]}')
+        return {f'synthesis_{v}': {'gains': str(out), 'gains_sha256': sha256_file(out)}
+                for v, out in outs.items()}
 
     def _questionnaires(self, session: int, condition: str) -> dict[str, Any]:
         directory = self.paths.questionnaire_dir(session)
@@ -719,8 +733,7 @@ class Study:
         waited = time.monotonic()
         with self._break('prepare', 'identification', *syntheses):
             self._step('identification', self._identify)
-            for variability in ASSISTED:
-                self._step(f'synthesis_{variability}', lambda v=variability: self._synthesize(v))
+            self._steps(tuple(syntheses), self._synthesize)
         if waiting:
             self.say(f'the participant waited {time.monotonic() - waited:.0f} s for the '
                      'identification and synthesis; the assisted blocks start')

@@ -17,6 +17,7 @@ from hvroc_ros.core.hvroc import (
     evaluate,
     human_reference,
     synthesize,
+    synthesize_variants,
 )
 from hvroc_ros.core.metrics import time_to_target
 from hvroc_ros.core.moments import propagate_moments
@@ -165,6 +166,34 @@ def test_synthesis_is_the_same_in_one_batch_and_in_worker_processes(model):
     # Every weight vector counts: 12 per generation (popsize 3 x 4 weights), the first
     # population included, and the polish's.
     assert pooled.evaluations == batch.evaluations > 12 * 5
+
+
+def test_variants_side_by_side_equal_them_one_after_the_other(model):
+    settings = {
+        variant: replace(load_hvroc_settings(config_file('hvroc.yaml'), variant), popsize=3,
+                         maxiter=4)
+        for variant in ('high', 'low')
+    }
+    steps = {1: [], 2: []}
+    results = {
+        workers: synthesize_variants(model, settings, workers=workers,
+                                     progress=steps[workers].append)
+        for workers in (1, 2)
+    }
+    assert list(results[2]) == ['high', 'low']
+    for variant in settings:
+        serial, forked = results[1][variant], results[2][variant]
+        np.testing.assert_array_equal(forked.gains.L_A, serial.gains.L_A)
+        np.testing.assert_array_equal(forked.moments.cov, serial.moments.cov)
+        assert (forked.objective, forked.evaluations) == (serial.objective, serial.evaluations)
+    # Both variants' generations and polish, told as they come, the forked one's included.
+    for told in steps.values():
+        assert told == sorted(told) and told[-1] == 2 * (4 + 1), told
+    assert len(steps[2]) == len(steps[1])
+    # An error in the forked process is raised here, as one after the other.
+    settings['low'] = replace(settings['low'], seed=-1)
+    with pytest.raises(ValueError, match='Seed must be between'):
+        synthesize_variants(model, settings, workers=2)
 
 
 def test_settings_are_validated():
