@@ -206,10 +206,13 @@ class _Objective:
         """Coupled mean (S, N, nz) and covariance (S, N, nz, nz) of stacked L_A, together."""
         zero = self.zero
         steps, nz = zero.F.shape[0], zero.F.shape[1]
-        F = zero.F + np.transpose(
-            np.swapaxes(L_A[:, :, 0, :], 0, 1) @ self.F_slope, (1, 0, 2)
-        ).reshape(L_A.shape[0], steps, nz, nz)
-        return propagate_stacked(F, zero.M, zero.W, zero.mean0, zero.cov0)
+        # Built time-major, as the product gives it, and handed over as a view: each step's
+        # transitions of the whole batch are then one contiguous block, and nothing is copied.
+        F = (np.swapaxes(L_A[:, :, 0, :], 0, 1) @ self.F_slope).reshape(
+            steps, L_A.shape[0], nz, nz
+        )
+        F += zero.F[:, np.newaxis]
+        return propagate_stacked(np.swapaxes(F, 0, 1), zero.M, zero.W, zero.mean0, zero.cov0)
 
     def ratio_arrays(
         self, L_A: np.ndarray, mean: np.ndarray, cov: np.ndarray

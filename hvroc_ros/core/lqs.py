@@ -324,21 +324,32 @@ def solve_lqs_batch(
     history: list[np.ndarray] = []
     done = np.zeros(batch, dtype=bool)
     iterations = np.zeros(batch, dtype=int)
+    # The passes run on the problems not done yet only: each problem's arithmetic is its own, so
+    # it gets the gains it would get in any batch, and a batch with one slow problem costs what
+    # that problem costs once the others have stopped.
+    active = np.arange(batch)
+    P_active, K_active = P, K
     for _ in range(max_iterations):
-        L_new, cost = _controller_pass(P, K)
-        # A finished problem keeps its gains and cost; only the others move on.
-        L = np.where(done[:, None, None, None], L, L_new)
-        cost = np.where(done, history[-1], cost) if history else cost
-        iterations += ~done
+        L_new, cost_new = _controller_pass(P_active, K_active)
+        L[active], K[active] = L_new, K_active
+        cost = history[-1].copy() if history else np.empty(batch)
+        cost[active] = cost_new
+        iterations[active] += 1
         if history:
-            done |= np.abs(history[-1] - cost) <= np.maximum(rtol * np.abs(cost), atol)
+            done[active] = np.abs(history[-1][active] - cost_new) <= np.maximum(
+                rtol * np.abs(cost_new), atol
+            )
             if lockstep:
                 done[:] = done.all()
         history.append(cost)
         if done.all():
             break
-        K = np.where(done[:, None, None, None], K, _filter_pass(P, L))
+        if done[active].any():
+            active = np.flatnonzero(~done)
+            P_active = SimpleNamespace(**{name: value[active] for name, value in vars(P).items()})
+        K_active = _filter_pass(P_active, L[active])
     else:
+        K[active] = K_active
         if raise_on_failure:
             change = np.abs(history[-2] - history[-1]) if len(history) > 1 else np.inf
             raise ConvergenceError(

@@ -129,10 +129,25 @@ def propagate_stacked(
     M_used = M[..., rows[:, np.newaxis], columns]
     M_used_T = np.swapaxes(M_used, -1, -2)
     block = np.ix_(rows, rows)
+    shared = M.ndim == 4 and rows.size > 0
+    if shared:
+        # M shared by all systems (the synthesis's candidates): the sum is linear in E_t, so one
+        # operator per step, G_t vec(E) = sum_j M_j E M_j', takes the whole batch in one product
+        # (per-system M would make building the operators cost more than they save).
+        J, r, c = M_used.shape[1:]
+        U = M_used.reshape(steps, J, r * c)
+        G = (U.mT @ U).reshape(steps, r, c, r, c).transpose(0, 2, 4, 1, 3).reshape(
+            steps, c * c, r * r
+        )
+        taken = (columns[:, np.newaxis] * nz + columns).reshape(-1)
+        put = (rows[:, np.newaxis] * nz + rows).reshape(-1)
     for t in range(steps):
         m_t, P_t = mean[:, t], cov[:, t]
         P_next = F[:, t] @ P_t @ F_T[:, t] + W[..., t, :, :]
-        if rows.size:
+        if shared:
+            E_t = (P_t + m_t[:, :, np.newaxis] * m_t[:, np.newaxis, :]).reshape(batch, -1)
+            P_next.reshape(batch, -1)[:, put] += E_t[:, taken] @ G[t]
+        elif rows.size:
             E_t = (P_t + m_t[:, :, np.newaxis] * m_t[:, np.newaxis, :])[:, columns][:, :, columns]
             noise = M_used[..., t, :, :, :] @ E_t[:, np.newaxis] @ M_used_T[..., t, :, :, :]
             P_next[(slice(None), *block)] += noise.sum(axis=1)
