@@ -40,10 +40,13 @@ STUDY_TRIALS = 75  # the study's analysed reaches (config/session.yaml: 150 tria
 FLOOR_BATCH = 100  # problems per batched solve: the solve's floor per problem
 
 
-def identification_figures(truth: SubjectParameters, model: HumanModel, n_trials: int) -> dict:
+def identification_figures(
+    truth: SubjectParameters, model: HumanModel, n_trials: int, workers: int = 2
+) -> dict:
     """Identify ``truth`` from ``n_trials`` sampled reaches; return time, cost and recovery.
 
-    ``model`` is ``solve_human(truth)``. Only :func:`identify` is timed. The recovery is the
+    ``model`` is ``solve_human(truth)``. Only :func:`identify` is timed, with ``workers`` as the
+    study runs it. The recovery is the
     identified model's against the true model's: the RMSE of the mean position [m] and the
     relative RMSE of the position variance.
     """
@@ -54,7 +57,7 @@ def identification_figures(truth: SubjectParameters, model: HumanModel, n_trials
     data = trial_moments(np.transpose(sampled.x[:, :3, :], (2, 0, 1)))
     start = vector_to_parameters(parameters_to_vector(truth) + PERTURBATION, truth)
     started = time.perf_counter()
-    result = identify(data, start)
+    result = identify(data, start, workers=workers)
     seconds = time.perf_counter() - started
     identified = solve_human(result.subject).moments
     true_var = model.moments.cov[1:, 0, 0]

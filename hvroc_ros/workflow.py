@@ -62,6 +62,7 @@ def identify_from_bags(
     report: Callable[[str], None] = print,
     settings: IdentificationSettings | None = None,
     progress: Callable[[int], None] | None = None,
+    workers: int = 1,
 ) -> IdentificationResult:
     """Identify the LQS model from the human-only trials of ``bags`` and write it to ``out``.
 
@@ -70,7 +71,8 @@ def identify_from_bags(
     default ``out`` with ``.png``). Nothing is written if any check or the fit fails.
     ``settings`` are the fit's upper level (default: :class:`IdentificationSettings`).
     ``progress`` is told after each step how many of :func:`identification_steps` are done
-    (all of them after the last, also when the alternation stopped early).
+    (all of them after the last, also when the alternation stopped early). ``workers``: as for
+    :func:`identify` (the same result for any).
 
     Raises
     ------
@@ -112,7 +114,7 @@ def identify_from_bags(
             progress(done)
 
     started = time.perf_counter()
-    result = identify(data, start, settings, progress=step_done)
+    result = identify(data, start, settings, progress=step_done, workers=workers)
     elapsed = time.perf_counter() - started
     metadata = {
         'identification': {

@@ -12,14 +12,14 @@ sum_t E[u_H,t^2] of the human-alone model as the effort scale. The decision vari
 log10 of the automation's LQR weights [q_p, q_v, q_pN, q_vN] with r_A = 1.
 """
 
-import multiprocessing
 from collections.abc import Callable, Mapping
+from contextlib import ExitStack
 from dataclasses import dataclass
-from multiprocessing.connection import Connection
 
 import numpy as np
 import scipy  # its subpackages load on first use: the CLI starts without them
 
+from hvroc_ros.core._parallel import ForkedCall, can_fork, one_blas_thread
 from hvroc_ros.core._validate import as_array
 from hvroc_ros.core.automation import (
     AutomationGains,
@@ -296,6 +296,7 @@ def ratios_with_gains(
     return _Objective(model, settings).ratios(gains)
 
 
+@one_blas_thread
 def synthesize(
     model: HumanModel, settings: HvrocSettings, progress: Callable[[int], None] | None = None
 ) -> HvrocResult:
@@ -366,10 +367,9 @@ def synthesize_variants(
         The settings of each variant, by name.
     workers : int
         Processes at most: with more than one, this process synthesises the first share of the
-        variants and processes forked from it the others (each variant's search is Python
-        around small matrices, so threads would not run them side by side; a fork inherits the
-        model instead of rebuilding it). Where fork is not available they run one after the
-        other here.
+        variants and processes forked from it the others (each search is Python around small
+        matrices, so threads would not run them side by side). Where fork is not available
+        they run one after the other here.
     progress : callable, optional
         Told the steps done over all variants (each variant's generations and polish, as
         :func:`synthesize` counts them) whenever one of them moves on.
@@ -383,79 +383,39 @@ def synthesize_variants(
     names = list(settings)
     done = dict.fromkeys(names, 0)
 
-    def advance(name: str, steps: int) -> None:
+    def advance(told: tuple[str, int]) -> None:
+        name, steps = told
         done[name] = steps
         if progress is not None:
             progress(sum(done.values()))
 
-    forking = 'fork' in multiprocessing.get_all_start_methods()
-    processes = min(max(workers, 1), len(names)) if forking else 1
-    shares = [names[index::processes] for index in range(processes)]
+    processes = min(max(workers, 1), len(names)) if can_fork() else 1
+    shares = [{n: settings[n] for n in names[index::processes]} for index in range(processes)]
     results: dict[str, HvrocResult] = {}
-    children: list[tuple[multiprocessing.Process, Connection, list[str]]] = []
+    with ExitStack() as stack:
+        calls = [stack.enter_context(ForkedCall(_synthesize_share, model, share))
+                 for share in shares[1:]]
 
-    def pending(share: list[str]) -> bool:
-        return not all(name in results for name in share)
+        def advance_here(told: tuple[str, int]) -> None:
+            advance(told)
+            for call in calls:  # the forked shares' progress, as it comes
+                call.poll(advance)
 
-    def take(receiver: Connection) -> None:
-        """Take one message of a child: its progress, a result or the error that stopped it."""
-        try:
-            kind, name, payload = receiver.recv()
-        except EOFError:
-            raise RuntimeError('a synthesis process ended without its result') from None
-        if kind == 'error':
-            raise payload
-        if kind == 'progress':
-            advance(name, payload)
-        else:
-            results[name] = payload
-
-    try:
-        for share in shares[1:]:
-            context = multiprocessing.get_context('fork')
-            receiver, sender = context.Pipe(duplex=False)
-            child = context.Process(
-                target=_synthesize_share, args=({n: settings[n] for n in share}, model, sender)
-            )
-            child.start()
-            sender.close()
-            children.append((child, receiver, share))
-        for name in shares[0]:
-
-            def own(steps: int, name: str = name) -> None:
-                advance(name, steps)
-                for _, receiver, share in children:  # the children's progress, as it comes
-                    while pending(share) and receiver.poll():
-                        take(receiver)
-
-            results[name] = synthesize(model, settings[name], progress=own)
-        for _, receiver, share in children:
-            while pending(share):
-                take(receiver)
-    finally:
-        for child, receiver, _ in children:
-            receiver.close()
-            if child.is_alive():
-                child.terminate()
-            child.join()
+        results.update(_synthesize_share(advance_here, model, shares[0]))
+        for call in calls:
+            results.update(call.result(advance))
     return {name: results[name] for name in names}
 
 
 def _synthesize_share(
-    settings: Mapping[str, HvrocSettings], model: HumanModel, sender: Connection
-) -> None:
-    """In a forked process: synthesise each variant, sending progress and results to the parent."""
-    try:
-        for name, variant in settings.items():
-
-            def report(steps: int, name: str = name) -> None:
-                sender.send(('progress', name, steps))
-
-            sender.send(('result', name, synthesize(model, variant, progress=report)))
-    except BaseException as error:  # the parent raises it: the study stops as if run here
-        sender.send(('error', '', error))
-    finally:
-        sender.close()
+    tell: Callable[[tuple[str, int]], None], model: HumanModel,
+    settings: Mapping[str, HvrocSettings],
+) -> dict[str, HvrocResult]:
+    """Synthesise each variant of ``settings`` in turn; ``tell`` (name, steps) as each moves on."""
+    return {
+        name: synthesize(model, variant, progress=lambda steps, name=name: tell((name, steps)))
+        for name, variant in settings.items()
+    }
 
 
 def end_variance_floor(plant: Plant, Omega_xi: np.ndarray) -> float:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import scipy  # its subpackages load on first use: the CLI starts without them
 
+from hvroc_ros.core._parallel import ForkedCall, can_fork, one_blas_thread
 from hvroc_ros.core._validate import as_array
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.core.human import SubjectParameters, human_problem
@@ -224,6 +225,15 @@ class _Model:
             for problem, solution in zip(problems, solutions, strict=True)
         ]
         return systems, propagate_moments_batch(systems)
+
+    @property
+    def warm_state(self) -> tuple:
+        """What the next batch's warm start is made from (restored to repeat a search)."""
+        return self._anchor, self._tangent
+
+    @warm_state.setter
+    def warm_state(self, state: tuple) -> None:
+        self._anchor, self._tangent = state
 
     def _warm_start(self, thetas: np.ndarray) -> np.ndarray | None:
         """Return filter gains (b, N-1, n, k) to start each row of ``thetas`` from.
@@ -577,11 +587,14 @@ def _identifiability(
     return dict(zip(PARAMETER_NAMES, standard_error.tolist(), strict=True)), flat
 
 
+@one_blas_thread
 def identify(
     data: TrialMoments,
     start: SubjectParameters,
     settings: IdentificationSettings | None = None,
     progress: Callable[[dict], None] | None = None,
+    *,
+    workers: int = 1,
 ) -> IdentificationResult:
     """Identify cost and noise parameters from trial moments by alternating cost and noise steps.
 
@@ -594,6 +607,11 @@ def identify(
     settings : IdentificationSettings, optional
     progress : callable, optional
         Called after every step with the history entry (outer, step, objective, seconds).
+    workers : int
+        Processes: with 2 or more, while an alternation runs, a process forked from this one
+        already takes the last step from the best alternation so far, which is where it starts
+        whenever the running alternation does not improve on that one (the alternating ends
+        there, as it mostly does). The result is the same for any ``workers``.
 
     Returns
     -------
@@ -636,50 +654,77 @@ def identify(
         if progress is not None:
             progress(entry)
 
+    def finish(_: Callable | None, theta: np.ndarray, warm: tuple) -> tuple:
+        """Take the last step from ``theta``; return where it ends and that point's figures.
+
+        It starts from the warm start the solver had when ``theta`` was scored, so that it gives
+        the same wherever and whenever it runs (here or ahead, in a forked process). The last
+        step weighs every sample, and how samples vary together, by the trajectory
+        quasi-likelihood; Fisher scoring, because quasi-Newton with finite-difference gradients
+        of the likelihood stalls here: its curvature spans ten decades between the
+        well-determined and the flat directions, and the differences drown in round-off. It
+        ends when the model predicts less than 0.01 nats, what moving the parameters by a
+        seventh of their standard errors costs: on 300 trials the last tenth of that took as
+        many iterations as the rest.
+        """
+        model.warm_state = warm
+        counted = model.evaluations
+        theta, objective = _levenberg(
+            likelihood, likelihood.derivatives, theta, bounds, settings.local_iterations,
+            lambda current: 1e-2, patient=True,
+        )
+        mean, var = model(theta[np.newaxis])
+        return (theta, objective, mean, var, *_identifiability(likelihood, theta),
+                model.evaluations - counted)
+
     previous = (np.inf, np.inf)
     best, best_score = None, np.inf  # the alternation the trajectory likelihood rates best
-    for outer in range(settings.max_outer):
-        steps = (('cost', mean_residuals, COST), ('noise', var_residuals, NOISE))
-        for name, residuals, block in steps:
-            theta, objective = _minimise_step(
-                residuals, theta, block, bounds, settings, settings.seed + outer,
-                settings.global_points,
-            )
-            record(outer + 1, name, objective)
-        # The alternation need not descend: the noise also shapes the mean (signal-dependent
-        # noise changes the optimal controller), so a noise step that fits the variance can
-        # spoil the mean, and on 20 reaches of the paper's subject both objectives grew at every
-        # alternation (mean RMSE 46 mm at the end against 3 mm after the first). The last step
-        # starts from the alternation its own criterion rates best, and an alternation that
-        # does not improve that criterion ends the alternating.
-        score = float(likelihood(theta[np.newaxis])[0])
-        if best is not None and score >= best_score:
-            break
-        best, best_score = theta, score
-        current = (history[-2]['objective'], history[-1]['objective'])
-        changes = [
-            abs(a - b) / max(abs(b), 1e-300) for a, b in zip(previous, current, strict=True)
-        ]
-        previous = current
-        if max(changes) < settings.tol:
-            break
-    # The last step weighs every sample, and how samples vary together, by the trajectory
-    # quasi-likelihood; Fisher scoring, because quasi-Newton with finite-difference gradients of
-    # the likelihood stalls here: its curvature spans ten decades between the well-determined
-    # and the flat directions, and the differences drown in round-off. It ends when the model
-    # predicts less than 0.01 nats, what moving the parameters by a seventh of their standard
-    # errors costs: on 300 trials the last tenth of that took as many iterations as the rest.
-    theta, objective = _levenberg(
-        likelihood, likelihood.derivatives, best, bounds, settings.local_iterations,
-        lambda current: 1e-2, patient=True,
-    )
+    ahead: ForkedCall | None = None  # the last step from ``best``, taken while an alternation runs
+    try:
+        for outer in range(settings.max_outer):
+            steps = (('cost', mean_residuals, COST), ('noise', var_residuals, NOISE))
+            for name, residuals, block in steps:
+                theta, objective = _minimise_step(
+                    residuals, theta, block, bounds, settings, settings.seed + outer,
+                    settings.global_points,
+                )
+                record(outer + 1, name, objective)
+            # The alternation need not descend: the noise also shapes the mean (signal-dependent
+            # noise changes the optimal controller), so a noise step that fits the variance can
+            # spoil the mean, and on 20 reaches of the paper's subject both objectives grew at
+            # every alternation (mean RMSE 46 mm at the end against 3 mm after the first). The
+            # last step starts from the alternation its own criterion rates best, and an
+            # alternation that does not improve that criterion ends the alternating.
+            score = float(likelihood(theta[np.newaxis])[0])
+            if best is not None and score >= best_score:
+                break
+            if ahead is not None:
+                ahead.close()
+                ahead = None
+            best, best_score, warm = theta, score, model.warm_state
+            current = (history[-2]['objective'], history[-1]['objective'])
+            changes = [
+                abs(a - b) / max(abs(b), 1e-300) for a, b in zip(previous, current, strict=True)
+            ]
+            previous = current
+            if max(changes) < settings.tol:
+                break
+            if workers > 1 and outer + 1 < settings.max_outer and can_fork():
+                ahead = ForkedCall(finish, best, warm)
+        if ahead is None:
+            theta, objective, mean, var, standard_error, flat, _ = finish(None, best, warm)
+            evaluations = model.evaluations
+        else:
+            theta, objective, mean, var, standard_error, flat, taken = ahead.result()
+            evaluations = model.evaluations + taken
+    finally:
+        if ahead is not None:
+            ahead.close()
     record(len(history) // 2, 'trajectory', objective)
-    mean, var = model(theta[np.newaxis])
     valid = data.var > 0
     mean_rmse = np.sqrt(np.mean((mean[0] - data.mean) ** 2, axis=0))
     relative = np.where(valid, (var[0] - data.var) / np.where(valid, data.var, 1.0), 0.0)
     var_rmse = np.sqrt(np.sum(relative**2, axis=0) / np.maximum(valid.sum(axis=0), 1))
-    standard_error, flat = _identifiability(likelihood, theta)
     threshold = np.log10(1.25)
     return IdentificationResult(
         subject=vector_to_parameters(theta, start),
@@ -689,5 +734,5 @@ def identify(
         log10_standard_error=standard_error,
         flat_directions=flat,
         history=history,
-        evaluations=model.evaluations,
+        evaluations=evaluations,
     )

@@ -76,6 +76,9 @@ from hvroc_ros.workflow import (
 STATE_FILE = STUDY_STATE
 ASSISTED = ('high', 'low')
 HUMAN_SESSION = 1
+# Processes while the participant waits: the identification's last step taken ahead, the
+# syntheses side by side (the same results as in one).
+WAIT_PROCESSES = 2
 EFFECTS_STREAM = 100  # np.random.default_rng([seed, EFFECTS_STREAM]): the effects' bootstrap
 _BLOCKS = ('human_block', 'block_1', 'block_2')
 SCREEN_MODES = ('windowed', 'fullscreen')  # a display a person sees: breaks are shown there
@@ -589,7 +592,7 @@ class Study:
         with self.console.task('identification', identification_steps(settings)) as advance:
             identify_from_bags([Path(self.state['steps']['human_block']['bag'])], out,
                                plot=figure, report=self.say, settings=settings,
-                               progress=advance)
+                               progress=advance, workers=WAIT_PROCESSES)
         return {'subject': str(out), 'figure': str(figure)}
 
     def _synthesize(self, steps: list[str]) -> dict[str, dict[str, Any]]:
@@ -601,7 +604,7 @@ class Study:
         total = sum(synthesis_steps(v, overrides=overrides) for v in variabilities)
         with self.console.task(f'synthesis {" and ".join(variabilities)}', total) as advance:
             made = synthesize_to_files(subject, outs, overrides=overrides,
-                                       workers=len(outs), progress=advance)
+                                       workers=WAIT_PROCESSES, progress=advance)
         for variability, (result, _) in made.items():
             ratios = result.ratios
             self.say(f'{variability}: peak-variance ratio {ratios.peak_var:.3f}, end-variance '

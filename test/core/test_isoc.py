@@ -12,6 +12,7 @@ from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.core.isoc import (
     PARAMETER_NAMES,
+    IdentificationSettings,
     identify,
     parameters_to_vector,
     trial_moments,
@@ -109,3 +110,21 @@ def test_data_on_another_grid_is_refused():
     _, trials = _trials(replace(PAPER_SUBJECT, horizon=50), 10, seed=1)
     with pytest.raises(ParameterError, match='50 samples per trial, but the model horizon is 100'):
         identify(trial_moments(trials), PAPER_SUBJECT)
+
+
+def test_the_last_step_taken_ahead_in_a_forked_process_gives_the_same_fit():
+    # A short grid and few iterations, so that it runs in seconds; the second alternation does
+    # not improve on the first, so the last step taken ahead from the first is the one used.
+    truth = replace(PAPER_SUBJECT, horizon=40)
+    _, trials = _trials(truth, 30, seed=3)
+    start = vector_to_parameters(parameters_to_vector(truth) + PERTURBATION, truth)
+    settings = IdentificationSettings(max_outer=4, global_points=4, local_iterations=5)
+    here, ahead = (identify(trial_moments(trials), start, settings, workers=workers)
+                   for workers in (1, 2))
+    assert [entry['step'] for entry in ahead.history] == ['cost', 'noise'] * 2 + ['trajectory']
+    np.testing.assert_array_equal(parameters_to_vector(ahead.subject),
+                                  parameters_to_vector(here.subject))
+    assert ahead.log10_standard_error == here.log10_standard_error
+    assert (ahead.mean_rmse, ahead.var_relative_rmse) == (here.mean_rmse, here.var_relative_rmse)
+    assert ahead.flat_directions == here.flat_directions
+    assert ahead.evaluations == here.evaluations
