@@ -91,6 +91,7 @@ def human_problem(
     *,
     horizon: int | None = None,
     literal_terminal_cost: bool = False,
+    check: bool = True,
 ) -> LQSProblem:
     """Build the human-alone LQS problem of a subject.
 
@@ -104,6 +105,9 @@ def human_problem(
     literal_terminal_cost : bool
         Apply Q_N as a literal diagonal on [p, v, f, g, p_ref] instead of error coordinates. Only
         for the convention guard: the optimal human then does not move.
+    check : bool
+        Check the problem's arrays (:class:`LQSProblem`). The identification builds hundreds
+        of problems from its own parameters, positive by construction, and skips it.
 
     Returns
     -------
@@ -119,7 +123,7 @@ def human_problem(
     C = (s[7] * plant.B_H)[np.newaxis]
     k = plant.H_H.shape[0]
     D = np.stack([s[8] * np.outer(np.eye(k)[j], np.eye(k)[j]) @ plant.H_H for j in range(k)])
-    return LQSProblem(
+    return (LQSProblem if check else LQSProblem.trusted)(
         A=plant.A,
         B=plant.B_H,
         H=plant.H_H,

@@ -46,9 +46,10 @@ PARAMETER_NAMES = (
 COST = slice(0, 3)
 NOISE = slice(3, 12)
 MIN_TRIALS = 5
-# The global start only ranks its candidates: LQS solves to this relative tolerance of the cost
-# (moments to about 1e-6) order them as the default 1e-13 does, in half the iterations.
-_SCREENING_RTOL = 1e-9
+# The global start only ranks its candidates, whose objectives differ by far more than the
+# variances' error at this relative tolerance of the cost (about 1e-3, the means' 1e-4): they are
+# ordered as at the default 1e-13, in a fraction of the iterations.
+_SCREENING_RTOL = 1e-7
 
 
 @dataclass(frozen=True)
@@ -202,7 +203,7 @@ class _Model:
         """
         thetas = np.atleast_2d(thetas)
         problems = [
-            human_problem(vector_to_parameters(theta, self.template), self.plant)
+            human_problem(vector_to_parameters(theta, self.template), self.plant, check=False)
             for theta in thetas
         ]
         # Far from the optimum some problems settle slowly; their last iterate is good enough to

@@ -92,6 +92,20 @@ class LQSProblem:
             value.setflags(write=False)
             object.__setattr__(self, name, value)
 
+    @classmethod
+    def trusted(cls, **arrays: np.ndarray) -> 'LQSProblem':
+        """Return the problem of ``arrays``, all fields, without checking them.
+
+        For arrays the core builds from a checked subject: the identification builds hundreds of
+        problems, and the checks would cost it more than their solves' first pass.
+        """
+        problem = object.__new__(cls)
+        for name, value in arrays.items():
+            value = np.asarray(value, dtype=float)
+            value.setflags(write=False)
+            object.__setattr__(problem, name, value)
+        return problem
+
     @property
     def horizon(self) -> int:
         """Number of state samples N."""

@@ -145,14 +145,19 @@ def propagate_stacked(
         m_t, P_t = mean[:, t], cov[:, t]
         P_next = F[:, t] @ P_t @ F_T[:, t] + W[..., t, :, :]
         if shared:
-            E_t = (P_t + m_t[:, :, np.newaxis] * m_t[:, np.newaxis, :]).reshape(batch, -1)
-            P_next.reshape(batch, -1)[:, put] += E_t[:, taken] @ G[t]
+            m_used = m_t[:, columns]
+            E_t = P_t.reshape(batch, -1)[:, taken] + (
+                m_used[:, :, np.newaxis] * m_used[:, np.newaxis, :]
+            ).reshape(batch, -1)
+            P_next.reshape(batch, -1)[:, put] += E_t @ G[t]
         elif rows.size:
             E_t = (P_t + m_t[:, :, np.newaxis] * m_t[:, np.newaxis, :])[:, columns][:, :, columns]
             noise = M_used[..., t, :, :, :] @ E_t[:, np.newaxis] @ M_used_T[..., t, :, :, :]
             P_next[(slice(None), *block)] += noise.sum(axis=1)
         mean[:, t + 1] = (F[:, t] @ m_t[:, :, np.newaxis])[:, :, 0]
-        cov[:, t + 1] = 0.5 * (P_next + np.swapaxes(P_next, -1, -2))
+        # Symmetric part, written in place: round-off would break the symmetry.
+        symmetric = np.add(P_next, np.swapaxes(P_next, -1, -2), out=cov[:, t + 1])
+        symmetric *= 0.5
     return mean, cov
 
 
