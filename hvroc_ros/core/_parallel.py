@@ -35,8 +35,12 @@ def one_blas_thread(function: Callable[Arguments, Result]) -> Callable[Arguments
 
 
 def can_fork() -> bool:
-    """Whether this platform starts processes by fork."""
-    return 'fork' in multiprocessing.get_all_start_methods()
+    """Whether this process may fork helpers: the platform forks, and it is no pool's worker.
+
+    A daemonic process may have no children, and its pool is using the cores already.
+    """
+    return ('fork' in multiprocessing.get_all_start_methods()
+            and not multiprocessing.current_process().daemon)
 
 
 class ForkedCall:

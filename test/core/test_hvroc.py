@@ -1,3 +1,4 @@
+import multiprocessing
 from dataclasses import replace
 
 import numpy as np
@@ -190,6 +191,11 @@ def test_variants_side_by_side_equal_them_one_after_the_other(model):
     for told in steps.values():
         assert told == sorted(told) and told[-1] == 2 * (4 + 1), told
     assert len(steps[2]) == len(steps[1])
+    # In a pool's worker, which may have no children, they run one after the other.
+    with multiprocessing.get_context('fork').Pool(1) as pool:
+        pooled = pool.apply(synthesize_variants, (model, settings), {'workers': 2})
+    for variant in settings:
+        np.testing.assert_array_equal(pooled[variant].gains.L_A, results[1][variant].gains.L_A)
     # An error in the forked process is raised here, as one after the other.
     settings['low'] = replace(settings['low'], seed=-1)
     with pytest.raises(ValueError, match='Seed must be between'):
