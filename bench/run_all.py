@@ -235,7 +235,8 @@ class Page:
             '## Identification',
             '',
             "From trials of the paper's subject sampled at the core level (each trial an "
-            'analysed reach; the study analyses 75), started from every parameter ×3 or /3. '
+            'analysed reach; the study analyses 75), started from every parameter ×3 or /3, '
+            'with its last step taken ahead in a second process as the study runs it. '
             'Its solves at the floor are its model evaluations times the floor. The recovery is '
             "the identified model's against the true one: the RMSE of the mean position and "
             'the relative RMSE of the position variance.',
