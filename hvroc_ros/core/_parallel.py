@@ -26,7 +26,10 @@ def one_blas_thread(function: Callable[Arguments, Result]) -> Callable[Arguments
 
     @functools.wraps(function)
     def limited(*args: Arguments.args, **kwargs: Arguments.kwargs) -> Result:
-        from threadpoolctl import threadpool_limits  # here: the command line starts without it
+        # Here, not at import: the command line starts without them. The limit reaches the
+        # libraries loaded when it is set, and scipy loads its own BLAS with scipy.linalg.
+        import scipy.linalg  # noqa: F401
+        from threadpoolctl import threadpool_limits
 
         with threadpool_limits(limits=1, user_api='blas'):
             return function(*args, **kwargs)
