@@ -7,7 +7,8 @@ timed in the same run, so the figure can be read as "identification costs this m
 solves", and the plain-loop baseline b before and after. :func:`identification_figures` returns
 the figures of one trial count (bench/run_all.py collects them); run alone, this script prints
 them, each count's time against the 75-trial time, and the participant's wait: identification
-from 75 analysed reaches and both syntheses of the identified model, as the study runs them.
+from 75 analysed reaches and both syntheses of the identified model, side by side as the study
+runs them.
 Run: .venv/bin/python bench/bench_identify.py
 """
 
@@ -16,7 +17,7 @@ import time
 
 import numpy as np
 from baseline import python_loop_s
-from bench_core import batched_solve_s, synthesis_figure
+from bench_core import batched_solve_s, wait_synthesis_figure
 
 from hvroc_ros.core.human import HumanModel, SubjectParameters, human_problem, solve_human
 from hvroc_ros.core.isoc import (
@@ -39,10 +40,13 @@ STUDY_TRIALS = 75  # the study's analysed reaches (config/session.yaml: 150 tria
 FLOOR_BATCH = 100  # problems per batched solve: the solve's floor per problem
 
 
-def identification_figures(truth: SubjectParameters, model: HumanModel, n_trials: int) -> dict:
+def identification_figures(
+    truth: SubjectParameters, model: HumanModel, n_trials: int, workers: int = 2
+) -> dict:
     """Identify ``truth`` from ``n_trials`` sampled reaches; return time, cost and recovery.
 
-    ``model`` is ``solve_human(truth)``. Only :func:`identify` is timed. The recovery is the
+    ``model`` is ``solve_human(truth)``. Only :func:`identify` is timed, with ``workers`` as the
+    study runs it. The recovery is the
     identified model's against the true model's: the RMSE of the mean position [m] and the
     relative RMSE of the position variance.
     """
@@ -53,7 +57,7 @@ def identification_figures(truth: SubjectParameters, model: HumanModel, n_trials
     data = trial_moments(np.transpose(sampled.x[:, :3, :], (2, 0, 1)))
     start = vector_to_parameters(parameters_to_vector(truth) + PERTURBATION, truth)
     started = time.perf_counter()
-    result = identify(data, start)
+    result = identify(data, start, workers=workers)
     seconds = time.perf_counter() - started
     identified = solve_human(result.subject).moments
     true_var = model.moments.cov[1:, 0, 0]
@@ -110,16 +114,15 @@ def main():
         f'{n} trials {f["seconds"] / reference_s:.2f}' for n, f in figures.items()
     ))
     identified = solve_human(figures[STUDY_TRIALS]['result'].subject)
-    synthesis = {variant: synthesis_figure(identified, variant) for variant in ('high', 'low')}
-    wait_s = reference_s + sum(f['seconds'] for f in synthesis.values())
+    synthesis = wait_synthesis_figure(identified)
+    wait_s = reference_s + synthesis['seconds']
     baseline_after = python_loop_s()
     b = 0.5 * (baseline_before + baseline_after)
     print(
         f"the participant's wait from {STUDY_TRIALS} analysed reaches: {wait_s:.1f} s "
-        f'= {wait_s / b:.1f} b (identification {reference_s:.1f} s, synthesis '
-        + ', '.join(f'{v} {f["seconds"]:.1f} s' for v, f in synthesis.items())
-        + f'); b = {b:.2f} s, the plain loop {baseline_before:.2f} s before and '
-        f'{baseline_after:.2f} s after'
+        f'= {wait_s / b:.1f} b (identification {reference_s:.1f} s, both syntheses side by '
+        f'side in {synthesis["workers"]} processes {synthesis["seconds"]:.1f} s); b = {b:.2f} s, '
+        f'the plain loop {baseline_before:.2f} s before and {baseline_after:.2f} s after'
     )
 
 

@@ -12,12 +12,14 @@ sum_t E[u_H,t^2] of the human-alone model as the effort scale. The decision vari
 log10 of the automation's LQR weights [q_p, q_v, q_pN, q_vN] with r_A = 1.
 """
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from contextlib import ExitStack
 from dataclasses import dataclass
 
 import numpy as np
 import scipy  # its subpackages load on first use: the CLI starts without them
 
+from hvroc_ros.core._parallel import ForkedCall, can_fork, one_blas_thread
 from hvroc_ros.core._validate import as_array
 from hvroc_ros.core.automation import (
     AutomationGains,
@@ -204,10 +206,13 @@ class _Objective:
         """Coupled mean (S, N, nz) and covariance (S, N, nz, nz) of stacked L_A, together."""
         zero = self.zero
         steps, nz = zero.F.shape[0], zero.F.shape[1]
-        F = zero.F + np.transpose(
-            np.swapaxes(L_A[:, :, 0, :], 0, 1) @ self.F_slope, (1, 0, 2)
-        ).reshape(L_A.shape[0], steps, nz, nz)
-        return propagate_stacked(F, zero.M, zero.W, zero.mean0, zero.cov0)
+        # Built time-major, as the product gives it, and handed over as a view: each step's
+        # transitions of the whole batch are then one contiguous block, and nothing is copied.
+        F = (np.swapaxes(L_A[:, :, 0, :], 0, 1) @ self.F_slope).reshape(
+            steps, L_A.shape[0], nz, nz
+        )
+        F += zero.F[:, np.newaxis]
+        return propagate_stacked(np.swapaxes(F, 0, 1), zero.M, zero.W, zero.mean0, zero.cov0)
 
     def ratio_arrays(
         self, L_A: np.ndarray, mean: np.ndarray, cov: np.ndarray
@@ -291,6 +296,7 @@ def ratios_with_gains(
     return _Objective(model, settings).ratios(gains)
 
 
+@one_blas_thread
 def synthesize(
     model: HumanModel, settings: HvrocSettings, progress: Callable[[int], None] | None = None
 ) -> HvrocResult:
@@ -343,6 +349,73 @@ def synthesize(
     # Worker processes evaluate copies of the objective; scipy counts theirs (not a batch's).
     in_workers = 0 if settings.workers == 1 else int(result.nfev)
     return objective.result(np.asarray(best.x), objective.evaluations + in_workers)
+
+
+def synthesize_variants(
+    model: HumanModel,
+    settings: Mapping[str, HvrocSettings],
+    *,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, HvrocResult]:
+    """Synthesise several variants (e.g. 'high' and 'low') for one model, side by side.
+
+    Parameters
+    ----------
+    model : HumanModel
+    settings : mapping
+        The settings of each variant, by name.
+    workers : int
+        Processes at most: with more than one, this process synthesises the first share of the
+        variants and processes forked from it the others (each search is Python around small
+        matrices, so threads would not run them side by side). Where fork is not available
+        they run one after the other here.
+    progress : callable, optional
+        Told the steps done over all variants (each variant's generations and polish, as
+        :func:`synthesize` counts them) whenever one of them moves on.
+
+    Returns
+    -------
+    dict
+        The :func:`synthesize` result of each variant, in the order of ``settings``: the same
+        for any ``workers``.
+    """
+    names = list(settings)
+    done = dict.fromkeys(names, 0)
+
+    def advance(told: tuple[str, int]) -> None:
+        name, steps = told
+        done[name] = steps
+        if progress is not None:
+            progress(sum(done.values()))
+
+    processes = min(max(workers, 1), len(names)) if can_fork() else 1
+    shares = [{n: settings[n] for n in names[index::processes]} for index in range(processes)]
+    results: dict[str, HvrocResult] = {}
+    with ExitStack() as stack:
+        calls = [stack.enter_context(ForkedCall(_synthesize_share, model, share))
+                 for share in shares[1:]]
+
+        def advance_here(told: tuple[str, int]) -> None:
+            advance(told)
+            for call in calls:  # the forked shares' progress, as it comes
+                call.poll(advance)
+
+        results.update(_synthesize_share(advance_here, model, shares[0]))
+        for call in calls:
+            results.update(call.result(advance))
+    return {name: results[name] for name in names}
+
+
+def _synthesize_share(
+    tell: Callable[[tuple[str, int]], None], model: HumanModel,
+    settings: Mapping[str, HvrocSettings],
+) -> dict[str, HvrocResult]:
+    """Synthesise each variant of ``settings`` in turn; ``tell`` (name, steps) as each moves on."""
+    return {
+        name: synthesize(model, variant, progress=lambda steps, name=name: tell((name, steps)))
+        for name, variant in settings.items()
+    }
 
 
 def end_variance_floor(plant: Plant, Omega_xi: np.ndarray) -> float:
