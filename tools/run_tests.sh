@@ -22,11 +22,8 @@ cd "$root"
 # The machine's speed moves from day to day and within minutes: print a baseline before and
 # after, to quote the suite's time against (docs/performance.md).
 baseline() {
-  .venv/bin/python -c 'import time
-t = time.perf_counter()
-s = 0
-for i in range(10_000_000): s += i
-print(f"run_tests: baseline {time.perf_counter() - t:.2f} s (a plain Python loop of 10M additions)")'
+  .venv/bin/python -c 'from hvroc_ros.trial.timing import plain_loop_s
+print(f"run_tests: baseline {plain_loop_s():.2f} s (a plain Python loop of 10M additions)")'
 }
 baseline
 phase 'venv, lint and baseline'
