@@ -55,7 +55,8 @@ Zeroing, facing a driver (docs/real_robot.md, 'Zeroing the force estimate'): bef
 subscribes to ``/hvroc/state`` (so before the sim's first step, which waits for that
 subscription), once the driver's topics are there, a hands-off phase of ``zero_duration`` s
 measures the rest bias of the force input (:class:`hvroc_ros.robot.bridge.BiasMeter`; no force
-is published meanwhile) and subtracts it from then on. The report's ``force_bias`` holds it
+is published meanwhile; after a stall it measures on until it has enough inputs, for at most
+``startup_timeout``) and subtracts it from then on. The report's ``force_bias`` holds it
 (the offset, its flange force in N, its noise); a flange force farther than ``bias_drift_max`` N
 from ``reference_bias`` (preflight's, or an earlier block's) is logged as a warning. 0 s: no
 zeroing (simulation: iiwa_sim's torques have no bias).
@@ -355,16 +356,22 @@ class IiwaAdmittanceBridge(RobotNode):
         kind = 'wrench' if params['input_kind'] == 'wrench' else 'joint_torques'
         self.meter = BiasMeter(self.bridge, kind, params['wrench_frame'])
         started = time.monotonic()
+        # A stall of the machine can leave the window short of inputs: measure on, up to
+        # startup_timeout, until it holds enough of them, rather than not zeroing at all.
         spin_until(
-            executor, lambda: time.monotonic() - started >= params['zero_duration'], poll_s=0.02
+            executor,
+            lambda: time.monotonic() - started >= params['zero_duration']
+            and self.meter.samples >= MIN_BIAS_SAMPLES,
+            timeout_s=max(params['zero_duration'], params['startup_timeout']),
+            poll_s=0.02,
         )
         meter, self.meter = self.meter, None
         self.destroy_subscription(joint_states)
         self.destroy_subscription(forces)
         if meter.samples < MIN_BIAS_SAMPLES:
             self._error(
-                f'zeroing: {meter.samples} force inputs in {params["zero_duration"]} s (need '
-                f'{MIN_BIAS_SAMPLES}); the force estimate is not zeroed'
+                f'zeroing: {meter.samples} force inputs in {time.monotonic() - started:.1f} s '
+                f'(need {MIN_BIAS_SAMPLES}); the force estimate is not zeroed'
             )
             return
         try:

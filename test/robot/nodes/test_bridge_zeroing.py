@@ -16,6 +16,7 @@ from rclpy.node import Node
 from hvroc_ros.driver_profiles import load_profile
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
+from hvroc_ros.robot.bridge_node import MIN_BIAS_SAMPLES
 from hvroc_ros.robot.model import flange_jacobian, load_iiwa14
 from hvroc_ros.ros.messages import HUMAN_WRENCH_TOPIC, STREAM_QOS, read_wrench
 from hvroc_ros.ros.spin import spin_until
@@ -81,6 +82,36 @@ def test_after_zeroing_the_bridge_publishes_a_rest_force_within_the_noise_of_zer
     assert bias['duration'] == ZERO_S
     assert bias['drift'] == pytest.approx(bias['magnitude'])
     assert any('drifted' in text for text in warnings), warnings
+
+
+def test_a_window_short_of_inputs_is_measured_on_until_it_has_enough(ros, processes, tmp_path):
+    """A driver at 10 Hz gives the 0.5 s window about 5 inputs, as a stall of the machine would:
+    the bridge measures on until it has MIN_BIAS_SAMPLES, and zeroes, instead of not zeroing."""
+    executor, add = ros
+    probe = add(ForceProbe())
+    driver = driver_parameters(load_profile('kuka_drivers'))
+    processes.start('driver_emulator', {'/**/driver_emulator': {
+        **node_defaults('driver_emulator', str(config_file('robot.yaml'))), **driver,
+        'period': 0.1, 'torque_bias': [BIAS_NM], 'torque_noise_std': 0.0,
+        'min_joint_state_subscribers': 1, 'min_input_subscribers': 1,
+    }})
+    report = tmp_path / 'bridge.json'
+    processes.start('iiwa_admittance_bridge', {'/**/iiwa_admittance_bridge': {
+        **driver, 'command_on': 'state', 'zero_duration': 0.5,
+        'min_wrench_subscribers': 1, 'min_command_subscribers': 1, 'report_file': str(report),
+    }})
+    assert spin_until(executor, lambda: len(probe.forces) >= 3, timeout_s=TIMEOUT_S), (
+        f'{len(probe.forces)} forces; bridge log:\n{processes.log("iiwa_admittance_bridge")}'
+    )
+    processes.stop()
+    bias = json.loads(report.read_text())['force_bias']
+    assert bias is not None, processes.log('iiwa_admittance_bridge')
+    assert bias['samples'] >= MIN_BIAS_SAMPLES
+    robot = load_iiwa14()
+    jacobian = flange_jacobian(robot, robot.create_data(), robot.q_start)
+    expected = (np.linalg.pinv(jacobian.T) @ np.full(robot.nv, BIAS_NM))[:3] @ [0, 1, 0]
+    assert bias['along_axis'] == pytest.approx(expected, abs=1.0)
+    assert abs(np.mean(probe.forces)) < 1.0  # zeroed: the rest force is near 0 N, not the bias
 
 
 def test_a_session_with_zeroing_records_the_rest_bias_in_session_json(tmp_path):
