@@ -44,24 +44,30 @@ class ForceProbe(Node):
         )
 
 
+def start_zeroing(processes, report, *, period: float, noise: float, zero_s: float, **bridge):
+    """Start the emulated KUKA driver with a torque bias, and a bridge that zeroes it."""
+    driver = driver_parameters(load_profile('kuka_drivers'))
+    processes.start('driver_emulator', {'/**/driver_emulator': {
+        **node_defaults('driver_emulator', str(config_file('robot.yaml'))), **driver,
+        'period': period, 'torque_bias': [BIAS_NM], 'torque_noise_std': noise,
+        'min_joint_state_subscribers': 1, 'min_input_subscribers': 1,
+    }})
+    processes.start('iiwa_admittance_bridge', {'/**/iiwa_admittance_bridge': {
+        **driver, 'command_on': 'state', 'zero_duration': zero_s,
+        'min_wrench_subscribers': 1, 'min_command_subscribers': 1, 'report_file': str(report),
+        **bridge,
+    }})
+
+
 def test_after_zeroing_the_bridge_publishes_a_rest_force_within_the_noise_of_zero(
     ros, processes, tmp_path
 ):
     executor, add = ros
     logs = add(LogProbe())
     probe = add(ForceProbe())
-    driver = driver_parameters(load_profile('kuka_drivers'))
-    processes.start('driver_emulator', {'/**/driver_emulator': {
-        **node_defaults('driver_emulator', str(config_file('robot.yaml'))), **driver,
-        'period': 0.005, 'torque_bias': [BIAS_NM], 'torque_noise_std': 1.0,
-        'min_joint_state_subscribers': 1, 'min_input_subscribers': 1,
-    }})
     report = tmp_path / 'bridge.json'
-    processes.start('iiwa_admittance_bridge', {'/**/iiwa_admittance_bridge': {
-        **driver, 'command_on': 'state', 'zero_duration': ZERO_S,
-        'reference_bias': [0.0, 0.0, 0.0], 'bias_drift_max': 2.0,
-        'min_wrench_subscribers': 1, 'min_command_subscribers': 1, 'report_file': str(report),
-    }})
+    start_zeroing(processes, report, period=0.005, noise=1.0, zero_s=ZERO_S,
+                  reference_bias=[0.0, 0.0, 0.0], bias_drift_max=2.0)
     assert spin_until(executor, lambda: len(probe.forces) >= FORCES, timeout_s=TIMEOUT_S), (
         f'{len(probe.forces)} forces; bridge log:\n{processes.log("iiwa_admittance_bridge")}'
     )
@@ -89,17 +95,8 @@ def test_a_window_short_of_inputs_is_measured_on_until_it_has_enough(ros, proces
     the bridge measures on until it has MIN_BIAS_SAMPLES, and zeroes, instead of not zeroing."""
     executor, add = ros
     probe = add(ForceProbe())
-    driver = driver_parameters(load_profile('kuka_drivers'))
-    processes.start('driver_emulator', {'/**/driver_emulator': {
-        **node_defaults('driver_emulator', str(config_file('robot.yaml'))), **driver,
-        'period': 0.1, 'torque_bias': [BIAS_NM], 'torque_noise_std': 0.0,
-        'min_joint_state_subscribers': 1, 'min_input_subscribers': 1,
-    }})
     report = tmp_path / 'bridge.json'
-    processes.start('iiwa_admittance_bridge', {'/**/iiwa_admittance_bridge': {
-        **driver, 'command_on': 'state', 'zero_duration': 0.5,
-        'min_wrench_subscribers': 1, 'min_command_subscribers': 1, 'report_file': str(report),
-    }})
+    start_zeroing(processes, report, period=0.1, noise=0.0, zero_s=0.5)
     assert spin_until(executor, lambda: len(probe.forces) >= 3, timeout_s=TIMEOUT_S), (
         f'{len(probe.forces)} forces; bridge log:\n{processes.log("iiwa_admittance_bridge")}'
     )
