@@ -59,12 +59,12 @@ import yaml
 
 from hvroc_ros import contract, graph
 from hvroc_ros.core.exceptions import HvrocError
+from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.display.render import screen_problem
 from hvroc_ros.driver_profiles import DriverProfile
 from hvroc_ros.io.files import private_dir, write_json, write_text
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.io.subject_file import load_subject
 from hvroc_ros.ros.params import Param
 from hvroc_ros.run.domain import (
     DOMAIN_ENV,
@@ -83,7 +83,7 @@ from hvroc_ros.run.run_file import (
     safety_line,
 )
 from hvroc_ros.run.runner import last_error, node_environment
-from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, check_spec, subject_path
+from hvroc_ros.run.spec import ROBOT_CONFIG, SessionSpec, check_spec
 from hvroc_ros.trial.timing import plain_loop_s
 
 NODE_NAME = 'preflight'
@@ -458,8 +458,12 @@ def _robot_parameters(node: str, overrides: Mapping[str, Mapping[str, Any]]) -> 
     return {**robot_defaults(node), **overrides.get(node, {})}
 
 
-def load_inputs(spec: PreflightSpec) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
-    """Return the parameter file's values per node and preflight's thresholds, all checked.
+def load_inputs(
+    spec: PreflightSpec,
+) -> tuple[dict[str, dict[str, Any]], dict[str, Any], SubjectParameters]:
+    """Return the parameter file's values per node, preflight's thresholds and the subject.
+
+    Each is read and checked once; the subject is the session check's.
 
     Raises
     ------
@@ -468,12 +472,12 @@ def load_inputs(spec: PreflightSpec) -> tuple[dict[str, dict[str, Any]], dict[st
     """
     overrides = load_params_file(spec.params_file) if spec.params_file else {}
     # A display that cannot open here is the display check's finding, not bad input.
-    check_spec(dataclasses.replace(spec.session(), display=None))
+    session = check_spec(dataclasses.replace(spec.session(), display=None))
     thresholds = {
         **node_defaults(NODE_NAME, str(config_file(PREFLIGHT_CONFIG))),
         **overrides.get(NODE_NAME, {}),
     }
-    return overrides, thresholds
+    return overrides, thresholds, session.subject
 
 
 @contextlib.contextmanager
@@ -495,9 +499,10 @@ class _Run:
 
     def __init__(
         self, spec: PreflightSpec, overrides: Mapping[str, Mapping[str, Any]],
-        thresholds: Mapping[str, Any], say: Callable[[str], None],
+        thresholds: Mapping[str, Any], subject: SubjectParameters, say: Callable[[str], None],
     ) -> None:
         self.spec, self.overrides, self.thresholds, self.say = spec, overrides, thresholds, say
+        self.subject = subject
         self.session = spec.session()
         self.mode = self.session.mode
         self.driver: DriverProfile | None = self.mode.driver
@@ -681,7 +686,7 @@ class _Run:
         ))
 
     def disk(self) -> Check:
-        subject = load_subject(subject_path(self.session)).subject
+        subject = self.subject
         scheduler = {
             **node_defaults('task_scheduler'), **self.overrides.get('task_scheduler', {}),
             'dt': subject.dt, 'trial_samples': subject.horizon, 'condition': 'human',
@@ -726,8 +731,8 @@ def run_preflight(spec: PreflightSpec, say: Callable[[str], None] = print) -> Pr
         Bad input (checked before anything is written or started): a bad parameter file or
         threshold, bad options, an unknown driver profile.
     """
-    overrides, thresholds = load_inputs(spec)
-    run = _Run(spec, overrides, thresholds, say)
+    overrides, thresholds, subject = load_inputs(spec)
+    run = _Run(spec, overrides, thresholds, subject, say)
     limits = run.limits()
     say(safety_line(limits))
     env = node_environment(run.session)

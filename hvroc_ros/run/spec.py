@@ -11,7 +11,7 @@ from hvroc_ros.core.human import SubjectParameters
 from hvroc_ros.display.render import gamepad_count, screen_problem
 from hvroc_ros.driver_profiles import DriverProfile, DriverProfileError, load_profile
 from hvroc_ros.graph import GraphError, Mode, mode_from_options
-from hvroc_ros.io.gains_file import GainsFile, load_gains
+from hvroc_ros.io.gains_file import load_gains
 from hvroc_ros.io.node_config import node_defaults
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
@@ -184,21 +184,21 @@ def check_driver(profile: DriverProfile) -> None:
 
 @dataclass(frozen=True)
 class SessionInputs:
-    """A session's input files, each read and checked once (:func:`check_spec`).
+    """A session's subject and model, each read and checked once (:func:`check_spec`).
 
-    The run file, the runner and the summary take them from here; the run file passes the
-    models on to the nodes, so no node reads the subject file again.
+    The runner and the launch plan hand them to the run file, which passes the models on to
+    the nodes, so no node reads the subject file again. The gains are checked against the
+    model here; the automation loads them itself (an .npz file is no parameter).
     """
 
     subject_path: Path
     subject: SubjectParameters
     model_path: Path
     model: SubjectParameters
-    gains: GainsFile | None
 
 
 def load_inputs(spec: SessionSpec) -> SessionInputs:
-    """Read the subject, the automation's model (the same file is read once) and the gains."""
+    """Read the subject and the automation's model (the same file once); check the gains."""
     path, model_file = subject_path(spec), model_path(spec)
     subject = load_subject(path).subject
     model = subject if model_file == path else load_subject(model_file).subject
@@ -207,7 +207,6 @@ def load_inputs(spec: SessionSpec) -> SessionInputs:
             f'the automation model runs at dt {model.dt} s, N {model.horizon} but the session '
             f'at dt {subject.dt} s, N {subject.horizon}'
         )
-    gains = None
     if spec.gains is not None:
         gains = load_gains(spec.gains, model)  # GainsFileError names the mismatch
         variability = gains.metadata.get('variability')
@@ -215,7 +214,7 @@ def load_inputs(spec: SessionSpec) -> SessionInputs:
             raise SessionError(
                 f'{spec.gains}: made for variability {variability!r}, not {spec.condition!r}'
             )
-    return SessionInputs(path, subject, model_file, model, gains)
+    return SessionInputs(path, subject, model_file, model)
 
 
 def check_spec(spec: SessionSpec) -> SessionInputs:
