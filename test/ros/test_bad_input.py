@@ -124,6 +124,17 @@ def announce_events(samples: int = 100, start_step: int = 2) -> list[str]:
     return [encode_event('announce', schedule.trials()[0].fields())]
 
 
+def connect_and_announce(executor, probe, node) -> None:
+    """Connect an answering node to the probe and announce it one trial."""
+    node.connect(executor)
+    assert spin_until(
+        executor, lambda: probe.state_pub.get_subscription_count() >= 1, timeout_s=5.0
+    )
+    for text in announce_events():
+        probe.events_pub.publish(probe_string(text))
+    settle(executor, 0.2)
+
+
 def drive_automation(ros, gains_file, condition='low', states=None):
     """Feed one announced trial of states to the automation node; return its outputs."""
     executor, add = ros
@@ -139,13 +150,7 @@ def drive_automation(ros, gains_file, condition='low', states=None):
             )
         )
     )
-    node.connect(executor)
-    assert spin_until(
-        executor, lambda: probe.state_pub.get_subscription_count() >= 1, timeout_s=5.0
-    )
-    for text in announce_events():
-        probe.events_pub.publish(probe_string(text))
-    settle(executor, 0.2)
+    connect_and_announce(executor, probe, node)
     states = states or [(k, -0.12 + 0.001 * k, 0.05) for k in range(0, 102)]
     for k, p, v in states:
         probe.publish_state(k * DT_NS, p, v)
@@ -202,13 +207,7 @@ def test_participant_relaxes_on_non_finite_state(ros):
     probe = add(Probe())
     node = add(SimHuman(parameter_overrides=overrides(
         min_subscribers=1, startup_timeout=5.0, condition='low')))  # the announced trial's
-    node.connect(executor)
-    assert spin_until(
-        executor, lambda: probe.state_pub.get_subscription_count() >= 1, timeout_s=5.0
-    )
-    for text in announce_events():
-        probe.events_pub.publish(probe_string(text))
-    settle(executor, 0.2)
+    connect_and_announce(executor, probe, node)
     for k in range(0, 40):
         p = NAN if k == 20 else -0.12 + 0.002 * k
         probe.publish_state(k * DT_NS, p, 0.1, 0.0)

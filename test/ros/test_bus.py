@@ -7,7 +7,6 @@ the in-process transport runs it. The failing case is shown with a node written 
 """
 
 import inspect
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -17,13 +16,14 @@ from rclpy.node import Node
 
 from hvroc_ros.ros.bus import BusNode, Transport
 from hvroc_ros.ros.inprocess import BusEndpoints
+from test.test_layout import node_entry_points
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def checked_modules() -> list[str]:
     """Return the files mypy checks: every node face of setup.py, its bases and ros/."""
-    faces = re.findall(r"'\w+ = (hvroc_ros\.[\w.]+):main'", (REPO / 'setup.py').read_text())
+    faces = node_entry_points().values()
     files = [str(Path(*module.split('.')).with_suffix('.py')) for module in faces]
     return [*files, 'hvroc_ros/robot/node_base.py', 'hvroc_ros/ros']
 
@@ -66,7 +66,7 @@ def test_every_node_calls_only_the_bus_interface(tmp_path):
     result = mypy(checked_modules(), tmp_path / 'cache')
     assert result.returncode == 0, result.stdout + result.stderr
     assert 'no issues found' in result.stdout
-    assert len(checked_modules()) >= 10  # the nine node faces were found, and the bases
+    assert len(checked_modules()) == len(node_entry_points()) + 2  # the faces and the bases
 
 
 def test_a_node_calling_a_method_the_bus_lacks_fails_the_check(tmp_path):
