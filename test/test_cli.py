@@ -35,6 +35,22 @@ def test_version_is_the_packages_in_every_place_that_states_it():
     assert setup is not None and setup.group(1) == hvroc_ros.__version__
 
 
+@pytest.mark.parametrize(
+    ('command', 'usage'),
+    [
+        ([sys.executable, '-m', 'hvroc_ros', 'questionnaire', '--help'], 'hvroc questionnaire'),
+        ([str(Path(sys.executable).parent / 'hvroc_questionnaire'), '--help'],
+         'hvroc questionnaire'),
+    ],
+    ids=['python -m hvroc_ros', 'hvroc_questionnaire'],
+)
+def test_the_module_entry_and_the_questionnaire_script_run_the_cli(command, usage):
+    """``python -m hvroc_ros COMMAND`` and the participant's console script are ``hvroc``."""
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith(f'usage: {usage} ')
+
+
 def test_simulate_json_contract():
     document = json.loads(hvroc('simulate', '--json', '-').stdout)
     assert document['dt'] == 0.01
