@@ -15,7 +15,11 @@ common:
   aware: false                 # plan the LQR on A (false) or on A - B_H L_H (true)
   measurement_std: [1.0e-4, 1.0e-3]  # m, m/s: the automation's p, v measurement noise
   popsize: 10                  # differential evolution population multiplier
-  maxiter: 60                  # generations
+  maxiter: 60                  # generations at most
+  # The search ends once its population's objectives agree to this, relatively, and the local
+  # polish refines the best point: the last generations before a tighter spread only move the
+  # weights that barely change the objective, at the participant's expense.
+  tol: 1.0e-4
   seed: 1
   workers: 1                   # processes for the population (1 = serial)
 high:

@@ -113,6 +113,7 @@ SETTINGS: dict[str, tuple[bytes, str]] = {
     's short': (yaml.safe_dump(_changed(HVROC, 'high.s', [1.0])).encode(), 's'),
     'rho_end a word': (yaml.safe_dump(_changed(HVROC, 'common.rho_end', 'one')).encode(),
                        'rho_end'),
+    'tol 0': (yaml.safe_dump(_changed(HVROC, 'common.tol', 0.0)).encode(), 'tol'),
 }
 
 

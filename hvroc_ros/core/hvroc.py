@@ -62,7 +62,10 @@ class HvrocSettings:
     measurement_std : (2,) ndarray
         Std of the automation's p [m] and v [m/s] measurements, for its estimator.
     popsize, maxiter : int
-        Differential-evolution population multiplier and generations.
+        Differential-evolution population multiplier and generations at most.
+    tol : float
+        Differential evolution ends when its population's objectives spread by less than this,
+        relatively; the local polish then takes the best point the rest of the way.
     seed : int
         Seed of the optimiser.
     workers : int
@@ -78,6 +81,7 @@ class HvrocSettings:
     measurement_std: np.ndarray = (1e-4, 1e-3)  # type: ignore[assignment]
     popsize: int = 10
     maxiter: int = 60
+    tol: float = 1e-4
     seed: int = 1
     workers: int = 1
 
@@ -94,6 +98,8 @@ class HvrocSettings:
             raise ParameterError('s_eff: must be finite and >= 0')
         if not np.isfinite(self.rho_end) or self.rho_end < 0:
             raise ParameterError('rho_end: must be finite and >= 0')
+        if not np.isfinite(self.tol) or self.tol <= 0:
+            raise ParameterError('tol: must be finite and > 0')
         std = as_array(self.measurement_std, (2,), 'measurement_std')
         if np.any(std <= 0):
             raise ParameterError('measurement_std: must be > 0')
@@ -334,7 +340,7 @@ def synthesize(
         maxiter=settings.maxiter,
         seed=settings.seed,
         polish=False,
-        tol=1e-8,
+        tol=settings.tol,
         workers=settings.workers,
         updating='deferred',
         vectorized=settings.workers == 1,

@@ -441,7 +441,6 @@ def _whiten(factor: np.ndarray, matrices: np.ndarray) -> np.ndarray:
 
 
 def _levenberg(
-    value: Callable[[np.ndarray], np.ndarray],
     derivatives: Callable[[np.ndarray], tuple[float, np.ndarray, np.ndarray]],
     x: np.ndarray,
     bounds: np.ndarray,
@@ -452,8 +451,11 @@ def _levenberg(
     """Minimise by damped Newton steps on a curvature from first derivatives (Levenberg).
 
     ``derivatives(x)`` returns the value, gradient and a positive semidefinite curvature (the
-    Fisher information of a likelihood, 2 J'J of a sum of squared residuals), ``value(xs)`` the
-    values of rows xs. Steps stay in the box and within half a decade per parameter. It stops
+    Fisher information of a likelihood, 2 J'J of a sum of squared residuals). A trial point is
+    scored by its derivatives, not by its value alone: most trials are accepted, their batch of
+    finite-difference points then already holds the next step's derivatives, and a point solved
+    alone costs about as much as that whole batch. Steps stay in the box and within half a decade
+    per parameter. It stops
     when the step the quadratic model predicts, or an accepted step, gains less than
     ``tolerance(value)``: a last derivative batch that cannot move the fit is not paid for.
     ``patient``: only the gain predicted for an unclipped step ends it, for a search whose end is
@@ -479,10 +481,11 @@ def _levenberg(
             if damping > 1e9:
                 break
             continue
-        decrease = current - float(value((x + step)[np.newaxis])[0])
+        trial = derivatives(x + step)
+        decrease = current - trial[0]
         if decrease > 0:
             x = x + step
-            current, gradient, curvature = derivatives(x)
+            current, gradient, curvature = trial
         # Patient, the damping follows how well the quadratic model predicted the gain
         # (Marquardt); otherwise any gain shortens the damping and any loss lengthens it.
         agreement = decrease / predicted
@@ -546,7 +549,6 @@ def _minimise_step(
         candidates = np.vstack([candidates, spread])
     best = candidates[int(np.argmin(value(candidates, rtol=_SCREENING_RTOL)))]
     block, objective = _levenberg(
-        value,
         derivatives,
         best,
         bounds[active],
@@ -671,7 +673,7 @@ def identify(
         model.warm_state = warm
         counted = model.evaluations
         theta, objective = _levenberg(
-            likelihood, likelihood.derivatives, theta, bounds, settings.local_iterations,
+            likelihood.derivatives, theta, bounds, settings.local_iterations,
             lambda current: 1e-2, patient=True,
         )
         mean, var = model(theta[np.newaxis])
