@@ -4,7 +4,9 @@ Every run gets its own DDS domain and localhost-only discovery; under ``pytest -
 worker takes the next domain, so two workers never hear each other's graph, and the tests that
 share an expensive fixture share a worker (``--dist loadgroup``, :func:`_groups`). Tests in
 :data:`SERIAL` are marked ``serial``: tools/run_tests.sh runs them alone, after the others ran
-on two workers, because they measure the wall clock or pick domains themselves.
+on two workers, because they measure the wall clock or pick domains themselves. Each process
+holds its domain's lock (:func:`hvroc_ros.run.domain.hold_domain`), so that the sessions that
+choose a free domain never take a worker's.
 """
 
 import os
@@ -22,15 +24,24 @@ os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 # rclpy otherwise serialises an int assigned to a float64 field as garbage, without an error.
 os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
 
+from hvroc_ros.run.domain import hold_domain  # noqa: E402
 from test.shared_study import finished_study  # noqa: E402, F401 (a fixture for every module)
+
+# Held for the run: a session that chooses its own domain (test/run/test_domain.py) skips this
+# one, which the other tests of this process use without choosing it.
+_DOMAIN_LOCK = hold_domain(int(os.environ['ROS_DOMAIN_ID']))
 
 # Node ids (or their prefixes) run alone: realtime loops and stalls, timed replays and waits,
 # kills whose timing matters, concurrent processes, sessions that pick their own DDS domain.
 # (The killed study runs on a worker: it kills whenever its block is recording, and resumes.)
 SERIAL = (
-    'test/run/test_domain.py',
     'test/run/test_preflight.py',
-    'test/run/test_stalls.py',
+    # Its second session must see the first's graph within the domain probe's few periods.
+    'test/run/test_domain.py::test_a_second_session_on_the_same_domain',
+    # The realtime stalls (the lockstep one runs on a worker: the sim waits for its recorder).
+    'test/run/test_stalls.py::test_a_stalled_recorder_in_realtime',
+    'test/run/test_stalls.py::test_a_stalled_participant',
+    'test/run/test_stalls.py::test_a_stalled_sim_in_realtime',
     'test/run/test_console.py',
     'test/run/test_kills.py::test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts',
     'test/replay/test_replay.py',
@@ -43,10 +54,6 @@ SERIAL = (
     'test/run/test_display_in_session.py',
     'test/trial/test_timing.py',
     'test/run/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
-    # It compares the two transports' round trips, wall-clock medians of the sessions its fixture
-    # runs: on a loaded worker the in-process one can come out slower than the DDS one. The
-    # module's other test reads the same sessions, so that they run once.
-    'test/run/test_inprocess.py',
     'test/ros/test_bad_input.py',
     # The recorder's flush timer and a 1 kHz writer killed after a wall-clock wait.
     'test/io/test_bag.py::test_chunks_reach_the_disk_by_time_and_provisional_metadata_follows',
@@ -70,6 +77,9 @@ LONGEST_GROUPS = (
     'test/study/test_block_quality.py::'
     'test_a_refused_block_stops_the_study_with_one_line_and_is_redone_alone',
     'test/run/test_session_robot_e2e.py',
+    'test/run/test_domain.py::test_two_sessions_without_a_domain_take_one_each',
+    'test/run/test_stalls.py::test_a_stalled_recorder_loses_nothing_in_lockstep',
+    'test/run/test_inprocess.py[robot]',
     'test/test_bad_input_table.py',
     'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
     'test/core/test_hvroc.py',

@@ -15,6 +15,7 @@ import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import IO, Any
 
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.graph import NODE_NAMES, Mode, foreign_endpoints, problem_summary
@@ -76,6 +77,22 @@ def _lock_path(domain: int) -> Path:
     return Path(tempfile.gettempdir()) / f'hvroc_ros-domain-{domain}.lock'
 
 
+def hold_domain(domain: int) -> IO[Any] | None:
+    """Take ``domain``'s lock for as long as the returned stream stays open.
+
+    Sessions that choose their domain skip a held one, so holding it keeps them off a domain that
+    is used without one (a graph started by hand, a robot's driver, another test run). Returns
+    None if another process holds it.
+    """
+    lock = open_private(_lock_path(domain), 'a')
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        return None
+    return lock
+
+
 @contextlib.contextmanager
 def session_domain(mode: Mode, env: dict[str, str], *, choose: bool) -> Iterator[str]:
     """Hold the session's domain for the run; sets ``env['ROS_DOMAIN_ID']``; yields it.
@@ -101,11 +118,10 @@ def session_domain(mode: Mode, env: dict[str, str], *, choose: bool) -> Iterator
         yield domain
         return
     for candidate in FREE_DOMAINS:
-        with open_private(_lock_path(candidate), 'a') as lock:
-            try:
-                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                continue  # another hvroc session holds it
+        lock = hold_domain(candidate)
+        if lock is None:
+            continue  # another hvroc session holds it
+        with lock:
             if probe(str(candidate), env)['nodes']:
                 continue
             env[DOMAIN_ENV] = str(candidate)

@@ -116,8 +116,10 @@ def _free_port() -> int:
 
 
 @pytest.mark.slow
-def test_the_same_cohort_through_a_dask_scheduler_and_worker_is_identical(local_cohort,
-                                                                         tmp_path):
+def test_the_same_participants_through_a_dask_scheduler_and_worker_are_identical(local_cohort,
+                                                                                tmp_path):
+    # Each participant's draws come from the cohort seed and its index alone, so the first two
+    # of a two-participant cohort are the local cohort's first two.
     spec = local_cohort[0]
     port = _free_port()
     env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -130,12 +132,13 @@ def test_the_same_cohort_through_a_dask_scheduler_and_worker_is_identical(local_
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         out = tmp_path / 'remote'
-        code = main(['cohort', '--participants', '4', '--population', str(spec.population),
+        code = main(['cohort', '--participants', '2', '--population', str(spec.population),
                      '--reaches', '40', '--seed', '5', '--out', str(out), '--blocks', 'sampled',
                      '--scheduler',
                      f'tcp://127.0.0.1:{port}', '--connect-timeout', '30'])
         assert code == 0
-        assert numbers(out) == numbers(spec.out)
+        local = numbers(spec.out)
+        assert numbers(out) == {participant: local[participant] for participant in ('P01', 'P02')}
     finally:
         for process in (worker, scheduler):
             process.terminate()

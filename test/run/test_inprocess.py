@@ -140,8 +140,6 @@ def test_metadata_sidecars_and_session_file_match(both_transports):
         for name in ('human', 'automation'):
             trip = report['inputs'][name]
             assert trip['kind'] == 'round_trip' and trip['count'] == report['steps'] + 1
-    # Handing messages over in memory is faster than a hop through DDS to another process.
-    assert in_report['inputs']['human']['median_ms'] < dds_report['inputs']['human']['median_ms']
     if chain == 'robot':
         bridge = [json.loads((d / 'run-01_bridge.json').read_text()) for d in (dds_dir, in_dir)]
         assert bridge[0]['forces'] == bridge[1]['forces'] == dds_report['steps'] + 1

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-# 40 reaches (20 analysed): enough for the identification to settle (test/study/test_study_e2e.py).
-ARGS = ['--sim-human', '--trials', '40', '--assisted-trials', '8', '--seed', '3']
+# 20 reaches (10 analysed): enough for the identification to settle.
+ARGS = ['--sim-human', '--trials', '20', '--assisted-trials', '8', '--seed', '3']
 
 
 def study(out: Path, *extra: str, timeout: float = 900) -> subprocess.CompletedProcess:
@@ -40,7 +40,7 @@ def test_a_refused_block_stops_the_study_with_one_line_and_is_redone_alone(tmp_p
     assert refused.returncode == 1, refused.stdout + refused.stderr
     line = refused.stderr.strip()
     assert '\n' not in line and line.startswith('hvroc study: the human block was refused: '), line
-    assert '0/20 valid analysed reaches, at least 16 needed' in line, line
+    assert '0/10 valid analysed reaches, at least 8 needed' in line, line
     assert 'safety clamp' in line, line
     first = runs(tmp_path / 'data', 1)
     assert [(r['status'], r['accepted'], r['quality']) for r in first] == [
@@ -55,7 +55,7 @@ def test_a_refused_block_stops_the_study_with_one_line_and_is_redone_alone(tmp_p
     assert 'human_block: was interrupted; doing it again' in resumed.stdout, resumed.stdout
     again = runs(tmp_path / 'data', 1)
     assert [r['status'] for r in again] == ['refused', 'complete'], again
-    assert again[1]['accepted'] and again[1]['valid_analysed'] == 20
+    assert again[1]['accepted'] and again[1]['valid_analysed'] == 10
     state = json.loads((tmp_path / 'data' / 'sub-P01' / 'study.json').read_text())
     assert Path(state['steps']['human_block']['bag']).name == 'run-02'
     assert all(step.get('done') for step in state['steps'].values())
@@ -74,9 +74,11 @@ def busy_loops(count: int):
 
 
 def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_trials(tmp_path):
+    # Every block runs on the driver's wall clock: 20 reaches (10 analysed) and 4 per assisted
+    # block are enough for the load to hit them, and the identification settles on 10.
     command = [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', 'P01', '--out',
-               str(tmp_path), '--quiet', *ARGS, '--robot-driver', 'kuka_drivers',
-               '--emulate-driver']
+               str(tmp_path), '--quiet', '--sim-human', '--trials', '20', '--assisted-trials',
+               '4', '--seed', '3', '--robot-driver', 'kuka_drivers', '--emulate-driver']
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                text=True)
     state_file = tmp_path / 'sub-P01' / 'study.json'

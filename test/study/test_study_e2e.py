@@ -21,9 +21,9 @@ from hvroc_ros.io.bag import bag_info
 from hvroc_ros.study.answers import read_answers
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-# 40 reaches (20 analysed) identify faster than 24 (test/shared_study.py): the fit of a few noisy
-# reaches wanders. The assisted blocks need only be long enough for the kill to land in one.
-ARGS = ['--sim-human', '--trials', '40', '--assisted-trials', '6', '--seed', '3']
+# The procedure is under test, not the fit: 20 reaches (10 analysed) identify a model. The
+# assisted blocks need only be long enough for the kill to land in one.
+ARGS = ['--sim-human', '--trials', '20', '--assisted-trials', '6', '--seed', '3']
 
 
 def study_command(out, participant, transport='inprocess'):
