@@ -1,6 +1,6 @@
 """Run the benchmarks in one go and write the performance page.
 
-    .venv/bin/python bench/run_all.py --write docs/performance.md [--quick]
+    .venv/bin/python bench/run_all.py --write docs/performance.md [--quick] [--suite-log FILE]
 
 The figures come from the measuring functions of the other scripts here (bench_core,
 bench_identify, bench_session, bench_cohort), each still runnable alone. The plain-loop baseline
@@ -9,13 +9,16 @@ figure is given as its value and as a ratio to its reference: the baseline loop,
 loop run in the same window for realtime, or the batched LQS solve per problem (the solve's
 floor). ``--quick`` keeps each measurement short (a few minutes on a loaded 2-core machine);
 without it the sessions are longer, the identification runs at 17, 75, 300 and 5000 trials and a
-virtual cohort is timed. Without ``--write`` the page goes to standard output.
+virtual cohort is timed. ``--suite-log`` adds a run of the test suite (its output, as
+bench/bench_suite.py keeps it), phase by phase. Without ``--write`` the page goes to standard
+output.
 
 Every DDS session gets a free ROS_DOMAIN_ID of its own from the runner (hvroc_ros.run.domain);
 discovery is pinned to localhost here, so that a lab's ``HVROC_DISCOVERY_RANGE`` in the
 environment cannot put the benchmark's graphs on the network.
 """
 
+import argparse
 import datetime
 import importlib.metadata
 import os
@@ -33,6 +36,7 @@ from bench_cohort import cohort_s
 from bench_core import batched_solve_s, lqs_figures, synthesis_figure, wait_synthesis_figure
 from bench_identify import identification_figures
 from bench_session import command_s, make_gains, realtime, startup_figures, transport_rates
+from bench_suite import suite_figures
 
 import hvroc_ros
 from hvroc_ros.commands._args import Parser, output_file
@@ -176,7 +180,8 @@ class Page:
             '',
             'This page is written by `bench/run_all.py`: re-run `.venv/bin/python '
             'bench/run_all.py --write docs/performance.md` (add `--quick` for short '
-            'measurements) whenever a change moves a figure, and commit the page it writes. The '
+            'measurements, and `--suite-log FILE` for a run of the test suite) whenever a '
+            'change moves a figure, and commit the page it writes. The '
             "figures depend on the machine's speed, which moves from day to day and within "
             'minutes, so read the ratios to the references measured in the same run rather '
             'than the absolute values.',
@@ -383,13 +388,54 @@ class Page:
             ]),
         ]
 
+    def suite(self) -> list[str]:
+        suite = self.figures.get('suite')
+        if suite is None:
+            return ['## The test suite', '', 'Not on this page: give `--suite-log FILE`, the '
+                    'output of a run of `tools/run_tests.sh` (bench/bench_suite.py runs it and '
+                    'keeps the log).', '']
+        b = suite['b']
+        passed = ' and '.join(f'{count:,}' for count in suite['passed'])
+        return [
+            '## The test suite',
+            '',
+            'One run of the README\'s test command, `tools/run_tests.sh`, read from its output '
+            f'({suite["log"]}): the wall time of each phase, and its own plain-loop baseline, '
+            f'{suite["baseline_before"]:.2f} s before and {suite["baseline_after"]:.2f} s '
+            f'after (b = {b:.2f} s). The bound is 10 min × max(1, b)^0.8. Tests passed by '
+            f'phase: {passed}.',
+            '',
+            *table(('Phase', 'Wall time', 'Baseline loops', 'Share of the bound'), [
+                *((name, value_s(wall), ratio(wall / b), ratio(wall / suite['bound_s']))
+                  for name, wall in suite['phases']),
+                ('The whole run', value_s(suite['total_s']), ratio(suite['total_s'] / b),
+                 ratio(suite['total_s'] / suite['bound_s'])),
+                ('The bound', value_s(suite['bound_s']), ratio(suite['bound_s'] / b), '1'),
+            ]),
+        ]
+
     def text(self, *header: object) -> str:
         """The whole page; ``header`` as :meth:`header` takes it."""
         lines = self.header(*header)
         for section in (self.solver, self.identification, self.synthesis, self.lockstep,
-                        self.realtime, self.commands, self.cohort):
+                        self.realtime, self.commands, self.cohort, self.suite):
             lines += section()
         return '\n'.join(lines).rstrip('\n') + '\n'
+
+
+def suite_log(path: str) -> dict:
+    """The suite figures of a run's output file (argparse type: a bad file ends the command
+    before anything is measured)."""
+    try:
+        text = Path(path).read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as error:
+        raise argparse.ArgumentTypeError(f'{path}: {error}') from None
+    try:
+        figures = suite_figures(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f'{path}: {error}') from None
+    written = datetime.datetime.fromtimestamp(Path(path).stat().st_mtime, datetime.UTC)
+    return {**figures, 'log': f'`{Path(path).name}`, written {written:%Y-%m-%d %H:%M UTC}'}
 
 
 def main() -> None:
@@ -397,6 +443,8 @@ def main() -> None:
     parser.add_argument('--write', type=output_file, metavar='FILE',
                         help='write the page here (default: standard output)')
     parser.add_argument('--quick', action='store_true', help='short measurements')
+    parser.add_argument('--suite-log', type=suite_log, metavar='FILE',
+                        help='the output of a run of tools/run_tests.sh, for the suite section')
     args = parser.parse_args()
     os.environ['HVROC_DISCOVERY_RANGE'] = 'localhost'
     plan = QUICK if args.quick else FULL
@@ -409,6 +457,8 @@ def main() -> None:
     started_s, load_start = time.monotonic(), os.getloadavg()
     with tempfile.TemporaryDirectory(prefix='hvroc_bench_') as folder:
         figures = measure(plan, Path(folder))
+    if args.suite_log is not None:
+        figures['suite'] = args.suite_log
     text = Page(figures, plan).text(command, started, time.monotonic() - started_s,
                                     (load_start, os.getloadavg()))
     if args.write:
