@@ -14,7 +14,10 @@ common:
   bounds_log10: [-6.0, 14.0]
   aware: false                 # plan the LQR on A (false) or on A - B_H L_H (true)
   measurement_std: [1.0e-4, 1.0e-3]  # m, m/s: the automation's p, v measurement noise
-  popsize: 10                  # differential evolution population multiplier
+  # Differential evolution's population multiplier: 6 x 4 weights per generation. Larger
+  # populations found the same optimum (to about 1e-6 of the objective, relatively) on the
+  # paper's subject and on subjects around it, in more of the participant's time.
+  popsize: 6
   maxiter: 60                  # generations at most
   # The search ends once its population's objectives agree to this, relatively, and the local
   # polish refines the best point: the last generations before a tighter spread only move the

@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 from hvroc_ros.analysis.figures import plot_trials
-from hvroc_ros.analysis.segment import segment
+from hvroc_ros.analysis.segment import TrialSet, segment
 from hvroc_ros.contract import DEFAULT_SUBJECT_FILE
 from hvroc_ros.core.exceptions import HvrocError
-from hvroc_ros.core.human import solve_human
+from hvroc_ros.core.human import SubjectParameters, solve_human
 from hvroc_ros.core.hvroc import HvrocResult, ratios_with_gains, synthesize_variants
 from hvroc_ros.core.isoc import (
     IdentificationResult,
@@ -59,6 +59,7 @@ def identify_from_bags(
     transition: tuple[float, float] = PAPER_TRANSITION,
     horizon: int | None = None,
     plot: Path | None = None,
+    figure: bool = True,
     report: Callable[[str], None] = print,
     settings: IdentificationSettings | None = None,
     progress: Callable[[int], None] | None = None,
@@ -69,6 +70,8 @@ def identify_from_bags(
     Writes the subject file (with an ``identification`` block: fit quality, poorly identifiable
     parameters, flat directions, bag hashes, trial count) and a data-vs-model figure (``plot``,
     default ``out`` with ``.png``). Nothing is written if any check or the fit fails.
+    ``figure=False`` leaves the figure to :func:`plot_identification`: a study draws it once the
+    participant no longer waits for the gains.
     ``settings`` are the fit's upper level (default: :class:`IdentificationSettings`).
     ``progress`` is told after each step how many of :func:`identification_steps` are done
     (all of them after the last, also when the alternation stopped early). ``workers``: as for
@@ -135,22 +138,45 @@ def identify_from_bags(
         }
     }
     plot = plot or out.with_suffix('.png')
-    model = solve_human(result.subject).moments
-    plot_trials(
-        plot,
-        np.arange(N) * trials.dt,
-        trials.data[:, :N, 0],
-        title=f'human-only trials and the identified model ({data.n_trials} trials)',
-        model={'mean': {'p': model.mean[:, 0]}, 'var': {'p': model.cov[:, 0, 0]}},
-    )
+    if figure:
+        _plot_fit(plot, trials, result.subject)
     save_subject(out, result.subject, metadata)
     report(
         f'mean RMSE p {1e3 * result.mean_rmse["p"]:.2f} mm, variance relative RMSE p '
         f'{result.var_relative_rmse["p"]:.3f}; poorly identifiable: '
         f'{", ".join(result.poorly_identifiable) or "none"}; {elapsed:.1f} s; '
-        f'wrote {out} and {plot}'
+        f'wrote {out}' + (f' and {plot}' if figure else '')
     )
     return result
+
+
+def plot_identification(
+    bags: list[Path], subject_file: Path, plot: Path, *,
+    transition: tuple[float, float] = PAPER_TRANSITION,
+) -> None:
+    """Draw the data-vs-model figure of an identification.
+
+    The human-only trials of ``bags``, as :func:`identify_from_bags` read them, and the model of
+    the ``subject_file`` it wrote.
+    """
+    trials = segment(bags, condition='human', transition=transition)[0]
+    _plot_fit(plot, trials, load_subject(subject_file).subject)
+
+
+def _plot_fit(plot: Path, trials: TrialSet, subject: SubjectParameters) -> None:
+    """Plot the positions of ``trials`` and the mean and variance of ``subject``'s model.
+
+    Over the model's horizon: the samples the identification fitted.
+    """
+    N = subject.horizon
+    model = solve_human(subject).moments
+    plot_trials(
+        plot,
+        np.arange(N) * trials.dt,
+        trials.data[:, :N, 0],
+        title=f'human-only trials and the identified model ({trials.data.shape[0]} trials)',
+        model={'mean': {'p': model.mean[:, 0]}, 'var': {'p': model.cov[:, 0, 0]}},
+    )
 
 
 def synthesis_steps(

@@ -79,7 +79,7 @@ class HvrocSettings:
     bounds_log10: np.ndarray = (-6.0, 14.0)  # type: ignore[assignment]
     aware: bool = False
     measurement_std: np.ndarray = (1e-4, 1e-3)  # type: ignore[assignment]
-    popsize: int = 10
+    popsize: int = 6
     maxiter: int = 60
     tol: float = 1e-4
     seed: int = 1

@@ -61,6 +61,7 @@ from hvroc_ros.offline import (
     PAPER_TRANSITION,
     identification_steps,
     identify_from_bags,
+    plot_identification,
     predicted_peak_ratios,
     synthesis_steps,
     synthesize_to_files,
@@ -459,8 +460,7 @@ class Study:
 
         if not done('human_block', self._recorded_block(HUMAN_SESSION, 'human', None)):
             return steps
-        if not done('identification', files(subject=paths.identified_subject,
-                                            figure=paths.identified_figure)):
+        if not done('identification', files(subject=paths.identified_subject)):
             return steps
         for variability in ASSISTED:
             gains = paths.gains(variability)
@@ -586,14 +586,16 @@ class Study:
         return {'bag': str(result.bag), 'run': result.run}
 
     def _identify(self) -> dict[str, Any]:
-        out, figure = self.paths.identified_subject, self.paths.identified_figure
+        out = self.paths.identified_subject
         private_dir(self.paths.model_dir)
         settings = self.spec.identification or IdentificationSettings()
+        # The participant waits for the model and the gains, not for the figure of the fit: the
+        # report draws it.
         with self.console.task('identification', identification_steps(settings)) as advance:
             identify_from_bags([Path(self.state['steps']['human_block']['bag'])], out,
-                               plot=figure, report=self.say, settings=settings,
+                               figure=False, report=self.say, settings=settings,
                                progress=advance, workers=WAIT_PROCESSES)
-        return {'subject': str(out), 'figure': str(figure)}
+        return {'subject': str(out)}
 
     def _synthesize(self, steps: list[str]) -> dict[str, dict[str, Any]]:
         """Synthesise the gains of the synthesis ``steps``, side by side: the participant waits."""
@@ -633,6 +635,9 @@ class Study:
         bags += [Path(steps[f'block_{i}']['bag']) for i in (1, 2)]
         sets = segment(bags, transition=PAPER_TRANSITION)
         report_dir = private_dir(self.paths.report_dir)
+        if not self.paths.identified_figure.is_file():
+            plot_identification(bags[:1], Path(steps['identification']['subject']),
+                                self.paths.identified_figure)
         analysis = write_session_analysis(sets, report_dir)
         effects = self._effects(sets) if self.spec.sim_human else {}
         if effects:
@@ -661,7 +666,7 @@ class Study:
             report_dir,
             participant=self.spec.participant,
             figures={
-                'model_vs_data': Path(steps['identification']['figure']),
+                'model_vs_data': self.paths.identified_figure,
                 'conditions': report_dir / comparison,
             },
             metrics={name: {k: v for k, v in m.items() if not isinstance(v, list)}
