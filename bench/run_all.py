@@ -21,6 +21,7 @@ environment cannot put the benchmark's graphs on the network.
 import argparse
 import datetime
 import importlib.metadata
+import json
 import os
 import platform
 import shlex
@@ -113,7 +114,9 @@ def measure(plan: Plan, root: Path) -> dict:
     figures['commands']['study'] = command_s(
         *STUDY, *plan.study_options, '--out', str(root / 'study')
     )
-    say(f'study {figures["commands"]["study"]:.1f} s')
+    figures['study_wait'] = study_wait_s(root / 'study' / 'sub-P01' / 'study.json')
+    say(f'study {figures["commands"]["study"]:.1f} s, the participant waited '
+        f'{figures["study_wait"]:.0f} s')
     if plan.cohort is not None:
         participants, reaches, workers = plan.cohort
         figures['cohort'] = cohort_s(root / 'cohort', participants, reaches, 'sampled', workers)
@@ -121,6 +124,14 @@ def measure(plan: Plan, root: Path) -> dict:
     figures['baseline_after'] = python_loop_s()
     say(f'baseline again {figures["baseline_after"]:.2f} s')
     return figures
+
+
+def study_wait_s(state_file: Path) -> float:
+    """The participant's wait in a study's own record: the human-only block's end to the first
+    assisted block's start (study.json keeps them to the second)."""
+    steps = json.loads(state_file.read_text())['steps']
+    end = datetime.datetime.fromisoformat(steps['human_block']['end_time'])
+    return (datetime.datetime.fromisoformat(steps['block_1']['start_time']) - end).total_seconds()
 
 
 def cpu_model() -> str:
@@ -276,7 +287,9 @@ class Page:
             "trials, with the shipped settings (config/hvroc.yaml), alone and both side by side "
             f"in {together['workers']} processes. The participant's wait between the human-only "
             'block and the first assisted block is the identification and both syntheses side '
-            'by side, as the study runs them; the goal is at most 10 baseline loops.',
+            'by side, as the study runs them; the goal is at most 10 baseline loops. The main '
+            "job's study (under Commands) records the same wait with its reading of the bag, "
+            'its files and its start of the next block, to the second.',
             '',
             *table(('Figure', 'Value', 'Baseline loops', 'Evaluations', 'Per evaluation'), [
                 *((f'Synthesis {variant} ({f["workers"]} worker)', value_s(f['seconds']),
@@ -287,6 +300,9 @@ class Page:
                  value_s(together['seconds']), self.loops(together['seconds']),
                  sum(together['evaluations'].values()), ''),
                 ("The participant's wait", value_s(wait_s), self.loops(wait_s), '', ''),
+                ("The wait in the main job's study.json (to the second)",
+                 value_s(self.figures['study_wait']), self.loops(self.figures['study_wait']),
+                 '', ''),
             ]),
         ]
 

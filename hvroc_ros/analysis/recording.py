@@ -34,15 +34,12 @@ class Recording:
         Stamp [ns] -> (p, v, f).
     errors : list of (str, str)
         (node name, message) of every logged error found in ``/rosout``.
-    counts : dict of str to int
-        Messages per topic.
     """
 
     trials: list[Trial] = field(default_factory=list)
     events: list[dict] = field(default_factory=list)
     states: dict[int, tuple[float, float, float]] = field(default_factory=dict)
     errors: list[tuple[str, str]] = field(default_factory=list)
-    counts: dict[str, int] = field(default_factory=dict)
 
     @property
     def invalid(self) -> set[int]:
@@ -62,10 +59,14 @@ class Recording:
 
 
 def load_recording(bag: str | Path) -> Recording:
-    """Decode the events, states and logged errors of a session bag."""
+    """Decode the events, states and logged errors of a session bag.
+
+    Only their three topics are decoded: the forces, the robot's topics and the diagnostics are
+    most of a bag's messages.
+    """
     recording = Recording()
-    for topic, _, msg in read_messages(bag):
-        recording.counts[topic] = recording.counts.get(topic, 0) + 1
+    topics = (contract.STATE.name, contract.EVENTS.name, ROSOUT_TOPIC)
+    for topic, _, msg in read_messages(bag, topics, require=False):
         if topic == contract.STATE.name:
             stamp = msg.header.stamp.sec * contract.NS_PER_S + msg.header.stamp.nanosec
             recording.states[stamp] = (

@@ -177,7 +177,7 @@ class _PaddingFallback:
 
 
 def read_messages(
-    path: str | Path, topics: Iterable[str] | None = None
+    path: str | Path, topics: Iterable[str] | None = None, *, require: bool = True
 ) -> Iterator[tuple[str, int, Any]]:
     """Yield ``(topic, receive time [ns], decoded message)`` in receive-time order.
 
@@ -186,7 +186,9 @@ def read_messages(
     path : str or pathlib.Path
         Bag directory.
     topics : iterable of str, optional
-        Only these topics; all if None.
+        Only these topics; all if None. Reading fewer topics decodes fewer messages.
+    require : bool
+        A requested topic the bag lacks is an error; with False it is left out.
 
     Yields
     ------
@@ -197,8 +199,8 @@ def read_messages(
     Raises
     ------
     BagError
-        If the bag cannot be opened (e.g. a killed writer: run ``repair_bag``) or a requested
-        topic is not in the bag.
+        If the bag cannot be opened (e.g. a killed writer: run ``repair_bag``) or, with
+        ``require``, a requested topic is not in the bag.
     """
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag2 import ReaderError
@@ -214,7 +216,7 @@ def read_messages(
             f'cannot open bag {bag}: {exc} (for a crashed recording: repair_bag)'
         ) from exc
     try:
-        if wanted is not None and (missing := wanted - set(reader.topics)):
+        if require and wanted is not None and (missing := wanted - set(reader.topics)):
             raise BagError(
                 f'topics {sorted(missing)} are not in {bag}; it has {sorted(reader.topics)}'
             )
