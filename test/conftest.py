@@ -66,8 +66,8 @@ SHARED_STUDY_GROUP = 'finished_study'
 # The groups that take minutes, longest first (by their measured durations): the workers take them
 # first, so the two finish together (tools/run_tests.sh keeps this order: --no-loadscope-reorder).
 # A group is the tests that share a module- or session-scoped fixture of test/ (one per fixture
-# parameter), named by that module (with the parameter) or that session fixture; any other test
-# is a group of its own, named by its node id.
+# parameter), named by that module (with the fixture and its parameter) or that session fixture;
+# any other test is a group of its own, named by its node id.
 LONGEST_GROUPS = (
     'test/cohort/test_cohort.py',
     'test/study/test_study_e2e.py::test_study_killed_mid_way_resumes_without_loss_or_duplication',
@@ -79,7 +79,7 @@ LONGEST_GROUPS = (
     'test/run/test_session_robot_e2e.py',
     'test/run/test_domain.py::test_two_sessions_without_a_domain_take_one_each',
     'test/run/test_stalls.py::test_a_stalled_recorder_loses_nothing_in_lockstep',
-    'test/run/test_inprocess.py[robot]',
+    'test/run/test_inprocess.py::both_transports=robot',
     'test/test_bad_input_table.py',
     'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
     'test/core/test_hvroc.py',
@@ -105,8 +105,12 @@ def _shared_fixtures(item: pytest.Item) -> list[str]:
             continue
         if definitions[-1].scope == 'session':
             names.append(name)
+        elif name in params:
+            # xdist reads the group after the last '@' only if no ']' follows it, so a
+            # parameter's group must not end in a bracket (test/test_groups.py).
+            names.append(f'{module}::{name}={params[name]}'.replace('[', '(').replace(']', ')'))
         else:
-            names.append(f'{module}[{params[name]}]' if name in params else module)
+            names.append(module)
     return names
 
 
