@@ -139,7 +139,7 @@ def identify_from_bags(
     }
     plot = plot or out.with_suffix('.png')
     if figure:
-        _plot_fit(plot, trials, result.subject)
+        plot_identification(plot, trials, result.subject)
     save_subject(out, result.subject, metadata)
     report(
         f'mean RMSE p {1e3 * result.mean_rmse["p"]:.2f} mm, variance relative RMSE p '
@@ -150,23 +150,11 @@ def identify_from_bags(
     return result
 
 
-def plot_identification(
-    bags: list[Path], subject_file: Path, plot: Path, *,
-    transition: tuple[float, float] = PAPER_TRANSITION,
-) -> None:
+def plot_identification(plot: Path, trials: TrialSet, subject: SubjectParameters) -> None:
     """Draw the data-vs-model figure of an identification.
 
-    The human-only trials of ``bags``, as :func:`identify_from_bags` read them, and the model of
-    the ``subject_file`` it wrote.
-    """
-    trials = segment(bags, condition='human', transition=transition)[0]
-    _plot_fit(plot, trials, load_subject(subject_file).subject)
-
-
-def _plot_fit(plot: Path, trials: TrialSet, subject: SubjectParameters) -> None:
-    """Plot the positions of ``trials`` and the mean and variance of ``subject``'s model.
-
-    Over the model's horizon: the samples the identification fitted.
+    The recorded positions of the human-only ``trials`` the identification read, over the
+    samples it fitted (``subject.horizon``), with the mean and variance of ``subject``'s model.
     """
     N = subject.horizon
     model = solve_human(subject).moments

@@ -635,9 +635,10 @@ class Study:
         bags += [Path(steps[f'block_{i}']['bag']) for i in (1, 2)]
         sets = segment(bags, transition=PAPER_TRANSITION)
         report_dir = private_dir(self.paths.report_dir)
-        if not self.paths.identified_figure.is_file():
-            plot_identification(bags[:1], Path(steps['identification']['subject']),
-                                self.paths.identified_figure)
+        # The identification's figure, drawn here from the same reading of the human-only block.
+        human = next(trials for trials in sets if trials.condition == 'human')
+        plot_identification(self.paths.identified_figure, human,
+                            load_subject(Path(steps['identification']['subject'])).subject)
         analysis = write_session_analysis(sets, report_dir)
         effects = self._effects(sets) if self.spec.sim_human else {}
         if effects:
