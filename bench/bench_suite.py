@@ -38,12 +38,13 @@ def suite_figures(text: str) -> dict:
         If the output lacks the two baselines, the phases or the exit line (a run cut short).
     """
     baselines = [float(value) for value in BASELINE.findall(text)]
-    phases = [(name, float(wall)) for name, wall, _ in PHASE.findall(text)]
+    lines = PHASE.findall(text)
     exits = EXITS.search(text)
-    if len(baselines) != 2 or len(phases) != 3 or exits is None:
+    if len(baselines) != 2 or len(lines) != 3 or exits is None:
         raise ValueError('not the whole output of tools/run_tests.sh: it needs two baselines, '
                          'three phases and the exit line')
-    total_s = float(PHASE.findall(text)[-1][2])
+    phases = [(name, float(wall)) for name, wall, _ in lines]
+    total_s = float(lines[-1][2])  # the last phase's time since the start
     b = sum(baselines) / 2
     return {
         'baseline_before': baselines[0],
