@@ -16,7 +16,8 @@ import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 # 20 reaches (10 analysed): enough for the identification to settle.
-ARGS = ['--sim-human', '--trials', '20', '--assisted-trials', '8', '--seed', '3']
+SIMULATED = ['--sim-human', '--trials', '20', '--seed', '3']
+ARGS = [*SIMULATED, '--assisted-trials', '8']
 
 
 def study(out: Path, *extra: str, timeout: float = 900) -> subprocess.CompletedProcess:
@@ -74,11 +75,11 @@ def busy_loops(count: int):
 
 
 def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_trials(tmp_path):
-    # Every block runs on the driver's wall clock: 20 reaches (10 analysed) and 4 per assisted
-    # block are enough for the load to hit them, and the identification settles on 10.
+    # Every block runs on the driver's wall clock: 4 reaches per assisted block are enough for
+    # the load to hit them.
     command = [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', 'P01', '--out',
-               str(tmp_path), '--quiet', '--sim-human', '--trials', '20', '--assisted-trials',
-               '4', '--seed', '3', '--robot-driver', 'kuka_drivers', '--emulate-driver']
+               str(tmp_path), '--quiet', *SIMULATED, '--assisted-trials', '4',
+               '--robot-driver', 'kuka_drivers', '--emulate-driver']
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                text=True)
     state_file = tmp_path / 'sub-P01' / 'study.json'
