@@ -2,11 +2,16 @@
 
 Every run gets its own DDS domain and localhost-only discovery; under ``pytest -n`` (xdist) each
 worker takes the next domain, so two workers never hear each other's graph, and the tests that
-share an expensive fixture share a worker (``--dist loadgroup``, :func:`_groups`). Tests in
-:data:`SERIAL` are marked ``serial``: tools/run_tests.sh runs them alone, after the others ran
-on two workers, because they measure the wall clock or pick domains themselves. Each process
-holds its domain's lock (:func:`hvroc_ros.run.domain.hold_domain`), so that the sessions that
-choose a free domain never take a worker's.
+share an expensive fixture share a worker (``--dist loadgroup``, :func:`_groups`).
+
+Tests that run on the wall clock wait more than they compute, so they take turns on one worker
+while the other worker computes: the :data:`WALL_CLOCK` tests are one group, scheduled first.
+They judge what the software does with the faults it meets (stalls, kills, late inputs), not how
+punctual the machine is. Tests in :data:`SERIAL` judge the timing itself against a threshold
+(deadlines, rates, a preflight verdict); they are marked ``serial``, and tools/run_tests.sh runs
+them after the others, with the machine to themselves. Each process holds its domain's lock
+(:func:`hvroc_ros.run.domain.hold_domain`), so that the sessions that choose a free domain never
+take a worker's.
 """
 
 import os
@@ -31,29 +36,35 @@ from test.shared_study import finished_study  # noqa: E402, F401 (a fixture for 
 # one, which the other tests of this process use without choosing it.
 _DOMAIN_LOCK = hold_domain(int(os.environ['ROS_DOMAIN_ID']))
 
-# Node ids (or their prefixes) run alone: realtime loops and stalls, timed replays and waits,
-# kills whose timing matters, concurrent processes, sessions that pick their own DDS domain.
-# (The killed study runs on a worker: it kills whenever its block is recording, and resumes.)
+# Node ids (or their prefixes) that judge timing against a threshold: run alone, after the others.
 SERIAL = (
     'test/run/test_preflight.py',
+    'test/replay/test_replay.py::test_replay_re_emits_every_message_in_order_on_the_scaled',
+    'test/replay/test_replay.py::test_clock_publishes_the_bag_time',
+    'test/replay/test_schedule.py::test_the_real_wait_is_accurate_on_this_machine',
+    'test/display/test_node.py::test_display_node_flips_at_60_hz',
+    # A pilot's session must be ok: a mouse moved by xdotool at 100 Hz keeps its force fresh.
+    'test/display/test_window_pilot.py',
+    'test/display/test_window_manager.py',
+    'test/trial/test_timing.py',
+    'test/run/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
+)
+# Node ids (or their prefixes) that run on the wall clock and judge the faults they meet: one
+# group, on one worker, beside the other worker's tests.
+WALL_CLOCK = (
     # Its second session must see the first's graph within the domain probe's few periods.
     'test/run/test_domain.py::test_a_second_session_on_the_same_domain',
-    # The realtime stalls (the lockstep one runs on a worker: the sim waits for its recorder).
+    # The realtime stalls (the lockstep one runs anywhere: the sim waits for its recorder).
     'test/run/test_stalls.py::test_a_stalled_recorder_in_realtime',
     'test/run/test_stalls.py::test_a_stalled_participant',
     'test/run/test_stalls.py::test_a_stalled_sim_in_realtime',
     'test/run/test_console.py',
     'test/run/test_kills.py::test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts',
     'test/replay/test_replay.py',
-    'test/replay/test_schedule.py::test_the_real_wait_is_accurate_on_this_machine',
     'test/display/test_node.py',
-    'test/display/test_window_pilot.py',
-    'test/display/test_window_manager.py',
     'test/robot/nodes/test_driver_sessions.py',
     'test/robot/nodes/test_bridge_zeroing.py',
     'test/run/test_display_in_session.py',
-    'test/trial/test_timing.py',
-    'test/run/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
     'test/ros/test_bad_input.py',
     # The recorder's flush timer and a 1 kHz writer killed after a wall-clock wait.
     'test/io/test_bag.py::test_chunks_reach_the_disk_by_time_and_provisional_metadata_follows',
@@ -61,6 +72,7 @@ SERIAL = (
     # It loads both cores on purpose, and its blocks run on the emulated driver's wall clock.
     'test/study/test_block_quality.py::test_a_robot_study_on_a_loaded_machine',
 )
+WALL_CLOCK_GROUP = 'wall_clock'
 # The tests that read the one shared study (test/shared_study.py) are one group: it runs once.
 SHARED_STUDY_GROUP = 'finished_study'
 # The groups that take minutes, longest first (by their measured durations): the workers take them
@@ -69,6 +81,7 @@ SHARED_STUDY_GROUP = 'finished_study'
 # parameter), named by that module (with the fixture and its parameter) or that session fixture;
 # any other test is a group of its own, named by its node id.
 LONGEST_GROUPS = (
+    WALL_CLOCK_GROUP,
     'test/cohort/test_cohort.py',
     'test/study/test_study_e2e.py::test_study_killed_mid_way_resumes_without_loss_or_duplication',
     'test/cohort/test_cohort.py::test_recorded_blocks_make_a_study_root_of_real_sessions',
@@ -148,8 +161,13 @@ def pytest_itemcollected(item: pytest.Item) -> None:
 @pytest.hookimpl(trylast=True)  # after pytest's own reordering by fixture parameter
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Put each group (:func:`_groups`) on one worker, so that its fixtures are set up once,
-    with its tests in a row; the LONGEST_GROUPS first."""
+    with its tests in a row; the wall-clock group and then the LONGEST_GROUPS first."""
     groups = _groups(items)
+    # A group with a wall-clock test goes whole into the wall-clock group (its fixtures once).
+    wall = {groups[item.nodeid] for item in items
+            if item.nodeid.startswith(WALL_CLOCK) and not item.get_closest_marker('serial')}
+    groups = {nodeid: WALL_CLOCK_GROUP if group in wall else group
+              for nodeid, group in groups.items()}
     first: dict[str, int] = {}
     for index, item in enumerate(items):
         first.setdefault(groups[item.nodeid], index)

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Set up .venv and run the whole test suite (lint first), in two phases: every test not marked
-# serial on two workers (pytest-xdist, one DDS domain each), then the serial ones alone (they
-# measure the wall clock or pick their own domain: test/conftest.py SERIAL). Extra arguments go
-# to pytest in both phases; to run a subset, call .venv/bin/python -m pytest directly.
+# serial on two workers (pytest-xdist, one DDS domain each; the tests that run on the wall clock
+# take turns on one of them: test/conftest.py WALL_CLOCK), then the serial ones alone (they judge
+# timing against a threshold: test/conftest.py SERIAL). Extra arguments go to pytest in both
+# phases; to run a subset, call .venv/bin/python -m pytest directly.
 set -euo pipefail
 # The wall time of each phase and of the whole run, to quote against the baseline
 # (docs/performance.md).

@@ -1,9 +1,9 @@
 """``hvroc preflight``: go with the emulated driver, no-go for its faults, bad input refused.
 
 The runs are real: the driver emulator and the display node as processes over DDS on the test's
-domain, the measurement in its own process. They measure the wall clock (the driver's rate), so
-they run in the serial phase (test/conftest.py SERIAL). The references are numpy's pseudo-inverse
-of Pinocchio's flange Jacobian and the configured faults, not preflight's code.
+domain, the measurement in its own process. They judge the wall clock (the driver's rate), so
+they run alone, after the other tests (test/conftest.py SERIAL). The references are numpy's
+pseudo-inverse of Pinocchio's flange Jacobian and the configured faults, not preflight's code.
 """
 
 import json

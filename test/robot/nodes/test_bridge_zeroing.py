@@ -1,6 +1,6 @@
 """The bridge's zeroing over real DDS: the driver emulator with a torque bias, the bridge zeroing
 it in its hands-off phase, the rest force it then publishes, and session.json's record of it.
-The session runs in realtime, so the module runs in the serial phase (test/conftest.py SERIAL).
+The session runs in realtime, so the module runs in the wall-clock group (test/conftest.py).
 
 The reference is numpy's pseudo-inverse of Pinocchio's flange Jacobian at the start pose, not
 the bridge's or the emulator's code.
