@@ -48,6 +48,9 @@ SERIAL = (
     'test/display/test_window_manager.py',
     'test/trial/test_timing.py',
     'test/run/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
+    # A driver's cut must end the session without a kill, which on a loaded machine is not yet
+    # assured (README, status): their realtime-priority nodes get the machine to themselves.
+    'test/robot/nodes/test_driver_sessions.py',
 )
 # Node ids (or their prefixes) that run on the wall clock and judge the faults they meet: one
 # group, on one worker, beside the other worker's tests.
@@ -62,7 +65,6 @@ WALL_CLOCK = (
     'test/run/test_kills.py::test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts',
     'test/replay/test_replay.py',
     'test/display/test_node.py',
-    'test/robot/nodes/test_driver_sessions.py',
     'test/robot/nodes/test_bridge_zeroing.py',
     'test/run/test_display_in_session.py',
     'test/ros/test_bad_input.py',
@@ -82,22 +84,22 @@ SHARED_STUDY_GROUP = 'finished_study'
 # any other test is a group of its own, named by its node id.
 LONGEST_GROUPS = (
     WALL_CLOCK_GROUP,
-    'test/cohort/test_cohort.py',
     'test/study/test_study_e2e.py::test_study_killed_mid_way_resumes_without_loss_or_duplication',
     'test/cohort/test_cohort.py::test_recorded_blocks_make_a_study_root_of_real_sessions',
-    'test/run/test_session_e2e.py',
+    'test/cohort/test_cohort.py',
     SHARED_STUDY_GROUP,
     'test/study/test_block_quality.py::'
     'test_a_refused_block_stops_the_study_with_one_line_and_is_redone_alone',
-    'test/run/test_session_robot_e2e.py',
     'test/run/test_domain.py::test_two_sessions_without_a_domain_take_one_each',
+    'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
+    'test/test_bad_input_table.py',
+    'test/run/test_session_e2e.py',
     'test/run/test_stalls.py::test_a_stalled_recorder_loses_nothing_in_lockstep',
     'test/run/test_inprocess.py::both_transports=robot',
-    'test/test_bad_input_table.py',
-    'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
+    'test/run/test_session_robot_e2e.py',
     'test/core/test_hvroc.py',
-    'test/study/test_study_e2e.py::test_resume_with_a_setting_a_done_step_used_is_refused',
     'test/cohort/test_cohort.py::test_group_finds_a_known_effect_and_no_more_than_alpha_without_one',
+    'test/study/test_study_e2e.py::test_resume_with_a_setting_a_done_step_used_is_refused',
 )
 
 

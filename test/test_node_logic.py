@@ -73,18 +73,42 @@ def _check_moments(p, mean, var):
     return np.abs(z).max(), ratio
 
 
-def test_pure_loop_reproduces_the_human_only_moments(model):
-    _, p, _ = pure_session(model, None, n_trials=400, seed=11)
-    _check_moments(p, model.moments.mean[:, 0], model.moments.cov[:, 0, 0])
+@pytest.fixture(scope='module')
+def coupled(model):
+    """The coupled loop's moments under the fixed-weight gains."""
+    return propagate_moments(coupled_loop(model.plant, model.problem, model.solution.L,
+                                          model.solution.K, fixed_weight_gains(model)))
 
 
-def test_pure_loop_reproduces_the_coupled_moments(model):
-    gains = fixed_weight_gains(model)
-    coupled = propagate_moments(
-        coupled_loop(model.plant, model.problem, model.solution.L, model.solution.K, gains)
-    )
-    _, p, _ = pure_session(model, gains, n_trials=400, seed=12)
-    _check_moments(p, coupled.mean[:, 0], coupled.cov[:, 0, 0])
+@pytest.fixture(scope='module')
+def human_positions(model):
+    return pure_session(model, None, n_trials=400, seed=11)[1]
+
+
+@pytest.fixture(scope='module')
+def low_positions(model):
+    return pure_session(model, fixed_weight_gains(model), n_trials=400, seed=12)[1]
+
+
+def test_pure_loop_reproduces_the_human_only_moments(model, human_positions):
+    _check_moments(human_positions, model.moments.mean[:, 0], model.moments.cov[:, 0, 0])
+
+
+def test_pure_loop_reproduces_the_coupled_moments(coupled, low_positions):
+    _check_moments(low_positions, coupled.mean[:, 0], coupled.cov[:, 0, 0])
+
+
+def test_low_gains_lower_the_peak_variance_as_predicted(model, coupled, human_positions,
+                                                         low_positions):
+    """The ratio of the two runs' peak variances is the core's, within F bounds."""
+    recorded = low_positions.var(0, ddof=1).max() / human_positions.var(0, ddof=1).max()
+    predicted = coupled.cov[:, 0, 0].max() / model.moments.cov[:, 0, 0].max()
+    n_low, n_human = low_positions.shape[0] - 1, human_positions.shape[0] - 1
+    low, high = (stats.f.ppf(q, n_low, n_human) for q in (ALPHA / 2, 1 - ALPHA / 2))
+    print(f'\npeak variance low / human: {recorded:.3f}, core {predicted:.3f} '
+          f'(F bounds x{low:.2f}..x{high:.2f})')
+    assert predicted * low < recorded < predicted * high
+    assert recorded < 0.5
 
 
 def _clock_with_trial(dt=0.01):

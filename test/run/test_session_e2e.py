@@ -1,16 +1,12 @@
-"""End to end: `hvroc session` runs the node graph (one process per node, real DDS), records it,
-and the recorded reaches have the exact moments of the core.
+"""End to end: `hvroc session` runs the node graph (one process per node, real DDS) and records
+exactly the numbers of the node logic.
 
-Two kinds of session: seeded lockstep sessions over DDS, short, whose bags must hold exactly
-the numbers of the node logic run without ROS (and of the same seed again); and long ones of
-the same seeds on the in-process transport (the same node classes and recorder, without DDS),
-whose 100 analysed reaches must have the core's moments. The long runs begin with the short
-runs' trials, value for value (checked here), so the DDS recording has those moments too.
-The bag is read back with mcap_ros2 (independent of the recorder's mcap writer and of the
-package's rosbags-based reader), cut into trials by the task events and re-referenced to each
-trial's first sample. Tolerances: mean z-scores against the exact standard error, variance
-ratios inside chi-square bounds at ALPHA per check. The runs are seeded and lockstep, so the
-numbers are reproducible; the measured values are printed (pytest -s).
+The sessions are seeded and lockstep: their bags must hold, value for value, the states of the
+node logic run without ROS (test/helpers.py ``pure_session``) and of the same seed again. The
+node logic's reaches have the core's moments (test/test_node_logic.py), so the recorded ones
+have them too; a longer session would only repeat that check through the transport. The bag is
+read back with mcap_ros2 (independent of the recorder's mcap writer and of the package's
+rosbags-based reader), cut into trials by the task events.
 """
 
 import json
@@ -23,11 +19,8 @@ import numpy as np
 import pytest
 import yaml
 from mcap_ros2.reader import read_ros2_messages
-from scipy import stats
 
-from hvroc_ros.core.automation import coupled_loop
 from hvroc_ros.core.human import solve_human
-from hvroc_ros.core.moments import propagate_moments
 from hvroc_ros.io.session_layout import read_session
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionSpec
@@ -39,14 +32,9 @@ from test.helpers import (
 )
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-TRIALS = 200  # alternating: 100 analysed reaches -0.12 -> +0.12
-# The DDS runs are checked value for value against the node logic and the long runs, which a
-# longer run would not check better; the long in-process runs carry the statistics.
-DDS_TRIALS = 10
+DDS_TRIALS = 10  # alternating: 5 analysed reaches -0.12 -> +0.12
 SHORT_TRIALS = 4
 HOLD = {'task_scheduler': {'hold_time': 0.05}}
-ALPHA = 1e-4
-CHECK_T = (25, 50, 75, 99)
 
 
 def read_bag(bag: Path) -> dict:
@@ -87,25 +75,6 @@ def analysed_positions(data: dict) -> np.ndarray:
     return np.array(rows)
 
 
-def compare(p: np.ndarray, mean: np.ndarray, var: np.ndarray, label: str) -> dict:
-    n = p.shape[0]
-    z = (p.mean(0) - mean)[1:] / np.sqrt(var[1:] / n)
-    ratio = np.r_[np.nan, p.var(0, ddof=1)[1:] / var[1:]]  # var = 0 at t = 0
-    low, high = (stats.chi2.ppf(q, n - 1) / (n - 1) for q in (ALPHA / 2, 1 - ALPHA / 2))
-    print(
-        f'\n{label}: n = {n}, max |z| of the mean = {np.abs(z).max():.2f}, variance ratio '
-        + ', '.join(f't={t}: {ratio[t]:.3f}' for t in CHECK_T)
-        + f' (bounds {low:.3f}..{high:.3f}); peak var {p.var(0, ddof=1).max():.3e} m^2 vs '
-        f'{var.max():.3e}'
-    )
-    assert np.abs(z).max() < 4.5, f'{label}: mean off the model (max |z| {np.abs(z).max():.2f})'
-    for t in CHECK_T:
-        assert low < ratio[t] < high, f'{label}: variance ratio {ratio[t]:.3f} at t = {t}'
-    peak_ratio = p.var(0, ddof=1).max() / var.max()
-    assert low < peak_ratio < high, f'{label}: peak variance ratio {peak_ratio:.3f}'
-    return {'n': n, 'max_z': float(np.abs(z).max()), 'peak': p.var(0, ddof=1).max()}
-
-
 @pytest.fixture(scope='module')
 def model():
     return solve_human(paper_subject())
@@ -118,11 +87,9 @@ def sessions(tmp_path_factory):
     human = {'participant': 'S01', 'condition': 'human', 'seed': 1}
     low = {'participant': 'S01', 'condition': 'low', 'seed': 2, 'gains': gains}
     runs = {
-        'human': SessionSpec(**human, out=root, trials=TRIALS, transport='inprocess'),
-        'low': SessionSpec(**low, out=root, session=2, trials=TRIALS, transport='inprocess'),
-        'human_dds': SessionSpec(**human, out=root, session=3, trials=DDS_TRIALS),
-        'repeat_dds': SessionSpec(**human, out=root, session=4, trials=SHORT_TRIALS),
-        'low_dds': SessionSpec(**low, out=root, session=5, trials=DDS_TRIALS),
+        'human_dds': SessionSpec(**human, out=root, trials=DDS_TRIALS),
+        'repeat_dds': SessionSpec(**human, out=root, session=2, trials=SHORT_TRIALS),
+        'low_dds': SessionSpec(**low, out=root, session=3, trials=DDS_TRIALS),
     }
     results = {}
     for name, spec in runs.items():
@@ -164,13 +131,6 @@ def test_session_records_the_contract(sessions):
     assert run['status'] == 'complete' and run['message_count'] > 3 * steps
 
 
-def test_human_only_moments_match_the_core(sessions, model):
-    _, data = sessions['human']
-    p = analysed_positions(data)
-    assert p.shape == (TRIALS // 2, model.subject.horizon)
-    compare(p, model.moments.mean[:, 0], model.moments.cov[:, 0, 0], 'human-only')
-
-
 @pytest.mark.parametrize('name, seed', [('human', 1), ('low', 2)])
 def test_graph_computes_exactly_the_node_logic(sessions, model, name, seed):
     """Over DDS, in lockstep, the graph records the same numbers as its logic run in-process."""
@@ -179,12 +139,7 @@ def test_graph_computes_exactly_the_node_logic(sessions, model, name, seed):
     _, _, states = pure_session(model, gains, DDS_TRIALS, seed=seed, hold=0.05)
     assert sorted(states) == sorted(data['state'])
     assert all(states[s] == data['state'][s] for s in states)
-
-
-@pytest.mark.parametrize('name', ['human', 'low'])
-def test_the_long_runs_begin_with_the_dds_runs_values(sessions, name):
-    """The moments below are of the DDS recordings' seeds: their trials begin the long runs."""
-    assert_begins_with(sessions[f'{name}_dds'][1], sessions[name][1], DDS_TRIALS)
+    assert (set(data['automation'].values()) != {0.0}) == (name == 'low')
 
 
 def assert_begins_with(short: dict, long: dict, trials: int) -> None:
@@ -207,35 +162,6 @@ def assert_begins_with(short: dict, long: dict, trials: int) -> None:
 
 def test_same_seed_records_identical_values(sessions):
     assert_begins_with(sessions['repeat_dds'][1], sessions['human_dds'][1], SHORT_TRIALS)
-
-
-def test_low_gains_lower_the_peak_variance_as_predicted(sessions, model):
-    _, human_data = sessions['human']
-    _, low_data = sessions['low']
-    coupled = propagate_moments(
-        coupled_loop(
-            model.plant,
-            model.problem,
-            model.solution.L,
-            model.solution.K,
-            fixed_weight_gains(model),
-        )
-    )
-    low = compare(
-        analysed_positions(low_data), coupled.mean[:, 0], coupled.cov[:, 0, 0], 'low gains'
-    )
-    human_peak = analysed_positions(human_data).var(0, ddof=1).max()
-    predicted = coupled.cov[:, 0, 0].max() / model.moments.cov[:, 0, 0].max()
-    recorded = low['peak'] / human_peak
-    n = low['n'] - 1
-    f_low, f_high = stats.f.ppf(ALPHA / 2, n, n), stats.f.ppf(1 - ALPHA / 2, n, n)
-    print(
-        f'\npeak variance low / human: recorded {recorded:.3f}, core {predicted:.3f} '
-        f'(F bounds x{f_low:.2f}..x{f_high:.2f})'
-    )
-    assert predicted * f_low < recorded < predicted * f_high
-    assert recorded < 0.5
-    assert set(low_data['automation'].values()) != {0.0}
 
 
 def test_cli_runs_a_short_session(tmp_path):
