@@ -204,9 +204,14 @@ def _supervise(
         if not failure and processes.procs[sim].returncode != 0:
             failure = 'the sim did not finish (see its log)'
         processes.stop([sim])
-        time.sleep(0 if failure or sim == recorder else DRAIN_S)
-        for group in graph.stop_groups(mode):
+        sim_ended = time.monotonic()
+        *others, last = graph.stop_groups(mode)
+        for group in others:
             processes.stop(list(group))
+        # The recorder gets DRAIN_S after the sim's last step; the other nodes' stops count.
+        drain = 0.0 if failure or sim == recorder else DRAIN_S
+        time.sleep(max(0.0, sim_ended + drain - time.monotonic()))
+        processes.stop(list(last))
     finally:
         processes.stop(list(processes.procs))
         processes.close()
