@@ -58,12 +58,34 @@ class Recording:
         return last is not None and int(last['due_ns']) in self.states
 
 
+def _fingerprint(bag: Path) -> tuple | None:
+    """Return the bag's path with each of its files' name, size and modification time.
+
+    None if the bag cannot be looked at: reading it then says why.
+    """
+    try:
+        files = sorted(bag.iterdir()) if bag.is_dir() else [bag]
+        stats = [(f.name, f.stat()) for f in files]
+        return str(bag.resolve()), tuple((n, st.st_size, st.st_mtime_ns) for n, st in stats)
+    except OSError:
+        return None
+
+
+# The last bag decoded in this process: a study reads its human-only block's bag for the run's
+# summary and again to identify the participant, who waits for both.
+_last_read: dict[tuple, Recording] = {}
+
+
 def load_recording(bag: str | Path) -> Recording:
     """Decode the events, states and logged errors of a session bag.
 
     Only their three topics are decoded: the forces, the robot's topics and the diagnostics are
-    most of a bag's messages.
+    most of a bag's messages. The last bag decoded is kept: read again unchanged, it is not
+    decoded again, and the same Recording is returned (callers do not change it).
     """
+    key = _fingerprint(Path(bag))
+    if key is not None and key in _last_read:
+        return _last_read[key]
     recording = Recording()
     topics = (contract.STATE.name, contract.EVENTS.name, ROSOUT_TOPIC)
     for topic, _, msg in read_messages(bag, topics, require=False):
@@ -82,6 +104,9 @@ def load_recording(bag: str | Path) -> Recording:
         elif topic == ROSOUT_TOPIC and msg.level >= ERROR_LEVEL:
             recording.errors.append((msg.name, msg.msg))
     recording.trials.sort(key=lambda trial: trial.index)
+    _last_read.clear()
+    if key is not None:
+        _last_read[key] = recording
     return recording
 
 
