@@ -70,6 +70,8 @@ def _check_moments(p, mean, var):
     ratio = p.var(0, ddof=1)[1:] / var[1:]
     for t in (25, 50, 75, 98):
         assert low < ratio[t] < high, f'variance ratio {ratio[t]:.3f} at t = {t + 1}'
+    peak_ratio = p.var(0, ddof=1).max() / var.max()
+    assert low < peak_ratio < high, f'peak variance ratio {peak_ratio:.3f}'
     return np.abs(z).max(), ratio
 
 
