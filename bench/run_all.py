@@ -44,6 +44,7 @@ from hvroc_ros.commands._args import Parser, output_file
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.study.report import participant_wait_s
 
 ROOT = Path(__file__).resolve().parent.parent
 FLOOR_BATCH = 100  # problems per batched solve: the solve's floor per problem
@@ -127,11 +128,11 @@ def measure(plan: Plan, root: Path) -> dict:
 
 
 def study_wait_s(state_file: Path) -> float:
-    """The participant's wait in a study's own record: the human-only block's end to the first
-    assisted block's start (study.json keeps them to the second)."""
-    steps = json.loads(state_file.read_text())['steps']
-    end = datetime.datetime.fromisoformat(steps['human_block']['end_time'])
-    return (datetime.datetime.fromisoformat(steps['block_1']['start_time']) - end).total_seconds()
+    """The participant's wait in a study's own record, as its report gives it (to the second)."""
+    wait = participant_wait_s(json.loads(state_file.read_text())['steps'])
+    if wait is None:
+        raise RuntimeError(f'{state_file} does not time the human-only and the first block')
+    return wait
 
 
 def cpu_model() -> str:
