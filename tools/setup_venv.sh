@@ -37,19 +37,14 @@ else
   fi
 fi
 
-# The package's bytecode, compiled once: with PYTHONDONTWRITEBYTECODE set (as on our CI machines)
-# every node process would otherwise compile the modules it imports again. Only changed files.
-compile_package() {
-  "$venv/bin/python" -m compileall -q "$root/hvroc_ros" >/dev/null
-}
 want=$(cat "$root/requirements.txt" "$root/setup.py" | sha256sum | cut -d' ' -f1)
-if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
-  compile_package
-  exit 0
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
+  "$venv/bin/python" -m pip install --quiet --upgrade pip 2>/dev/null || true
+  "$venv/bin/python" -m pip install --quiet -r "$root/requirements.txt"
+  "$venv/bin/python" -m pip install --quiet --no-deps -e "$root"
+  echo "$want" > "$stamp"
 fi
-[ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
-"$venv/bin/python" -m pip install --quiet --upgrade pip 2>/dev/null || true
-"$venv/bin/python" -m pip install --quiet -r "$root/requirements.txt"
-"$venv/bin/python" -m pip install --quiet --no-deps -e "$root"
-echo "$want" > "$stamp"
-compile_package
+# The package's bytecode, compiled once (only changed files): with PYTHONDONTWRITEBYTECODE set,
+# as on our CI machines, every node process would otherwise compile the modules it imports again.
+"$venv/bin/python" -m compileall -q "$root/hvroc_ros" >/dev/null
