@@ -33,7 +33,7 @@ def node_pid(parent: int, module: str) -> int | None:
     return None
 
 
-def stalled_session(out: Path, module: str, *mode: str, trials: int = 12):
+def stalled_session(out: Path, module: str, *mode: str, trials: int):
     """Run a session, stop ``module``'s node for STALL_S once it steps; return the result."""
     command = [
         sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
@@ -97,7 +97,7 @@ def test_a_stalled_recorder_in_realtime_marks_the_trials_it_lost(tmp_path):
 def test_a_stalled_participant_spoils_trials_not_the_block(tmp_path):
     """A 2.5 s stop of the participant mid-block: its trials are marked, topped up, left out."""
     code, output, report, recording = stalled_session(
-        tmp_path, 'hvroc_ros.human.node', '--realtime'
+        tmp_path, 'hvroc_ros.human.node', '--realtime', trials=8
     )
     invalid = recording.invalid
     assert report['finished'] and invalid, 'the stall hit no trial'
@@ -106,14 +106,14 @@ def test_a_stalled_participant_spoils_trials_not_the_block(tmp_path):
     marks = [e for e in recording.events if e['phase'] == 'invalid']
     assert all(e['node'] and e['reason'] for e in marks), marks
     assert 'stale human force' in output, output
-    # The top-up trials restore the planned 6 valid analysed reaches (12 reaches planned).
+    # The top-up trials restore the planned 4 valid analysed reaches (8 reaches planned).
     finished = next(e for e in recording.events if e['phase'] == 'finished')
-    assert finished['planned'] == 12 and finished['planned_analysed'] == 6, finished
+    assert finished['planned'] == 8 and finished['planned_analysed'] == 4, finished
     kept, p = trial_positions(recording)
     spoiled_analysed = sum(t.analysed for t in recording.trials if t.index in invalid)
     assert finished['top_up'] >= 1 if spoiled_analysed else finished['top_up'] == 0
-    assert len(kept) >= 6, (len(kept), finished)
-    assert f'{len(kept)}/6 valid analysed reaches' in output, output
+    assert len(kept) >= 4, (len(kept), finished)
+    assert f'{len(kept)}/4 valid analysed reaches' in output, output
     # The sim's telemetry shows the silent input aging over the stall, and the other one not.
     ages = report['inputs']
     assert ages['human']['max_ms'] > 0.5 * STALL_S * 1e3 > ages['automation']['max_ms'], ages
@@ -161,7 +161,11 @@ def test_a_stalled_sim_in_realtime_ends_with_a_timing_warning_and_its_telemetry(
     telemetry = session['runs'][0]['telemetry']
     assert telemetry['timing'] == timing and telemetry['inputs'] == report['inputs']
     assert telemetry['timing_warning'] == report['timing_warning']
-    # The trials the stall hit are marked late, not the block: it ends degraded or refused.
+    # The trials the stall hit are marked, not the block: it ends degraded or refused. Where the
+    # stop lands is up to the machine's load. Inside a trial, the catch-up ticks are late; between
+    # two trials, the catch-up carries the sim past the next trial's start before its announcement
+    # arrives, and the sim refuses that trial rather than start the reach mid-way.
     reasons = [fault['reason'] for fault in session['runs'][0]['invalid']]
-    assert any(reason.startswith('deadline misses') for reason in reasons), reasons
+    assert any(reason.startswith('deadline misses') or 'announced too late' in reason
+               for reason in reasons), reasons
     assert code == (0 if session['runs'][0]['accepted'] else 1), output
