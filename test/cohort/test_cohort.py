@@ -27,7 +27,8 @@ from hvroc_ros.core.population import Population, draw_subject
 from hvroc_ros.io.dataset_files import PARTICIPANT_COLUMNS
 from hvroc_ros.io.hvroc_config import load_hvroc_settings
 from hvroc_ros.io.paths import config_file
-from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.io.population_file import load_population
+from hvroc_ros.io.subject_file import load_subject, subject_to_dict
 
 REPO = Path(__file__).resolve().parents[2]
 SPREAD = ("{'Q_N[v]': 0.3, 'Q_N[f]': 0.3, R: 0.3, sigma_1: 0.25, sigma_2: 0.25, sigma_3: 0.25, "
@@ -42,6 +43,13 @@ def population_file(folder: Path, spread: str = SPREAD) -> Path:
     path = folder / 'population.yaml'
     path.write_text(f'median: {config_file("subject_paper.yaml")}\nspread: {spread}\n{TINY}')
     return path
+
+
+def drawn_subject(population: Path, seed: int, index: int) -> dict:
+    """The true subject of a cohort's ``index``-th participant, drawn here from its stream."""
+    drawn = draw_subject(load_population(population).population,
+                         streams(seed, index)['population'])
+    return json.loads(json.dumps(subject_to_dict(drawn)))
 
 
 def numbers(root: Path) -> dict:
@@ -74,7 +82,9 @@ def test_a_four_participant_cohort_runs_through_a_local_cluster(local_cohort):
     assert sum(bool(re.search(r' done in \d+\.\d s \(', line)) for line in lines) == 4, lines
     result = numbers(root)
     assert sorted(result) == ['P01', 'P02', 'P03', 'P04']
-    for participant, entry in result.items():
+    for index, (participant, entry) in enumerate(sorted(result.items()), start=1):
+        # Sampled or recorded, a participant is the one the cohort seed and index draw.
+        assert entry['true_subject'] == drawn_subject(spec.population, spec.seed, index)
         assert set(entry['metrics']) == {'human', 'high', 'low'}
         assert entry['metrics']['human']['n_trials'] == 40
         for effect in entry['effects'].values():
@@ -148,25 +158,19 @@ def test_the_same_participants_through_a_dask_scheduler_and_worker_are_identical
 @pytest.mark.slow
 def test_recorded_blocks_make_a_study_root_of_real_sessions(tmp_path):
     """Each virtual participant runs the study itself: bags of the node graph, its true model."""
-    # A sampled cohort of its own (two participants, few reaches), so that this test and the
-    # local cohort's can run on different workers.
     population = population_file(tmp_path)
-    sampled = CohortSpec(2, population, tmp_path / 'sampled', reaches=10, seed=5, blocks='sampled')
     spec = CohortSpec(2, population, tmp_path / 'recorded', reaches=10, assisted_reaches=5,
-                      seed=sampled.seed)
+                      seed=5)
     lines = []
     with dask_client(workers=2) as client:
-        run_cohort(sampled, client, lines.append)
         stats = run_cohort(spec, client, lines.append)
     assert stats['participants'] == ['P01', 'P02']
     tiny = yaml.safe_load(TINY)['procedure']
-    for participant in ('P01', 'P02'):
+    for index, participant in ((1, 'P01'), (2, 'P02')):
         root = spec.out / f'sub-{participant}'
         done = json.loads((root / 'model' / 'virtual_participant.json').read_text())
-        # The same participant as the sampled cohort of the same seed draws.
-        expected = json.loads((sampled.out / f'sub-{participant}' / 'model'
-                               / 'virtual_participant.json').read_text())['true_subject']
-        assert done['true_subject'] == expected
+        # The participant the cohort seed and index draw, as a sampled cohort draws it too.
+        assert done['true_subject'] == drawn_subject(population, spec.seed, index)
         study = json.loads((root / 'study.json').read_text())
         assert all(step['done'] for step in study['steps'].values())
         settings = study['settings']
@@ -202,12 +206,12 @@ def test_group_finds_a_known_effect_and_no_more_than_alpha_without_one():
     population = Population(subject, np.full(12, 0.1))
     settings = load_hvroc_settings(config_file('hvroc.yaml'), 'low', {'popsize': 3,
                                                                       'maxiter': 5})
-    low = synthesize(solve_human(subject), settings).gains
+    median = solve_human(subject)
+    low = synthesize(median, settings).gains
     zero = AutomationGains(np.zeros_like(low.L_A), low.K_A, low.L_H)
 
     def cohort(gains: dict, seed: int, n: int, reaches: int, family=None, spread=True) -> dict:
         table = {}
-        median = solve_human(subject)
         for index in range(1, n + 1):
             rngs = streams(seed, index)
             model = solve_human(draw_subject(population, rngs['population'])) if spread else median

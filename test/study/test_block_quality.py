@@ -6,6 +6,7 @@ report.
 """
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -15,15 +16,15 @@ from pathlib import Path
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-# 20 reaches (10 analysed): enough for the identification to settle.
-SIMULATED = ['--sim-human', '--trials', '20', '--seed', '3']
-ARGS = [*SIMULATED, '--assisted-trials', '8']
+# 20 reaches (10 analysed): enough for the identification to settle. The assisted blocks are
+# not under test here: 4 reaches each are the shortest that are accepted.
+SIMULATED = ['--sim-human', '--trials', '20', '--seed', '3', '--assisted-trials', '4']
 
 
 def study(out: Path, *extra: str, timeout: float = 900) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', 'P01', '--out',
-         str(out), '--quiet', *ARGS, *extra],
+         str(out), '--quiet', *SIMULATED, *extra],
         capture_output=True, text=True, timeout=timeout, check=False,
     )
 
@@ -64,35 +65,53 @@ def test_a_refused_block_stops_the_study_with_one_line_and_is_redone_alone(tmp_p
 
 @contextmanager
 def busy_loops(count: int):
-    """Load the machine: ``count`` processes that spin a plain Python loop."""
+    """``count`` processes that spin a plain Python loop, stopped (SIGSTOP) until resumed."""
     loops = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(count)]
     try:
-        yield
+        for loop in loops:
+            loop.send_signal(signal.SIGSTOP)
+        yield loops
     finally:
         for loop in loops:
             loop.kill()
             loop.wait()
 
 
+def running_step(state_file: Path) -> str | None:
+    """The study step that has started and is not done yet, if any."""
+    try:
+        steps = json.loads(state_file.read_text())['steps']
+    except (OSError, ValueError, KeyError):
+        return None
+    return next((name for name, step in steps.items()
+                 if step.get('started') and not step.get('done')), None)
+
+
 def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_trials(tmp_path):
     # Every block runs on the driver's wall clock: 4 reaches per assisted block are enough for
     # the load to hit them.
     command = [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', 'P01', '--out',
-               str(tmp_path), '--quiet', *SIMULATED, '--assisted-trials', '4',
-               '--robot-driver', 'kuka_drivers', '--emulate-driver']
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True)
-    state_file = tmp_path / 'sub-P01' / 'study.json'
-    # The study's own preflight runs first and would rightly say NO-GO on a machine loaded on
-    # purpose: the load comes once the human-only block has started, and stays to the end.
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and process.poll() is None:
-        state = json.loads(state_file.read_text()) if state_file.is_file() else {}
-        if state.get('steps', {}).get('human_block', {}).get('started'):
-            break
-        time.sleep(0.1)
-    with busy_loops(2):  # both cores
-        output, _ = process.communicate(timeout=1500)
+               str(tmp_path / 'data'), '--quiet', *SIMULATED, '--robot-driver', 'kuka_drivers',
+               '--emulate-driver']
+    log = tmp_path / 'study.log'
+    with open(log, 'w') as stream:
+        process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, text=True)
+    state_file = tmp_path / 'data' / 'sub-P01' / 'study.json'
+    # Both cores are loaded while a block runs, and only then: the study's own preflight would
+    # rightly say NO-GO on a machine loaded on purpose, and identification, synthesis and the
+    # report run on no clock, so the load would only make them slower.
+    loaded = False
+    with busy_loops(2) as loops:
+        deadline = time.monotonic() + 1500
+        while process.poll() is None and time.monotonic() < deadline:
+            block = 'block' in (running_step(state_file) or '')
+            if block != loaded:
+                for loop in loops:
+                    loop.send_signal(signal.SIGCONT if block else signal.SIGSTOP)
+                loaded = block
+            time.sleep(0.1)
+        process.wait(timeout=60)
+    output = log.read_text()
     assert process.returncode == 0, output
     state = json.loads(state_file.read_text())
     assert all(step.get('done') for step in state['steps'].values())
@@ -101,7 +120,7 @@ def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_tri
     assert '<h2>Data quality</h2>' in html
     for block in ('human_block', 'block_1', 'block_2'):
         bag = Path(state['steps'][block]['bag'])
-        entry = next(r for r in runs(tmp_path, int(bag.parent.name[4:]))
+        entry = next(r for r in runs(tmp_path / 'data', int(bag.parent.name[4:]))
                      if r['run'] == state['steps'][block]['run'])
         assert entry['accepted'] and entry['quality'] in ('ok', 'degraded'), entry
         assert entry['valid_analysed'] >= entry['min_valid_analysed'], entry
