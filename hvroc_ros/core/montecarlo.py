@@ -4,7 +4,7 @@ Trials run as columns: a state batch has shape (n, n_trials). All randomness com
 ``np.random.Generator``.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -13,11 +13,19 @@ from hvroc_ros.core.lqs import LQSProblem
 from hvroc_ros.core.plant import Plant
 
 
-def _gaussian(cov: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
-    """Draw ``size`` columns from N(0, cov); cov (a, a) PSD, may be singular. Returns (a, size)."""
+def covariance_root(cov: np.ndarray) -> np.ndarray:
+    """Return R (a, a) with R R' = cov, for cov PSD and possibly singular (scaled eigenvectors).
+
+    A noise's covariance is the same at every step, so its root is computed once per sampler:
+    the eigendecomposition costs several times the draw itself.
+    """
     eigenvalues, eigenvectors = np.linalg.eigh(cov)
-    root = eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
-    return root @ rng.standard_normal((cov.shape[0], size))
+    return eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
+
+
+def _gaussian(root: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
+    """Draw ``size`` columns from N(0, root root'). Returns (a, size)."""
+    return root @ rng.standard_normal((root.shape[0], size))
 
 
 @dataclass
@@ -42,8 +50,13 @@ class LQSAgent:
     K: np.ndarray
     rng: np.random.Generator
     n_trials: int = 1
+    _omega_root: np.ndarray = field(init=False, repr=False)
+    _eta_root: np.ndarray | None = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        self._omega_root = covariance_root(self.problem.Omega_omega)
+        self._eta_root = (covariance_root(self.problem.Omega_eta)
+                          if np.any(self.problem.Omega_eta) else None)
         self.reset()
 
     def reset(self, x0: np.ndarray | None = None) -> None:
@@ -58,7 +71,7 @@ class LQSAgent:
     def sense(self, x: np.ndarray) -> np.ndarray:
         """Return the noisy perception H x + omega + sum_j eps_j D_j x of x (n, n_trials)."""
         problem, rng = self.problem, self.rng
-        y = problem.H @ x + _gaussian(problem.Omega_omega, self.n_trials, rng)
+        y = problem.H @ x + _gaussian(self._omega_root, self.n_trials, rng)
         if problem.D.shape[0]:
             eps = rng.standard_normal((problem.D.shape[0], self.n_trials))
             y += np.einsum('jkn,nt,jt->kt', problem.D, x, eps)
@@ -69,18 +82,30 @@ class LQSAgent:
         problem = self.problem
         innovation = y - problem.H @ self.xhat
         self.xhat = problem.A @ self.xhat + problem.B @ u + self.K[t] @ innovation
-        if np.any(problem.Omega_eta):
-            self.xhat += _gaussian(problem.Omega_eta, self.n_trials, self.rng)
+        if self._eta_root is not None:
+            self.xhat += _gaussian(self._eta_root, self.n_trials, self.rng)
 
 
-def process_noise(problem: LQSProblem, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Return xi + sum_i eps_i C_i u (n, n_trials) for a command batch u (m, n_trials)."""
-    n_trials = u.shape[1]
-    noise = _gaussian(problem.Omega_xi, n_trials, rng)
-    if problem.C.shape[0]:
-        eps = rng.standard_normal((problem.C.shape[0], n_trials))
-        noise += np.einsum('inm,mt,it->nt', problem.C, u, eps)
-    return noise
+class ProcessNoise:
+    """The motor noise of ``problem``: xi + sum_i eps_i C_i u for a command batch u.
+
+    Parameters
+    ----------
+    problem : LQSProblem
+    """
+
+    def __init__(self, problem: LQSProblem) -> None:
+        self.C = problem.C
+        self._xi_root = covariance_root(problem.Omega_xi)
+
+    def __call__(self, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Return the noise (n, n_trials) for commands u (m, n_trials)."""
+        n_trials = u.shape[1]
+        noise = _gaussian(self._xi_root, n_trials, rng)
+        if self.C.shape[0]:
+            eps = rng.standard_normal((self.C.shape[0], n_trials))
+            noise += np.einsum('inm,mt,it->nt', self.C, u, eps)
+        return noise
 
 
 @dataclass(frozen=True)
@@ -177,12 +202,13 @@ def _sample(
     x = np.empty((steps + 1, n, n_trials))
     xhat = np.empty_like(x)
     u = np.empty((steps, m, n_trials))
-    x[0] = problem.x0[:, np.newaxis] + _gaussian(problem.Sigma0, n_trials, rng)
+    x[0] = problem.x0[:, np.newaxis] + _gaussian(covariance_root(problem.Sigma0), n_trials, rng)
     xhat[0] = human.xhat
+    process_noise = ProcessNoise(problem)
     for t in range(steps):
         u[t] = human.command(t)
         y = human.sense(x[t])
-        x[t + 1] = problem.A @ x[t] + problem.B @ u[t] + process_noise(problem, u[t], rng)
+        x[t + 1] = problem.A @ x[t] + problem.B @ u[t] + process_noise(u[t], rng)
         if automation is not None:
             u_A = automation.command(t)
             automation.observe(t, plant.H_A @ x[t], u_A)

@@ -19,7 +19,7 @@ the model's assumption that every reach starts at rest.
 import numpy as np
 
 from hvroc_ros.core.human import HumanModel, initial_state
-from hvroc_ros.core.montecarlo import LQSAgent, process_noise
+from hvroc_ros.core.montecarlo import LQSAgent, ProcessNoise
 from hvroc_ros.core.plant import F, G
 from hvroc_ros.trial.events import Location, TrialClock
 from hvroc_ros.trial.quality import FIRST_STATE_NOT_SEEN
@@ -40,6 +40,7 @@ class SimulatedParticipant:
         self.problem = model.problem
         self.rng = rng
         self.agent = LQSAgent(model.problem, model.solution.L, model.solution.K, rng, 1)
+        self.process_noise = ProcessNoise(model.problem)
         self.horizon = model.problem.horizon
         self.f_H = 0.0
         self.g = 0.0
@@ -69,7 +70,7 @@ class SimulatedParticipant:
         u = self.agent.command(t)
         y = self.agent.sense(np.array([[p], [v], [f], [self.g], [reach]]))
         own = np.array([[p], [v], [self.f_H], [self.g], [reach]])
-        following = problem.A @ own + problem.B @ u + process_noise(problem, u, self.rng)
+        following = problem.A @ own + problem.B @ u + self.process_noise(u, self.rng)
         self.f_H, self.g = float(following[F, 0]), float(following[G, 0])
         self.agent.observe(t, y, u)
         return self.f_H
