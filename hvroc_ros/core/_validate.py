@@ -16,12 +16,13 @@ def as_array(value: object, shape: tuple[int | None, ...], name: str) -> np.ndar
         If an entry is NaN or infinite.
     """
     array = np.asarray(value, dtype=float)
-    if array.ndim != len(shape) or any(
+    # The exact match first: the robot chain checks a configuration at every step.
+    if array.shape != shape and (array.ndim != len(shape) or any(
         want is not None and want != got for want, got in zip(shape, array.shape, strict=False)
-    ):
+    )):
         expected = '(' + ', '.join('*' if s is None else str(s) for s in shape) + ')'
         raise DimensionError(f'{name}: expected shape {expected} but found {array.shape}')
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise ParameterError(f'{name}: contains NaN or infinite values')
     return array
 
