@@ -8,6 +8,7 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 venv="$root/.venv"
 stamp="$venv/.hvroc-installed"
+UV_VERSION=0.13.15
 
 supported() {  # a name runs (pyenv shims exist for versions not installed) and is 3.11 .. 3.13
   "$1" -c 'import sys; sys.exit(not (3, 11) <= sys.version_info[:2] <= (3, 13))' >/dev/null 2>&1
@@ -40,9 +41,20 @@ fi
 want=$(cat "$root/requirements.txt" "$root/setup.py" | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
-  "$venv/bin/python" -m pip install --quiet --upgrade pip 2>/dev/null || true
-  "$venv/bin/python" -m pip install --quiet -r "$root/requirements.txt"
-  "$venv/bin/python" -m pip install --quiet --no-deps -e "$root"
+  # uv installs the same pinned versions as pip, several times faster (it downloads and unpacks
+  # in parallel), with the bytecode compiled as pip does. It reads the index from pypi.org or
+  # UV_INDEX_URL, not from pip's configuration: where it cannot install, pip does.
+  if "$venv/bin/python" -m pip install --quiet "uv==$UV_VERSION" 2>/dev/null \
+      && "$venv/bin/uv" pip install --quiet --python "$venv/bin/python" --compile-bytecode \
+        -r "$root/requirements.txt" \
+      && "$venv/bin/uv" pip install --quiet --python "$venv/bin/python" --no-deps -e "$root"; then
+    :
+  else
+    echo "setup_venv: uv could not install the requirements; installing them with pip" >&2
+    "$venv/bin/python" -m pip install --quiet --upgrade pip 2>/dev/null || true
+    "$venv/bin/python" -m pip install --quiet -r "$root/requirements.txt"
+    "$venv/bin/python" -m pip install --quiet --no-deps -e "$root"
+  fi
   echo "$want" > "$stamp"
 fi
 # The package's bytecode, compiled once (only changed files): with PYTHONDONTWRITEBYTECODE set,
