@@ -10,10 +10,11 @@ refuses the session before anything is recorded.
 import contextlib
 import fcntl
 import json
+import select
 import subprocess
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -31,30 +32,53 @@ FREE_DOMAINS = range(1, 102)
 PROBE_WAIT_S = 3.5
 LOOPBACK_PROBE_WAIT_S = 1.5
 PROBE_TIMEOUT_S = 30.0
+# The probe's first line: it has joined the domain and listens for the others' announcements.
+LISTENING = 'listening'
 
 
 class DomainError(HvrocError, RuntimeError):
     """The domain holds another session's endpoints, or no domain is free."""
 
 
-def probe(domain: str | None, env: dict[str, str]) -> dict:
+def probe(
+    domain: str | None, env: dict[str, str], listening: Callable[[], None] = lambda: None
+) -> dict:
     """Return what ``domain`` holds (:mod:`hvroc_ros.run.probe`'s JSON).
 
     Looks for :data:`LOOPBACK_PROBE_WAIT_S` under the shipped loopback profile, else for
     :data:`PROBE_WAIT_S`. A graph the probe missed still meets the sim's own start-up check,
     which refuses a foreign endpoint on a contract topic before the first step.
+
+    ``listening`` is called once the probe has joined the domain and only waits: the runner then
+    starts the session's node processes, whose imports would otherwise slow the probe's own.
+
+    Raises
+    ------
+    DomainError
+        If the probe failed.
+    subprocess.TimeoutExpired
+        If it did not answer within :data:`PROBE_TIMEOUT_S`.
     """
     wait_s = LOOPBACK_PROBE_WAIT_S if uses_loopback_profile(env) else PROBE_WAIT_S
     probe_env = dict(env)
     if domain is not None:
         probe_env[DOMAIN_ENV] = domain
-    done = subprocess.run(
+    process = subprocess.Popen(
         [sys.executable, '-m', 'hvroc_ros.run.probe', str(wait_s)],
-        env=probe_env, capture_output=True, text=True, timeout=PROBE_TIMEOUT_S, check=False,
+        env=probe_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
-    lines = done.stdout.strip().splitlines()
-    if done.returncode != 0 or not lines:
-        raise DomainError(f'could not look at DDS domain {domain}: {done.stderr.strip()[-300:]}')
+    try:
+        joined, _, _ = select.select([process.stdout], [], [], PROBE_TIMEOUT_S)
+        if joined and process.stdout.readline().strip() == LISTENING:  # type: ignore[union-attr]
+            listening()
+        out, err = process.communicate(timeout=PROBE_TIMEOUT_S)
+    except BaseException:
+        process.kill()
+        process.communicate()
+        raise
+    lines = out.strip().splitlines()
+    if process.returncode != 0 or not lines:
+        raise DomainError(f'could not look at DDS domain {domain}: {err.strip()[-300:]}')
     return json.loads(lines[-1])
 
 
@@ -94,7 +118,9 @@ def hold_domain(domain: int) -> IO[Any] | None:
 
 
 @contextlib.contextmanager
-def session_domain(mode: Mode, env: dict[str, str], *, choose: bool) -> Iterator[str]:
+def session_domain(
+    mode: Mode, env: dict[str, str], *, choose: bool, listening: Callable[[], None] = lambda: None
+) -> Iterator[str]:
     """Hold the session's domain for the run; sets ``env['ROS_DOMAIN_ID']``; yields it.
 
     Parameters
@@ -105,6 +131,8 @@ def session_domain(mode: Mode, env: dict[str, str], *, choose: bool) -> Iterator
         The nodes' environment; an explicit ``ROS_DOMAIN_ID`` there is used as it is.
     choose : bool
         Without an explicit domain, take a free one (simulated sessions); else the default.
+    listening : callable
+        Called when a probe has joined its domain and only waits (:func:`probe`), once per probe.
 
     Raises
     ------
@@ -114,7 +142,7 @@ def session_domain(mode: Mode, env: dict[str, str], *, choose: bool) -> Iterator
     explicit = env.get(DOMAIN_ENV)
     if explicit or not choose:
         domain = explicit or '0'
-        check_domain_free(mode, probe(explicit, env), domain)
+        check_domain_free(mode, probe(explicit, env, listening), domain)
         yield domain
         return
     for candidate in FREE_DOMAINS:
@@ -122,7 +150,7 @@ def session_domain(mode: Mode, env: dict[str, str], *, choose: bool) -> Iterator
         if lock is None:
             continue  # another hvroc session holds it
         with lock:
-            if probe(str(candidate), env)['nodes']:
+            if probe(str(candidate), env, listening)['nodes']:
                 continue
             env[DOMAIN_ENV] = str(candidate)
             yield str(candidate)

@@ -39,17 +39,19 @@ def hvroc(*argv: str, **kwargs) -> subprocess.CompletedProcess:
                           text=True, timeout=120, **kwargs)
 
 
-def node_processes(params_file: Path) -> dict[str, int]:
-    """Return {module: pid} of every live process started with this run's parameter file."""
+def node_processes(log_dir: Path) -> dict[str, int]:
+    """Return {module: pid} of every live node process of a run: its output goes to the run's
+    logs (a node started ahead of its run learns its run file only on its stdin)."""
     found = {}
     for entry in Path('/proc').iterdir():
         if not entry.name.isdigit():
             continue
         try:
+            output = Path(os.readlink(entry / 'fd' / '1'))
             argv = (entry / 'cmdline').read_bytes().split(b'\0')
         except OSError:
             continue
-        if str(params_file).encode() in argv and b'-m' in argv:
+        if output.parent == log_dir.resolve() and b'-m' in argv:
             found[argv[argv.index(b'-m') + 1].decode()] = int(entry.name)
     return found
 
@@ -89,15 +91,15 @@ def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_pat
     session = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                text=True)
     run_dir = tmp_path / 'sub-P01' / 'ses-01'
-    sim_log = run_dir / 'run-01_logs' / 'mass_damper_sim.log'
-    params = run_dir / 'run-01_params.yaml'
+    logs = run_dir / 'run-01_logs'
+    sim_log = logs / 'mass_damper_sim.log'
     deadline = time.monotonic() + 60
     while session.poll() is None and time.monotonic() < deadline:
         if sim_log.is_file() and 'starting (' in sim_log.read_text():
             break
         time.sleep(0.02)
     time.sleep(1.0)  # about 1 s into stepping
-    pids = node_processes(params)
+    pids = node_processes(logs)
     module = graph.node(node).module
     assert session.poll() is None and module in pids, 'the session ended before the kill'
     killed = time.monotonic()
@@ -107,7 +109,7 @@ def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_pat
     print(f'\nSIGKILL {node}: the session ended {ended_s:.2f} s later; {output.strip()}')
 
     assert session.returncode == 1, output
-    assert node_processes(params) == {}  # no node outlived its session
+    assert node_processes(logs) == {}  # no node outlived its session
     entry = json.loads((run_dir / 'session.json').read_text())['runs'][0]
     assert entry['status'] == 'interrupted'
     bag = run_dir / 'run-01'
