@@ -1,4 +1,4 @@
-"""Shared by test/session and test/nodes: the paper subject, a test gains file, a pure loop."""
+"""Shared by the tests: the paper subject, a test gains file, a pure loop, a process's children."""
 
 from dataclasses import replace
 from pathlib import Path
@@ -113,3 +113,19 @@ def pure_session(
     trials = [t for t in schedule.trials() if t.analysed]
     p = np.array([[states[t.due_ns + i * dt_ns][0] for i in range(t.samples)] for t in trials])
     return trials, p - p[:, :1], states
+
+
+def child_processes(parent: int) -> dict[int, list[bytes]]:
+    """Return {pid: argv} of the live processes whose parent is ``parent`` (read from /proc)."""
+    found = {}
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / 'cmdline').read_bytes().split(b'\0')
+            ppid = int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent:
+            found[int(entry.name)] = argv
+    return found

@@ -2,27 +2,17 @@
 
 import os
 import time
-from pathlib import Path
 
 from hvroc_ros import graph
 from hvroc_ros.graph import AWAIT_RUN
 from hvroc_ros.run.processes import NodesAhead
+from test.helpers import child_processes
 
 
 def waiting_children() -> list[int]:
     """The pids of this process's children that wait for their run."""
-    found = []
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            argv = (entry / 'cmdline').read_bytes().split(b'\0')
-            ppid = int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
-        except (OSError, ValueError, IndexError):
-            continue
-        if ppid == os.getpid() and AWAIT_RUN.encode() in argv:
-            found.append(int(entry.name))
-    return found
+    return [pid for pid, argv in child_processes(os.getpid()).items()
+            if AWAIT_RUN.encode() in argv]
 
 
 def test_a_node_started_ahead_exits_without_a_run_and_writes_nothing(tmp_path):

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from hvroc_ros.analysis.recording import load_recording, trial_positions
+from test.helpers import child_processes
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 STALL_S = 2.5
@@ -20,17 +21,8 @@ STALL_S = 2.5
 
 def node_pid(parent: int, module: str) -> int | None:
     """Return the pid of the node process started as ``-m module`` below ``parent``."""
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            argv = (entry / 'cmdline').read_bytes().split(b'\0')
-            ppid = int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
-        except (OSError, ValueError, IndexError):
-            continue
-        if ppid == parent and module.encode() in argv:
-            return int(entry.name)
-    return None
+    return next((pid for pid, argv in child_processes(parent).items()
+                 if module.encode() in argv), None)
 
 
 def stalled_session(out: Path, module: str, *mode: str, trials: int):
