@@ -116,16 +116,19 @@ def pure_session(
 
 
 def child_processes(parent: int) -> dict[int, list[bytes]]:
-    """Return {pid: argv} of the live processes whose parent is ``parent`` (read from /proc)."""
+    """Return {pid: argv} of the live processes whose parent is ``parent`` (read from /proc).
+
+    One pass over /proc, reading each process's stat and only a child's command line.
+    """
     found = {}
     for entry in Path('/proc').iterdir():
         if not entry.name.isdigit():
             continue
         try:
-            argv = (entry / 'cmdline').read_bytes().split(b'\0')
-            ppid = int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
+            # Field 4, after "(comm)", which may hold spaces and parentheses.
+            if int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1]) != parent:
+                continue
+            found[int(entry.name)] = (entry / 'cmdline').read_bytes().split(b'\0')
         except (OSError, ValueError, IndexError):
-            continue
-        if ppid == parent:
-            found[int(entry.name)] = argv
+            continue  # gone
     return found

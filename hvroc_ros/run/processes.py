@@ -71,7 +71,7 @@ class NodesAhead:
 
     def start(self, env: dict[str, str]) -> None:
         """Start the processes with ``env`` (once; later calls do nothing)."""
-        if self._waiting or not self._nodes:
+        if not self._nodes:
             return
         self._waiting = {
             node.name: _spawn([sys.executable, '-m', node.module, AWAIT_RUN], dict(env),
@@ -118,26 +118,27 @@ class NodeProcesses:
 
     def start(self, node: NodeSpec) -> None:
         """Start one node of the table with the run file (its process ahead, if there is one)."""
+        path, log = self._open_log(node.name)
         waiting = self.ahead.take(node.name) if self.ahead else None
-        if waiting is None:
-            self.start_module(node.name, node.module)
-            return
-        path, _ = self._open_log(node.name)
-        run = {'argv': self._arguments(()), 'env': self.env, 'log': str(path)}
-        try:
-            waiting.stdin.write(json.dumps(run) + '\n')  # type: ignore[union-attr]
-            waiting.stdin.close()  # type: ignore[union-attr]
-        except OSError:  # it ended after take(): start the node anew
-            waiting.wait()
-            self.start_module(node.name, node.module)
-            return
-        self.procs[node.name] = waiting
+        if waiting is not None:
+            run = {'argv': self._arguments(()), 'env': self.env, 'log': str(path)}
+            try:
+                waiting.stdin.write(json.dumps(run) + '\n')  # type: ignore[union-attr]
+                waiting.stdin.close()  # type: ignore[union-attr]
+                self.procs[node.name] = waiting
+                return
+            except OSError:  # it ended after take(): start the node anew
+                waiting.wait()
+        self.procs[node.name] = self._spawn(node.module, (), log)
 
     def start_module(self, name: str, module: str, args: Sequence[str] = ()) -> None:
         """Start ``python -m module ARGS --ros-args --params-file RUN_FILE`` as ``name``."""
         _, log = self._open_log(name)
-        self.procs[name] = _spawn([sys.executable, '-m', module, *self._arguments(args)],
-                                  self.env, stdout=log, stderr=subprocess.STDOUT)
+        self.procs[name] = self._spawn(module, args, log)
+
+    def _spawn(self, module: str, args: Sequence[str], log: IO[Any]) -> subprocess.Popen:
+        return _spawn([sys.executable, '-m', module, *self._arguments(args)], self.env,
+                      stdout=log, stderr=subprocess.STDOUT)
 
     def _open_log(self, name: str) -> tuple[Path, IO[Any]]:
         """Create the node's log (owner-only), open until close(); return its path and stream."""

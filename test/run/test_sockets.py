@@ -10,12 +10,12 @@ import os
 import socket
 import threading
 from dataclasses import dataclass
-from pathlib import Path
 
 import pytest
 
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionSpec
+from test.helpers import child_processes
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -33,32 +33,13 @@ class Bound:
     port: int
 
 
-def _children(pid: int) -> list[int]:
-    """Return the pids whose parent is ``pid`` (one pass over /proc)."""
-    found = []
-    for entry in os.listdir('/proc'):
-        if not entry.isdigit():
-            continue
-        try:
-            stat = Path(f'/proc/{entry}/stat').read_text()
-        except OSError:
-            continue  # gone
-        if int(stat.rsplit(')', 1)[1].split()[1]) == pid:  # field 4, after "(comm)"
-            found.append(int(entry))
-    return found
-
-
 def _session_processes(pid: int) -> dict[int, str]:
     """Return the hvroc_ros processes among the descendants of ``pid``, with their module."""
     processes = {}
-    todo = _children(pid)
+    todo = child_processes(pid)
     while todo:
-        child = todo.pop()
-        todo.extend(_children(child))
-        try:
-            argv = Path(f'/proc/{child}/cmdline').read_bytes().split(b'\0')
-        except OSError:
-            continue
+        child, argv = todo.popitem()
+        todo.update(child_processes(child))
         modules = [a.decode() for a in argv if a.startswith(b'hvroc_ros.')]
         if modules:
             processes[child] = modules[0]
