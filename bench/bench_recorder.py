@@ -73,7 +73,6 @@ HORIZON = 1000
 PARTICIPANT = 'B01'
 MODE = graph.Mode()  # what SessionSpec(sim_human=True) starts: the robot chain included
 NODES = tuple(node.name for node in graph.nodes(MODE))
-MODULES = {node.module: node.name for node in graph.nodes(MODE)}
 WRENCH_TOPICS = (HUMAN_WRENCH_TOPIC, AUTOMATION_WRENCH_TOPIC)
 STAMPED_TOPICS = (STATE_TOPIC, *WRENCH_TOPICS, TARGET_TOPIC)
 CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -204,15 +203,12 @@ def proc_stat(pid: int) -> tuple[str, int, int] | None:
 
 
 def node_name(pid: int) -> str | None:
+    """Return the node a process runs: the name of the log its output goes to."""
     try:
-        with open(f'/proc/{pid}/cmdline', 'rb') as stream:
-            argv = stream.read().split(b'\0')
+        output = Path(os.readlink(f'/proc/{pid}/fd/1'))
     except OSError:
         return None
-    for k, arg in enumerate(argv[:-1]):
-        if arg == b'-m' and argv[k + 1].decode() in MODULES:
-            return MODULES[argv[k + 1].decode()]
-    return None
+    return output.stem if output.suffix == '.log' else None
 
 
 def machine_ticks() -> tuple[int, int]:

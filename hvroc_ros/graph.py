@@ -117,11 +117,6 @@ def mode_from_options(
     return Mode(sim_human=sim_human, robot=robot, display=display, pilot_input=pilot_input)
 
 
-# ``python -m MODULE --await-run``: a node process started before its run exists, which waits on
-# stdin for it (hvroc_ros.ros.spin.await_run, hvroc_ros.run.processes.NodesAhead).
-AWAIT_RUN = '--await-run'
-
-
 @dataclass(frozen=True)
 class NodeSpec:
     """One node of the table.

@@ -1,5 +1,6 @@
-"""Shared by the tests: the paper subject, a test gains file, a pure loop, a process's children."""
+"""Shared by the tests: the paper subject, a test gains file, a pure loop, processes of a run."""
 
+import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -131,4 +132,22 @@ def child_processes(parent: int) -> dict[int, list[bytes]]:
             found[int(entry.name)] = (entry / 'cmdline').read_bytes().split(b'\0')
         except (OSError, ValueError, IndexError):
             continue  # gone
+    return found
+
+
+def node_processes(log_dir: Path) -> dict[str, int]:
+    """Return {node name: pid} of the live processes whose output goes to a log of ``log_dir``.
+
+    Each node process of a run writes to its own log there, named after the node.
+    """
+    found = {}
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            output = Path(os.readlink(entry / 'fd' / '1'))
+        except OSError:
+            continue  # gone, or no such stream
+        if output.parent == log_dir.resolve() and output.suffix == '.log':
+            found[output.stem] = int(entry.name)
     return found

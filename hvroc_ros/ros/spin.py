@@ -6,10 +6,8 @@ always driven by ``spin_once`` loops (:func:`spin_until`): with rclpy 7.1.6 from
 while ``spin_once`` works.
 """
 
-import json
 import os
 import signal
-import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 
@@ -112,32 +110,6 @@ def spin_connected(node: BusNode, executor: Executor) -> bool:
     return spin_forever(node, executor)
 
 
-def await_run() -> None:
-    """In a node process started as ``python -m MODULE --await-run``: wait for its run.
-
-    The runner starts a session's node processes while it probes the DDS domain, so that their
-    imports, most of their start-up, overlap the probe. Here, before it opens a file or touches
-    ROS, the process reads one JSON line from stdin: ``{"argv": [...], "env": {...}, "log":
-    path}``. It takes that environment (with the domain the probe chose), appends its output to
-    the log (which the runner created) and takes the arguments as its command line. An end of
-    input instead (the runner refused the session or is gone) ends it, having written nothing.
-    """
-    line = sys.stdin.readline()
-    if not line:
-        raise SystemExit(0)
-    run = json.loads(line)
-    log = os.open(run['log'], os.O_WRONLY | os.O_APPEND)
-    for stream in (1, 2):
-        os.dup2(log, stream)
-    os.close(log)
-    nothing = os.open(os.devnull, os.O_RDONLY)
-    os.dup2(nothing, 0)
-    os.close(nothing)
-    os.environ.clear()
-    os.environ.update(run['env'])
-    sys.argv = [sys.argv[0], *run['argv']]
-
-
 def run_node(
     factory: Callable[[], BusNode],
     args: list[str] | None = None,
@@ -145,12 +117,8 @@ def run_node(
 ) -> bool:
     """Run one node in the ros2/demos Jazzy form: init, build, drive, destroy, try_shutdown.
 
-    Started with :data:`hvroc_ros.graph.AWAIT_RUN` as its only argument, the process first
-    waits for its run (:func:`await_run`). Returns what ``drive`` returned (False if
-    interrupted before it did).
+    Returns what ``drive`` returned (False if interrupted before it did).
     """
-    if args is None and sys.argv[1:] == [graph.AWAIT_RUN]:
-        await_run()
     rclpy.init(args=args)
     node = None
     result = False

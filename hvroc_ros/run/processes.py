@@ -4,15 +4,15 @@ One process per node: the realtime sim loop must be the only Python thread in it
 (an executor thread beside a timing loop fights it for the GIL), a crash of one node cannot take
 the recording with it, and the graph is the one ``ros2 launch`` starts on a real install.
 
-A DDS session's processes start before its run exists (:class:`NodesAhead`): they import their
-modules while the runner probes the domain, then wait for the run file, the environment and the
-log (:func:`hvroc_ros.ros.spin.await_run`).
+A DDS session's node processes are forked by one host process (:class:`NodeHost`,
+:mod:`hvroc_ros.run.node_host`), which imports the node modules once while the runner probes
+the domain: a new interpreter per node would spend most of its start-up importing them again.
 """
 
-import ctypes
 import functools
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -21,28 +21,12 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from hvroc_ros.graph import AWAIT_RUN, NodeSpec
+from hvroc_ros.graph import NodeSpec
 from hvroc_ros.io.files import open_private
+from hvroc_ros.run.node_host import die_with_parent
 
 STOP_TIMEOUT_S = 10.0
 POLL_S = 0.05
-PR_SET_PDEATHSIG = 1  # linux/prctl.h
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    """In a node process before exec: get SIGTERM when the runner dies (Linux prctl).
-
-    The nodes run in sessions of their own (so a terminal's Ctrl-C reaches the runner only, which
-    stops them in order); without this, a runner killed with SIGKILL would leave them running.
-    A runner that died between the fork and the prctl sends no signal any more, so the node
-    then ends here.
-    """
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    if os.getppid() != parent_pid:
-        os._exit(1)
-
-
 def _spawn(argv: list[str], env: dict[str, str], **streams: Any) -> subprocess.Popen:
     """Start a node process in a session of its own that ends with this one (Linux)."""
     return subprocess.Popen(
@@ -50,86 +34,162 @@ def _spawn(argv: list[str], env: dict[str, str], **streams: Any) -> subprocess.P
         env=env,
         start_new_session=True,
         preexec_fn=(
-            functools.partial(_die_with_parent, os.getpid()) if sys.platform == 'linux' else None
+            functools.partial(die_with_parent, os.getpid()) if sys.platform == 'linux' else None
         ),
         **streams,
     )
 
 
-class NodesAhead:
-    """Node processes started before their run exists: ``python -m MODULE --await-run``.
+class HostedNode:
+    """A node process forked by the :class:`NodeHost`, seen as the runner sees its processes.
 
-    Each imports its module and waits on its stdin; :meth:`NodeProcesses.start` hands it its
-    run. :meth:`close` ends those not handed over (a refused session), which have written
-    nothing. One that failed while importing is not handed over: the node is then started anew,
-    with a log that shows why.
+    It answers the calls of ``subprocess.Popen`` that the runner makes: ``pid``, ``returncode``
+    (negative: ended by that signal), ``poll``, ``wait``, ``send_signal`` and ``kill``. Signals go
+    through a pidfd, so none can reach another process that took the pid after this one ended.
+    """
+
+    def __init__(self, host: 'NodeHost', pid: int) -> None:
+        self.pid = pid
+        self._host = host
+        self._pidfd = os.pidfd_open(pid)
+
+    @property
+    def returncode(self) -> int | None:
+        """The exit code, once the host has reported it."""
+        return self._host.exit_codes.get(self.pid)
+
+    def poll(self) -> int | None:
+        """Return the exit code if the process has ended, else None."""
+        self._host.collect()
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        """Wait for the process to end; return its exit code (TimeoutExpired after timeout)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if deadline is not None and time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(f'node process {self.pid}', timeout or 0.0)
+            time.sleep(POLL_S / 5)
+        return self.returncode  # type: ignore[return-value]
+
+    def send_signal(self, sig: int) -> None:
+        """Send ``sig`` to the process, unless it has ended."""
+        try:
+            signal.pidfd_send_signal(self._pidfd, sig)
+        except ProcessLookupError:
+            pass  # ended; its code is on its way
+
+    def kill(self) -> None:
+        """Send SIGKILL."""
+        self.send_signal(signal.SIGKILL)
+
+    def close(self) -> None:
+        """Close the pidfd."""
+        os.close(self._pidfd)
+
+
+class NodeHost:
+    """The process that forks a session's node processes (:mod:`hvroc_ros.run.node_host`).
+
+    :meth:`start` starts it, importing the node modules, while the runner probes the domain;
+    :meth:`fork` has it fork one node; :meth:`close` ends it. A refused session closes it
+    before any node was forked, having written nothing. Where it cannot serve (it failed, or
+    this is no Linux with pidfds), :meth:`fork` returns None and the runner starts the node as
+    a process of its own.
     """
 
     def __init__(self, nodes: Iterable[NodeSpec]) -> None:
-        self._nodes = tuple(nodes)
-        self._waiting: dict[str, subprocess.Popen] = {}
+        self._modules = [node.module for node in nodes]
+        self._process: subprocess.Popen | None = None
+        self._pending = b''
+        self._started: dict[str, int] = {}
+        self.exit_codes: dict[int, int] = {}
+        self._nodes: list[HostedNode] = []
 
     def start(self, env: dict[str, str]) -> None:
-        """Start the processes with ``env`` (once; later calls do nothing)."""
-        if not self._nodes:
+        """Start the host with ``env`` (once; later calls do nothing)."""
+        if self._process is not None or not self._modules or not hasattr(os, 'pidfd_open'):
             return
-        self._waiting = {
-            node.name: _spawn([sys.executable, '-m', node.module, AWAIT_RUN], dict(env),
-                              stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL, text=True)
-            for node in self._nodes
-        }
-        self._nodes = ()
+        self._process = _spawn([sys.executable, '-m', 'hvroc_ros.run.node_host', *self._modules],
+                               dict(env), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                               stderr=subprocess.DEVNULL)
 
-    def take(self, name: str) -> subprocess.Popen | None:
-        """Return ``name``'s waiting process, if it is still alive."""
-        process = self._waiting.pop(name, None)
-        return process if process is not None and process.poll() is None else None
+    def fork(self, name: str, module: str, argv: Sequence[str], env: dict[str, str],
+             log: Path) -> HostedNode | None:
+        """Have the host fork ``name``: ``module.main()`` with ``argv``, ``env`` and ``log``."""
+        if self._process is None or self._process.poll() is not None:
+            return None
+        run = {'name': name, 'module': module, 'argv': list(argv), 'env': env, 'log': str(log)}
+        try:
+            self._process.stdin.write(json.dumps(run).encode() + b'\n')  # type: ignore[union-attr]
+            self._process.stdin.flush()  # type: ignore[union-attr]
+        except OSError:
+            return None
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        while name not in self._started:
+            if not self.collect(timeout=POLL_S) or time.monotonic() > deadline:
+                return None  # the host ended or hangs: the node starts on its own
+        node = HostedNode(self, self._started.pop(name))
+        self._nodes.append(node)
+        return node
+
+    def collect(self, timeout: float = 0.0) -> bool:
+        """Read what the host has said, waiting up to ``timeout``; return whether it still runs."""
+        if self._process is None:
+            return False
+        stream = self._process.stdout
+        while select.select([stream], [], [], timeout)[0]:
+            chunk = os.read(stream.fileno(), 1 << 16)  # type: ignore[union-attr]
+            if not chunk:
+                return False
+            *lines, self._pending = (self._pending + chunk).split(b'\n')
+            for line in lines:
+                message = json.loads(line)
+                if 'started' in message:
+                    self._started[message['started']] = message['pid']
+                else:
+                    self.exit_codes[message['exited']] = message['code']
+            timeout = 0.0
+        return True
 
     def close(self) -> None:
-        """End the processes not handed over: their stdin closes, and they exit."""
-        for process in self._waiting.values():
-            process.stdin.close()  # type: ignore[union-attr]
-        for process in self._waiting.values():
-            try:
-                process.wait(timeout=STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-        self._waiting.clear()
+        """End the host: it stops any node process still running, and exits."""
+        if self._process is None:
+            return
+        self._process.stdin.close()  # type: ignore[union-attr]
+        try:
+            while self.collect(timeout=POLL_S):
+                pass
+        finally:
+            self._process.wait()
+            for node in self._nodes:
+                node.close()
+            self._nodes.clear()
 
 
 class NodeProcesses:
     """The node processes of one run, each with its log file (owner-only).
 
-    ``ahead``: processes started while the run was not yet known, taken over by :meth:`start`.
+    ``host``: the process that forks the nodes (:class:`NodeHost`), if the session has one.
     """
 
     def __init__(
         self, params_file: Path, log_dir: Path, env: dict[str, str],
-        ahead: NodesAhead | None = None,
+        host: NodeHost | None = None,
     ) -> None:
         self.params_file = params_file
         self.log_dir = log_dir
         self.env = env
-        self.ahead = ahead
-        self.procs: dict[str, subprocess.Popen] = {}
+        self.host = host
+        self.procs: dict[str, subprocess.Popen | HostedNode] = {}
         self._logs: list[IO[Any]] = []
 
     def start(self, node: NodeSpec) -> None:
-        """Start one node of the table with the run file (its process ahead, if there is one)."""
+        """Start one node of the table with the run file (forked by the host, if there is one)."""
         path, log = self._open_log(node.name)
-        waiting = self.ahead.take(node.name) if self.ahead else None
-        if waiting is not None:
-            run = {'argv': self._arguments(()), 'env': self.env, 'log': str(path)}
-            try:
-                waiting.stdin.write(json.dumps(run) + '\n')  # type: ignore[union-attr]
-                waiting.stdin.close()  # type: ignore[union-attr]
-                self.procs[node.name] = waiting
-                return
-            except OSError:  # it ended after take(): start the node anew
-                waiting.wait()
-        self.procs[node.name] = self._spawn(node.module, (), log)
+        hosted = self.host.fork(node.name, node.module, self._arguments(()), self.env, path) \
+            if self.host else None
+        self.procs[node.name] = hosted or self._spawn(node.module, (), log)
 
     def start_module(self, name: str, module: str, args: Sequence[str] = ()) -> None:
         """Start ``python -m module ARGS --ros-args --params-file RUN_FILE`` as ``name``."""

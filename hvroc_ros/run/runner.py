@@ -37,7 +37,7 @@ from hvroc_ros.io.session_layout import allocate_run, open_session, run_paths, u
 from hvroc_ros.run.console import OperatorConsole, RunLabel
 from hvroc_ros.run.dds_profile import dds_environment
 from hvroc_ros.run.domain import session_domain
-from hvroc_ros.run.processes import POLL_S, NodeProcesses, NodesAhead
+from hvroc_ros.run.processes import POLL_S, NodeHost, NodeProcesses
 from hvroc_ros.run.run_file import (
     bridge_report_path,
     display_report_path,
@@ -246,20 +246,20 @@ def run_session(spec: SessionSpec, console: OperatorConsole | None = None) -> Se
         # another graph, so no domain of its own is needed.
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
         return _run(spec, inputs, env, env.get('ROS_DOMAIN_ID', '0'), console)
-    # The node processes import their modules while the probe listens on the domain; they wait
-    # for their run, and a refused session ends them having written nothing.
-    ahead = NodesAhead(graph.nodes(spec.mode))
+    # The node host imports the node modules while the probe listens; a refused session ends it
+    # before it forked any node.
+    host = NodeHost(graph.nodes(spec.mode))
     try:
         with session_domain(spec.mode, env, choose=spec.on_this_machine,
-                            listening=lambda: ahead.start(env)) as domain:
-            return _run(spec, inputs, env, domain, console, ahead)
+                            listening=lambda: host.start(env)) as domain:
+            return _run(spec, inputs, env, domain, console, host)
     finally:
-        ahead.close()
+        host.close()
 
 
 def _run(
     spec: SessionSpec, inputs: SessionInputs, env: dict[str, str], domain: str,
-    console: OperatorConsole | None, ahead: NodesAhead | None = None,
+    console: OperatorConsole | None, host: NodeHost | None = None,
 ) -> SessionResult:
     mode = spec.mode
     session_dir = open_session(
@@ -275,7 +275,7 @@ def _run(
     paths = run_paths(session_dir, run)
     report_file = paths.report
     parameters = write_run_parameters(spec, inputs, paths.params, bag, report_file)
-    processes = NodeProcesses(paths.params, private_dir(paths.logs), env, ahead)
+    processes = NodeProcesses(paths.params, private_dir(paths.logs), env, host)
     record = run_record(spec, parameters)
     update_run(
         session_dir, run, status='recording', ros_domain_id=domain, transport=spec.transport,

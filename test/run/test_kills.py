@@ -22,8 +22,8 @@ from mcap_ros2.reader import read_ros2_messages
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from hvroc_ros import graph
 from hvroc_ros.io.bag import BagWriter, bag_info, needs_repair
+from test.helpers import node_processes
 
 NODES = ('recorder', 'mass_damper_sim', 'sim_human', 'task_scheduler', 'hvroc_automation')
 TRIALS = 40
@@ -37,23 +37,6 @@ SUMMARY = re.compile(
 def hvroc(*argv: str, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, '-m', 'hvroc_ros.cli', *argv], capture_output=True,
                           text=True, timeout=120, **kwargs)
-
-
-def node_processes(log_dir: Path) -> dict[str, int]:
-    """Return {module: pid} of every live node process of a run: its output goes to the run's
-    logs (a node started ahead of its run learns its run file only on its stdin)."""
-    found = {}
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            output = Path(os.readlink(entry / 'fd' / '1'))
-            argv = (entry / 'cmdline').read_bytes().split(b'\0')
-        except OSError:
-            continue
-        if output.parent == log_dir.resolve() and b'-m' in argv:
-            found[argv[argv.index(b'-m') + 1].decode()] = int(entry.name)
-    return found
 
 
 def read_independently(bag: Path) -> tuple[int, int, int]:
@@ -100,10 +83,9 @@ def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_pat
         time.sleep(0.02)
     time.sleep(1.0)  # about 1 s into stepping
     pids = node_processes(logs)
-    module = graph.node(node).module
-    assert session.poll() is None and module in pids, 'the session ended before the kill'
+    assert session.poll() is None and node in pids, 'the session ended before the kill'
     killed = time.monotonic()
-    os.kill(pids[module], signal.SIGKILL)
+    os.kill(pids[node], signal.SIGKILL)
     output, _ = session.communicate(timeout=60)
     ended_s = time.monotonic() - killed
     print(f'\nSIGKILL {node}: the session ended {ended_s:.2f} s later; {output.strip()}')

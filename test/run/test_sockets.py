@@ -10,12 +10,13 @@ import os
 import socket
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionSpec
-from test.helpers import child_processes
+from test.helpers import child_processes, node_processes
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -33,8 +34,11 @@ class Bound:
     port: int
 
 
-def _session_processes(pid: int) -> dict[int, str]:
-    """Return the hvroc_ros processes among the descendants of ``pid``, with their module."""
+def _session_processes(pid: int, log_dir: Path) -> dict[int, str]:
+    """Return the session's processes below ``pid``, each with its module or node name.
+
+    The domain probe is known by its module, the nodes by the log their output goes to.
+    """
     processes = {}
     todo = child_processes(pid)
     while todo:
@@ -43,7 +47,8 @@ def _session_processes(pid: int) -> dict[int, str]:
         modules = [a.decode() for a in argv if a.startswith(b'hvroc_ros.')]
         if modules:
             processes[child] = modules[0]
-    return processes
+    nodes = {pid: name for name, pid in node_processes(log_dir).items()}
+    return processes | nodes
 
 
 def _socket_inodes(pid: int) -> set[int]:
@@ -93,15 +98,16 @@ def is_loopback(address: str) -> bool:
 class SocketSampler(threading.Thread):
     """Collect, until stopped, every socket the session's processes hold."""
 
-    def __init__(self) -> None:
+    def __init__(self, log_dir: Path) -> None:
         super().__init__(daemon=True)
+        self.log_dir = log_dir
         self.seen: set[Bound] = set()
         self.processes: dict[int, str] = {}
         self._done = threading.Event()
 
     def run(self) -> None:
         while not self._done.is_set():
-            processes = _session_processes(os.getpid())
+            processes = _session_processes(os.getpid(), self.log_dir)
             self.processes.update(processes)
             bound = _bound_sockets()
             for pid, module in processes.items():
@@ -123,7 +129,7 @@ def test_address_decoding_and_loopback():
 
 
 def test_a_simulated_session_binds_loopback_only(tmp_path):
-    sampler = SocketSampler()
+    sampler = SocketSampler(tmp_path / 'sub-P01' / 'ses-01' / 'run-01_logs')
     sampler.start()
     try:
         result = run_session(SessionSpec('P01', 'human', tmp_path, trials=4, robot=False))
@@ -133,7 +139,9 @@ def test_a_simulated_session_binds_loopback_only(tmp_path):
     modules = set(sampler.processes.values())
     assert 'hvroc_ros.run.probe' in modules and len(modules) >= 5, modules
     with_sockets = {bound.process for bound in sampler.seen}
-    assert with_sockets >= modules - {'hvroc_ros.run.probe'}, with_sockets  # every node sampled
+    # Every node sampled; the probe may have ended before a sample, the node host opens none.
+    assert with_sockets >= modules - {'hvroc_ros.run.probe', 'hvroc_ros.run.node_host'}, \
+        with_sockets
     open_to_network = sorted(
         f'{b.process} {b.table} {b.address}:{b.port}'
         for b in sampler.seen

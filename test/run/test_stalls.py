@@ -13,20 +13,14 @@ import numpy as np
 import pytest
 
 from hvroc_ros.analysis.recording import load_recording, trial_positions
-from test.helpers import child_processes
+from test.helpers import node_processes
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 STALL_S = 2.5
 
 
-def node_pid(parent: int, module: str) -> int | None:
-    """Return the pid of the node process started as ``-m module`` below ``parent``."""
-    return next((pid for pid, argv in child_processes(parent).items()
-                 if module.encode() in argv), None)
-
-
-def stalled_session(out: Path, module: str, *mode: str, trials: int):
-    """Run a session, stop ``module``'s node for STALL_S once it steps; return the result."""
+def stalled_session(out: Path, node: str, *mode: str, trials: int):
+    """Run a session, stop ``node`` for STALL_S once it steps; return the result."""
     command = [
         sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
         '--condition', 'human', '--sim-human', '--no-robot', '--trials', str(trials),
@@ -38,8 +32,8 @@ def stalled_session(out: Path, module: str, *mode: str, trials: int):
     while time.monotonic() < deadline and not (log.exists() and 'starting' in log.read_text()):
         time.sleep(0.05)
     time.sleep(2.0)  # inside the first trials
-    pid = node_pid(process.pid, module)
-    assert pid is not None, f'no {module} process'
+    pid = node_processes(log.parent).get(node)
+    assert pid is not None, f'no {node} process'
     os.kill(pid, signal.SIGSTOP)
     time.sleep(STALL_S)
     os.kill(pid, signal.SIGCONT)
@@ -51,7 +45,7 @@ def stalled_session(out: Path, module: str, *mode: str, trials: int):
 
 def test_a_stalled_recorder_loses_nothing_in_lockstep(tmp_path):
     code, output, report, recording = stalled_session(
-        tmp_path, 'hvroc_ros.recording.node', trials=30  # 4,500 steps: still stepping at 4.5 s
+        tmp_path, 'recorder', trials=30  # 4,500 steps: still stepping at 4.5 s
     )
     assert code == 0, output
     assert report['follower_stalls'] >= 1  # the sim waited for it
@@ -61,7 +55,7 @@ def test_a_stalled_recorder_loses_nothing_in_lockstep(tmp_path):
 
 def test_a_stalled_recorder_in_realtime_marks_the_trials_it_lost(tmp_path):
     code, output, report, recording = stalled_session(
-        tmp_path, 'hvroc_ros.recording.node', '--realtime', trials=6
+        tmp_path, 'recorder', '--realtime', trials=6
     )
     lost = report['steps'] + 1 - len(recording.states)
     run = json.loads((tmp_path / 'sub-P01' / 'ses-01' / 'session.json').read_text())['runs'][0]
@@ -89,7 +83,7 @@ def test_a_stalled_recorder_in_realtime_marks_the_trials_it_lost(tmp_path):
 def test_a_stalled_participant_spoils_trials_not_the_block(tmp_path):
     """A 2.5 s stop of the participant mid-block: its trials are marked, topped up, left out."""
     code, output, report, recording = stalled_session(
-        tmp_path, 'hvroc_ros.human.node', '--realtime', trials=8
+        tmp_path, 'sim_human', '--realtime', trials=8
     )
     invalid = recording.invalid
     assert report['finished'] and invalid, 'the stall hit no trial'
@@ -133,7 +127,7 @@ def test_a_stalled_participant_spoils_trials_not_the_block(tmp_path):
 
 def test_a_stalled_sim_in_realtime_ends_with_a_timing_warning_and_its_telemetry(tmp_path):
     code, output, report, _ = stalled_session(
-        tmp_path, 'hvroc_ros.sim.node', '--realtime', trials=6
+        tmp_path, 'mass_damper_sim', '--realtime', trials=6
     )
     timing, steps = report['timing'], report['steps']
     period_ms = report['dt'] * 1e3
