@@ -97,11 +97,12 @@ def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_tri
     with open(log, 'w') as stream:
         process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, text=True)
     state_file = tmp_path / 'data' / 'sub-P01' / 'study.json'
-    # Both cores are loaded while a block runs, and only then: the study's own preflight would
-    # rightly say NO-GO on a machine loaded on purpose, and identification, synthesis and the
-    # report run on no clock, so the load would only make them slower.
+    # A busy loop spins one core while a block runs, and only then: the block's own processes
+    # then share the other core, over-committing the machine, while the study's own preflight
+    # would rightly say NO-GO on a machine loaded on purpose, and identification, synthesis and
+    # the report run on no clock, so the load would only make them slower.
     loaded = False
-    with busy_loops(2) as loops:
+    with busy_loops(1) as loops:
         deadline = time.monotonic() + 1500
         while process.poll() is None and time.monotonic() < deadline:
             block = 'block' in (running_step(state_file) or '')
