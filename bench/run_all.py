@@ -61,6 +61,7 @@ class Plan:
     lqs_repeats: int
     batch_repeats: int
     trial_counts: tuple[int, ...]
+    identification_rounds: int  # each trial count identified this many times, interleaved
     lockstep_trials: int
     realtime_trials: int
     study_options: tuple[str, ...]
@@ -69,8 +70,8 @@ class Plan:
 
 # The human-only block keeps its 150 trials in both: identification from fewer analysed reaches
 # takes longer, not shorter, so a short block would not shorten the study.
-QUICK = Plan('quick', 10, 3, (IDENTIFICATION_TRIALS,), 10, 3, ('--assisted-trials', '10'), None)
-FULL = Plan('full', 20, 5, (17, IDENTIFICATION_TRIALS, 300, 5000), 60, 8, (), (4, 75, 2))
+QUICK = Plan('quick', 10, 3, (IDENTIFICATION_TRIALS,), 1, 10, 3, ('--assisted-trials', '10'), None)
+FULL = Plan('full', 20, 5, (17, IDENTIFICATION_TRIALS, 300, 5000), 3, 60, 8, (), (4, 75, 2))
 STUDY = ('study', '--participant', 'P01', '--sim-human', '--transport', 'inprocess', '--quiet')
 
 
@@ -91,11 +92,17 @@ def measure(plan: Plan, root: Path) -> dict:
     say(f'LQS solve {1e3 * figures["lqs"]["solve_s"]:.1f} ms, floor '
         f'{1e3 * figures["batched"][FLOOR_BATCH]:.1f} ms per problem')
     model = solve_human(paper)
+    # The machine's speed drifts within minutes: the trial counts take turns, round after round,
+    # and each keeps its fastest round, so that their ratios compare like with like. The fits
+    # are the same in every round (the same trials, a deterministic search).
     figures['identification'] = {}
-    for n_trials in plan.trial_counts:
-        figure = identification_figures(paper, model, n_trials)
-        figures['identification'][n_trials] = figure
-        say(f'identification from {n_trials} trials {figure["seconds"]:.1f} s')
+    for _ in range(plan.identification_rounds):
+        for n_trials in plan.trial_counts:
+            figure = identification_figures(paper, model, n_trials)
+            best = figures['identification'].setdefault(n_trials, figure)
+            best['rounds_s'] = [*best.get('rounds_s', []), figure['seconds']]
+            best['seconds'] = min(best['rounds_s'])
+            say(f'identification from {n_trials} trials {figure["seconds"]:.1f} s')
     # The participant waits for the identification and then for both syntheses, of the
     # identified model, side by side as the study runs them.
     identified = solve_human(figures['identification'][IDENTIFICATION_TRIALS]['result'].subject)
@@ -254,16 +261,21 @@ class Page:
             "From trials of the paper's subject sampled at the core level (each trial an "
             'analysed reach; the study analyses 75), started from every parameter ×3 or /3, '
             'with its last step taken ahead in a second process as the study runs it. '
+            f'The trial counts take turns, {self.plan.identification_rounds} round(s), and each '
+            "gives the time of its fastest round (every round is listed): the machine's speed "
+            'drifts within minutes, and turns in one stretch of time compare like with like. '
             'Its solves at the floor are its model evaluations times the floor. The recovery is '
             "the identified model's against the true one: the RMSE of the mean position and "
             'the relative RMSE of the position variance.',
             '',
             *table(
-                ('Trials', 'Time', 'Baseline loops', 'Model evaluations', 'Solves at the floor',
+                ('Trials', 'Time', 'Rounds', 'Baseline loops', 'Model evaluations',
+                 'Solves at the floor',
                  'Time / solves at the floor', f'Time / {IDENTIFICATION_TRIALS}-trial time',
                  'Mean RMSE', 'Variance relative RMSE'),
                 [
-                    (n, value_s(f['seconds']), self.loops(f['seconds']), f['evaluations'],
+                    (n, value_s(f['seconds']), ', '.join(value_s(t) for t in f['rounds_s']),
+                     self.loops(f['seconds']), f['evaluations'],
                      value_s(f['evaluations'] * self.floor),
                      ratio(f['seconds'] / (f['evaluations'] * self.floor)),
                      ratio(f['seconds'] / reference_s), f'{1e3 * f["mean_rmse_m"]:.2f} mm',
