@@ -88,11 +88,12 @@ def running_step(state_file: Path) -> str | None:
 
 
 def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_trials(tmp_path):
-    # Every block runs on the driver's wall clock: 4 reaches per assisted block are enough for
-    # the load to hit them.
+    # Every block runs on the driver's wall clock, so each reach costs its 2 s: 10 human-only
+    # reaches (5 analysed, the fewest the identification takes) and 4 per assisted block are
+    # enough for the load to hit them.
     command = [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', 'P01', '--out',
-               str(tmp_path / 'data'), '--quiet', *SIMULATED, '--robot-driver', 'kuka_drivers',
-               '--emulate-driver']
+               str(tmp_path / 'data'), '--quiet', *SIMULATED, '--trials', '10',
+               '--robot-driver', 'kuka_drivers', '--emulate-driver']
     log = tmp_path / 'study.log'
     with open(log, 'w') as stream:
         process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, text=True)
