@@ -26,16 +26,17 @@ from hvroc_ros.io.files import open_private
 from hvroc_ros.run.node_host import die_with_parent
 
 STOP_TIMEOUT_S = 10.0
+FORK_TIMEOUT_S = 10.0  # for the host to report a node it was asked to fork
 POLL_S = 0.05
+
+
 def _spawn(argv: list[str], env: dict[str, str], **streams: Any) -> subprocess.Popen:
-    """Start a node process in a session of its own that ends with this one (Linux)."""
+    """Start a process in a session of its own that ends with this one (Linux)."""
     return subprocess.Popen(
         argv,
         env=env,
         start_new_session=True,
-        preexec_fn=(
-            functools.partial(die_with_parent, os.getpid()) if sys.platform == 'linux' else None
-        ),
+        preexec_fn=functools.partial(die_with_parent, os.getpid()),
         **streams,
     )
 
@@ -125,10 +126,15 @@ class NodeHost:
             self._process.stdin.flush()  # type: ignore[union-attr]
         except OSError:
             return None
-        deadline = time.monotonic() + STOP_TIMEOUT_S
+        deadline = time.monotonic() + FORK_TIMEOUT_S
         while name not in self._started:
-            if not self.collect(timeout=POLL_S) or time.monotonic() > deadline:
-                return None  # the host ended or hangs: the node starts on its own
+            if not self.collect(timeout=POLL_S):
+                return None  # the host ended (its nodes with it): the node starts on its own
+            if time.monotonic() > deadline:
+                # A hung host is killed, so that a node it forks late cannot run beside the one
+                # started on its own (its nodes end with it).
+                self._process.kill()
+                return None
         node = HostedNode(self, self._started.pop(name))
         self._nodes.append(node)
         return node

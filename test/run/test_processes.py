@@ -12,10 +12,12 @@ import signal
 import textwrap
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
 from hvroc_ros import graph
+from hvroc_ros.run import processes
 from hvroc_ros.run.processes import NodeHost
 from test.helpers import child_processes
 
@@ -57,6 +59,14 @@ def host(tmp_path):
     host.start(env)
     yield host
     host.close()
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs: neither gone nor a zombie waiting to be reaped."""
+    try:
+        return Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
 
 
 def node_env() -> dict[str, str]:
@@ -115,9 +125,9 @@ def test_a_forked_node_ends_with_its_host(tmp_path, host):
                    if b'hvroc_ros.run.node_host' in argv]
     os.kill(host_pid, signal.SIGKILL)
     deadline = time.monotonic() + 30
-    while os.path.exists(f'/proc/{node.pid}') and time.monotonic() < deadline:
+    while alive(node.pid) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not os.path.exists(f'/proc/{node.pid}')  # SIGTERM from the kernel, then reaped
+    assert not alive(node.pid)  # SIGTERM from the kernel
     assert host.fork('sleeping', 'sleeping_node', [], node_env(), log) is None  # start anew
 
 
@@ -137,3 +147,21 @@ def test_a_refused_sessions_host_ends_and_writes_nothing(tmp_path):
         os.chdir(before)
     assert not os.path.exists(f'/proc/{hosts[0]}')  # ended and reaped
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_hung_host_is_killed_so_that_no_late_node_runs_beside_its_stand_in(
+    tmp_path, host, monkeypatch
+):
+    monkeypatch.setattr(processes, 'FORK_TIMEOUT_S', 0.5)
+    (host_pid,) = [pid for pid, argv in child_processes(os.getpid()).items()
+                   if b'hvroc_ros.run.node_host' in argv]
+    os.kill(host_pid, signal.SIGSTOP)  # hung: it reads nothing, forks nothing
+    log = tmp_path / 'sleeping.log'
+    log.touch()
+    assert host.fork('sleeping', 'sleeping_node', [], node_env(), log) is None
+    deadline = time.monotonic() + 30
+    while alive(host_pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(host_pid)  # killed, not left to fork later (reaped by close)
+    assert host.fork('sleeping', 'sleeping_node', [], node_env(), log) is None
+    assert log.read_text() == ''
