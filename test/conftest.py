@@ -71,7 +71,7 @@ WALL_CLOCK = (
     # The recorder's flush timer and a 1 kHz writer killed after a wall-clock wait.
     'test/io/test_bag.py::test_chunks_reach_the_disk_by_time_and_provisional_metadata_follows',
     'test/io/test_bag.py::test_sigkill_loses_at_most_the_last_second_and_repair_recovers_the_rest',
-    # It loads both cores on purpose, and its blocks run on the emulated driver's wall clock.
+    # It loads a core on purpose, and its blocks run on the emulated driver's wall clock.
     'test/study/test_block_quality.py::test_a_robot_study_on_a_loaded_machine',
 )
 WALL_CLOCK_GROUP = 'wall_clock'

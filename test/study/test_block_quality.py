@@ -16,15 +16,21 @@ from pathlib import Path
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-# 20 reaches (10 analysed): enough for the identification to settle. The assisted blocks are
-# not under test here: 4 reaches each are the shortest that are accepted.
-SIMULATED = ['--sim-human', '--trials', '20', '--seed', '3', '--assisted-trials', '4']
+
+
+def simulated(trials: int = 20) -> list[str]:
+    """Return the simulated study's options with ``trials`` human-only reaches.
+
+    20 reaches (10 analysed) are enough for the identification to settle. The assisted blocks
+    are not under test here: 4 reaches each are the shortest that are accepted.
+    """
+    return ['--sim-human', '--trials', str(trials), '--seed', '3', '--assisted-trials', '4']
 
 
 def study(out: Path, *extra: str, timeout: float = 900) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', 'P01', '--out',
-         str(out), '--quiet', *SIMULATED, *extra],
+         str(out), '--quiet', *simulated(), *extra],
         capture_output=True, text=True, timeout=timeout, check=False,
     )
 
@@ -92,16 +98,16 @@ def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_tri
     # reaches (5 analysed, the fewest the identification takes) and 4 per assisted block are
     # enough for the load to hit them.
     command = [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', 'P01', '--out',
-               str(tmp_path / 'data'), '--quiet', *SIMULATED, '--trials', '10',
+               str(tmp_path / 'data'), '--quiet', *simulated(trials=10),
                '--robot-driver', 'kuka_drivers', '--emulate-driver']
     log = tmp_path / 'study.log'
     with open(log, 'w') as stream:
         process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, text=True)
     state_file = tmp_path / 'data' / 'sub-P01' / 'study.json'
-    # A busy loop spins one core while a block runs, and only then: the block's own processes
-    # then share the other core, over-committing the machine, while the study's own preflight
-    # would rightly say NO-GO on a machine loaded on purpose, and identification, synthesis and
-    # the report run on no clock, so the load would only make them slower.
+    # A busy loop spins one core while a block runs, leaving the block's own processes the
+    # other, so the machine is over-committed. Only then: the study's own preflight would rightly
+    # say NO-GO on a machine loaded on purpose, and identification, synthesis and the report run
+    # on no clock, so the load would only make them slower.
     loaded = False
     with busy_loops(1) as loops:
         deadline = time.monotonic() + 1500
