@@ -17,8 +17,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 BASELINE = re.compile(r'^run_tests: baseline (\d+\.\d+) s', re.MULTILINE)
 PHASE = re.compile(r'^run_tests: (.+?) (\d+) s wall \((\d+) s since the start\)$', re.MULTILINE)
-EXITS = re.compile(r'^run_tests: parallel phase exit (\d+), serial phase exit (\d+)$',
-                   re.MULTILINE)
+EXITS = re.compile(r'^run_tests: exits: (.+)$', re.MULTILINE)  # 'parallel 0, serial 0, ...'
 PASSED = re.compile(r'^=* ?(\d+) passed\b.* in ', re.MULTILINE)
 # The goal: 10 minutes on a day when the baseline loop takes 1 s, scaling as b^0.8 on slower days.
 BOUND_S, BOUND_EXPONENT = 600.0, 0.8
@@ -54,7 +53,8 @@ def suite_figures(text: str) -> dict:
         'total_s': total_s,
         'bound_s': bound_s(b),
         'passed': [int(count) for count in PASSED.findall(text)],
-        'exits': (int(exits.group(1)), int(exits.group(2))),
+        'exits': {run: int(code) for run, code in
+                  (part.split() for part in exits.group(1).split(', '))},
     }
 
 

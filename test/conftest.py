@@ -9,7 +9,10 @@ while the other worker computes: the :data:`WALL_CLOCK` tests are one group, sch
 They judge what the software does with the faults it meets (stalls, kills, late inputs), not how
 punctual the machine is. Tests in :data:`SERIAL` judge the timing itself against a threshold
 (deadlines, rates, a preflight verdict); they are marked ``serial``, and tools/run_tests.sh runs
-them after the others, with the machine to themselves. Each process holds its domain's lock
+them after the others, with the machine to themselves but for the :data:`BESIDE_SERIAL` tests
+(marked ``beside_serial``), which only compute and run at the idle scheduling class on the core
+the serial tests leave free; the :data:`ALONE` ones (marked ``alone``) run last, with nothing
+beside them. Each process holds its domain's lock
 (:func:`hvroc_ros.run.domain.hold_domain`), so that the sessions that choose a free domain never
 take a worker's.
 """
@@ -36,6 +39,14 @@ from test.shared_study import finished_study  # noqa: E402, F401 (a fixture for 
 # one, which the other tests of this process use without choosing it.
 _DOMAIN_LOCK = hold_domain(int(os.environ['ROS_DOMAIN_ID']))
 
+# The SERIAL tests that share the machine with nothing, not even with idle-class work (marked
+# ``alone``): a pilot's session must be ok, its mouse moved by xdotool at 100 Hz keeping the force
+# fresh and the recorded force following the pointer, which next to the BESIDE_SERIAL tests it
+# did not always do, idle class or not.
+ALONE = (
+    'test/display/test_window_pilot.py',
+    'test/display/test_window_manager.py',
+)
 # Node ids (or their prefixes) that judge timing against a threshold: run alone, after the others.
 SERIAL = (
     'test/run/test_preflight.py',
@@ -43,14 +54,22 @@ SERIAL = (
     'test/replay/test_replay.py::test_clock_publishes_the_bag_time',
     'test/replay/test_schedule.py::test_the_real_wait_is_accurate_on_this_machine',
     'test/display/test_node.py::test_display_node_flips_at_60_hz',
-    # A pilot's session must be ok: a mouse moved by xdotool at 100 Hz keeps its force fresh.
-    'test/display/test_window_pilot.py',
-    'test/display/test_window_manager.py',
+    *ALONE,
     'test/trial/test_timing.py',
     'test/run/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
     # A driver's cut must end the session without a kill, which on a loaded machine is not yet
     # assured (README, status): their realtime-priority nodes get the machine to themselves.
     'test/robot/nodes/test_driver_sessions.py',
+)
+# Node ids (or their prefixes) of tests that only compute (the in-process transport, no DDS, no
+# wall-clock wait, no realtime priority) and share no fixture with another phase's tests.
+# tools/run_tests.sh runs them during the serial phase at SCHED_IDLE, which the kernel preempts
+# as soon as a serial test's process wants the CPU: the serial tests still have the machine
+# whenever they ask for it, and the core they leave idle does this work.
+BESIDE_SERIAL = (
+    'test/cohort/test_cohort.py::test_recorded_blocks_make_a_study_root_of_real_sessions',
+    'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
+    'test/cohort/test_cohort.py::test_group_finds_a_known_effect_and_no_more_than_alpha',
 )
 # Node ids (or their prefixes) that run on the wall clock and judge the faults they meet: one
 # group, on one worker, beside the other worker's tests.
@@ -85,20 +104,17 @@ SHARED_STUDY_GROUP = 'finished_study'
 LONGEST_GROUPS = (
     WALL_CLOCK_GROUP,
     'test/study/test_study_e2e.py::test_study_killed_mid_way_resumes_without_loss_or_duplication',
-    'test/cohort/test_cohort.py::test_recorded_blocks_make_a_study_root_of_real_sessions',
     'test/cohort/test_cohort.py',
     SHARED_STUDY_GROUP,
     'test/study/test_block_quality.py::'
     'test_a_refused_block_stops_the_study_with_one_line_and_is_redone_alone',
     'test/run/test_domain.py::test_two_sessions_without_a_domain_take_one_each',
-    'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
     'test/test_bad_input_table.py',
     'test/run/test_session_e2e.py',
     'test/run/test_stalls.py::test_a_stalled_recorder_loses_nothing_in_lockstep',
     'test/run/test_inprocess.py::both_transports=robot',
     'test/run/test_session_robot_e2e.py',
     'test/core/test_hvroc.py',
-    'test/cohort/test_cohort.py::test_group_finds_a_known_effect_and_no_more_than_alpha_without_one',
     'test/study/test_study_e2e.py::test_resume_with_a_setting_a_done_step_used_is_refused',
 )
 
@@ -155,9 +171,24 @@ def _groups(items: list[pytest.Item]) -> dict[str, str]:
 
 
 def pytest_itemcollected(item: pytest.Item) -> None:
-    """Mark the SERIAL tests (as collected: ``-m`` selects on the marks before any reordering)."""
+    """Mark the SERIAL, ALONE and BESIDE_SERIAL tests (as collected: ``-m`` selects on the marks
+    before any reordering)."""
     if item.nodeid.startswith(SERIAL):
         item.add_marker(pytest.mark.serial)
+        if item.nodeid.startswith(ALONE):
+            item.add_marker(pytest.mark.alone)
+    elif item.nodeid.startswith(BESIDE_SERIAL):
+        item.add_marker(pytest.mark.beside_serial)
+
+
+# The tests ``-m`` deselected (test/test_groups.py checks the phases on the whole collection).
+DESELECTED = pytest.StashKey[list[pytest.Item]]()
+
+
+def pytest_deselected(items: list[pytest.Item]) -> None:
+    """Keep the deselected tests in the session's stash (:data:`DESELECTED`)."""
+    if items:
+        items[0].session.stash.setdefault(DESELECTED, []).extend(items)
 
 
 @pytest.hookimpl(trylast=True)  # after pytest's own reordering by fixture parameter

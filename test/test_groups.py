@@ -10,6 +10,8 @@ from collections import Counter
 import pytest
 from xdist.scheduler.loadgroup import LoadGroupScheduling
 
+from test.conftest import BESIDE_SERIAL, DESELECTED, _groups
+
 
 def _group(item: pytest.Item) -> str:
     (mark,) = item.iter_markers('xdist_group')
@@ -27,3 +29,28 @@ def test_every_shared_group_is_scheduled_whole(request):
     for item in request.session.items:
         if members[_group(item)] > 1:
             assert split(None, f'{item.nodeid}@{_group(item)}') == _group(item), item.nodeid
+
+
+def test_the_tests_beside_the_serial_phase_only_compute_and_share_no_fixture(request):
+    """Over every test collected in this run, whatever ``-m`` selected.
+
+    A beside_serial test runs at SCHED_IDLE next to the serial ones: one that needs DDS could time
+    out there while they hold the CPU, and one that shares a fixture with a test of another
+    phase would set it up twice. A prefix that names no test (a renamed test) would silently
+    move nothing.
+    """
+    collected = [*request.session.items, *request.session.stash.get(DESELECTED, [])]
+    groups = _groups(collected)
+    members: dict[str, list[pytest.Item]] = {}
+    for item in collected:
+        members.setdefault(groups[item.nodeid], []).append(item)
+    modules = {item.nodeid.split('::')[0] for item in collected}
+    for prefix in BESIDE_SERIAL:
+        if prefix.split('::')[0] in modules:
+            assert any(item.nodeid.startswith(prefix) for item in collected), prefix
+    for item in collected:
+        if item.get_closest_marker('beside_serial'):
+            assert item.get_closest_marker('ros') is None, item.nodeid
+            assert not item.get_closest_marker('serial'), item.nodeid
+            assert all(other.get_closest_marker('beside_serial')
+                       for other in members[groups[item.nodeid]]), item.nodeid

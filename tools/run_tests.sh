@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Set up .venv and run the whole test suite (lint first), in two phases: every test not marked
-# serial on two workers (pytest-xdist, one DDS domain each; the tests that run on the wall clock
-# take turns on one of them: test/conftest.py WALL_CLOCK), then the serial ones alone (they judge
-# timing against a threshold: test/conftest.py SERIAL). Extra arguments go to pytest in both
-# phases; to run a subset, call .venv/bin/python -m pytest directly.
+# serial or beside_serial on two workers (pytest-xdist, one DDS domain each; the tests that run on
+# the wall clock take turns on one of them: test/conftest.py WALL_CLOCK), then the serial ones
+# alone (they judge timing against a threshold: test/conftest.py SERIAL), with the beside_serial
+# ones at the idle scheduling class on the core they leave free (test/conftest.py BESIDE_SERIAL).
+# Extra arguments go to pytest in every run; to run a subset, call .venv/bin/python -m pytest
+# directly.
 set -euo pipefail
 # The wall time of each phase and of the whole run, to quote against the baseline
 # (docs/performance.md).
@@ -29,12 +31,33 @@ print(f"run_tests: baseline {plain_loop_s():.2f} s (a plain Python loop of 10M a
 baseline
 phase 'venv, lint and baseline'
 parallel=0
-.venv/bin/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder -m 'not serial' "$@" || parallel=$?
+.venv/bin/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder \
+  -m 'not serial and not beside_serial' "$@" || parallel=$?
 phase 'parallel phase'
+# The serial phase. The beside_serial tests run at SCHED_IDLE, which the kernel preempts at once
+# for any other process, next to the serial tests that can share the machine that way; their
+# output follows, and their DDS domain is the next one. Then the alone ones (the windows) run.
+serial_domain=${ROS_DOMAIN_ID:-$((RANDOM % 100 + 1))}
+beside_log=$(mktemp)
+trap 'rm -f "$beside_log"' EXIT
+beside=0
+ROS_DOMAIN_ID=$((serial_domain % 100 + 1)) chrt --idle 0 \
+  .venv/bin/python -m pytest -m beside_serial "$@" >"$beside_log" 2>&1 &
+beside_pid=$!
 serial=0
-.venv/bin/python -m pytest -m serial "$@" || serial=$?
+ROS_DOMAIN_ID=$serial_domain .venv/bin/python -m pytest -m 'serial and not alone' "$@" || serial=$?
+wait "$beside_pid" || beside=$?
+cat "$beside_log"
+alone=0
+ROS_DOMAIN_ID=$serial_domain .venv/bin/python -m pytest -m alone "$@" || alone=$?
 phase 'serial phase'
 baseline
-echo "run_tests: parallel phase exit $parallel, serial phase exit $serial"
-# 5: that phase had no test to run (a subset given as arguments)
-[[ $parallel =~ ^[05]$ && $serial =~ ^[05]$ && $parallel$serial != 55 ]]
+exits="parallel $parallel, serial $serial, beside_serial $beside, alone $alone"
+echo "run_tests: exits: $exits"
+# Every run passed, or had no test to run (5: a subset given as arguments); one at least ran.
+ran=0
+for code in $parallel $serial $beside $alone; do
+  [[ $code == 0 || $code == 5 ]] || exit 1
+  [[ $code == 0 ]] && ran=1
+done
+((ran))
