@@ -424,15 +424,17 @@ class Page:
                     'output of a run of `tools/run_tests.sh` (bench/bench_suite.py runs it and '
                     'keeps the log).', '']
         b = suite['b']
-        passed = ' and '.join(f'{count:,}' for count in suite['passed'])
+        counts = [f'{count:,}' for count in suite['passed']] or ['none']
+        passed = ' and '.join([', '.join(counts[:-1]), counts[-1]] if len(counts) > 1 else counts)
         return [
             '## The test suite',
             '',
             'One run of the README\'s test command, `tools/run_tests.sh`, read from its output '
             f'({suite["log"]}): the wall time of each phase, and its own plain-loop baseline, '
             f'{suite["baseline_before"]:.2f} s before and {suite["baseline_after"]:.2f} s '
-            f'after (b = {b:.2f} s). The bound is 10 min × max(1, b)^0.8. Tests passed by '
-            f'phase: {passed}.',
+            f'after (b = {b:.2f} s). The bound is 10 min × max(1, b)^0.8. Tests passed in '
+            'each pytest run (the parallel phase; then the serial tests, the compute-only ones '
+            f'beside them and the window tests alone): {passed}.',
             '',
             *table(('Phase', 'Wall time', 'Baseline loops', 'Share of the bound'), [
                 *((name, value_s(wall), ratio(wall / b), ratio(wall / suite['bound_s']))
