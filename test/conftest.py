@@ -64,8 +64,9 @@ SERIAL = (
 # Node ids (or their prefixes) of tests that only compute (the in-process transport, no DDS, no
 # wall-clock wait, no realtime priority) and share no fixture with another phase's tests.
 # tools/run_tests.sh runs them during the serial phase at SCHED_IDLE, which the kernel preempts
-# as soon as a serial test's process wants the CPU: the serial tests still have the machine
-# whenever they ask for it, and the core they leave idle does this work.
+# as soon as a serial test's process wants the CPU: the serial tests keep the CPU whenever they
+# ask for it (not the memory and disk they share with them), and the core they leave idle does
+# this work.
 BESIDE_SERIAL = (
     'test/cohort/test_cohort.py::test_recorded_blocks_make_a_study_root_of_real_sessions',
     'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',

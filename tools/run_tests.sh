@@ -34,9 +34,10 @@ parallel=0
 .venv/bin/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder \
   -m 'not serial and not beside_serial' "$@" || parallel=$?
 phase 'parallel phase'
-# The serial phase. The beside_serial tests run at SCHED_IDLE, which the kernel preempts at once
-# for any other process, next to the serial tests that can share the machine that way; their
-# output follows, and their DDS domain is the next one. Then the alone ones (the windows) run.
+# The serial phase. The beside_serial tests run at SCHED_IDLE, which gets a CPU only while no
+# other process wants it, next to the serial tests that can share the machine that way (memory
+# and disk stay shared); their output follows, and their DDS domain is the next one. Then the
+# alone ones (the windows) run.
 serial_domain=${ROS_DOMAIN_ID:-$((RANDOM % 100 + 1))}
 beside_log=$(mktemp)
 trap 'rm -f "$beside_log"' EXIT
