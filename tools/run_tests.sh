@@ -2,11 +2,13 @@
 # Set up .venv and run the whole test suite (lint first), in two phases: every test not marked
 # serial or beside_serial on two workers (pytest-xdist, one DDS domain each; the tests that run on
 # the wall clock take turns on one of them: test/conftest.py WALL_CLOCK), then the serial ones
-# alone (they judge timing against a threshold: test/conftest.py SERIAL), with the beside_serial
-# ones at the idle scheduling class on the core they leave free (test/conftest.py BESIDE_SERIAL).
-# Extra arguments go to pytest in every run; to run a subset, call .venv/bin/python -m pytest
-# directly.
+# (they judge timing against a threshold: test/conftest.py SERIAL), with the beside_serial ones
+# at the idle scheduling class on the core they leave free (test/conftest.py BESIDE_SERIAL), and
+# last the alone ones with nothing beside them (test/conftest.py ALONE). Extra arguments go to
+# pytest in every run; to run a subset, call .venv/bin/python -m pytest directly.
 set -euo pipefail
+# Ctrl-C or SIGTERM ends the whole run, once the pytest run in the foreground has stopped.
+trap 'exit 130' INT TERM
 # The wall time of each phase and of the whole run, to quote against the baseline
 # (docs/performance.md).
 began=$(date +%s.%N)
@@ -40,14 +42,18 @@ phase 'parallel phase'
 # alone ones (the windows) run.
 serial_domain=${ROS_DOMAIN_ID:-$((RANDOM % 100 + 1))}
 beside_log=$(mktemp)
-trap 'rm -f "$beside_log"' EXIT
+beside_pid=
+# A run that ends early ends the beside_serial run too, with the processes it started (setsid:
+# its own process group; a background job would not get a Ctrl-C).
+trap '[[ -z $beside_pid ]] || kill -TERM -- "-$beside_pid" 2>/dev/null || true; rm -f "$beside_log"' EXIT
 beside=0
-ROS_DOMAIN_ID=$((serial_domain % 100 + 1)) chrt --idle 0 \
+ROS_DOMAIN_ID=$((serial_domain % 100 + 1)) setsid chrt --idle 0 \
   .venv/bin/python -m pytest -m beside_serial "$@" >"$beside_log" 2>&1 &
 beside_pid=$!
 serial=0
 ROS_DOMAIN_ID=$serial_domain .venv/bin/python -m pytest -m 'serial and not alone' "$@" || serial=$?
 wait "$beside_pid" || beside=$?
+beside_pid=
 cat "$beside_log"
 alone=0
 ROS_DOMAIN_ID=$serial_domain .venv/bin/python -m pytest -m alone "$@" || alone=$?
