@@ -424,8 +424,8 @@ class Page:
                     'output of a run of `tools/run_tests.sh` (bench/bench_suite.py runs it and '
                     'keeps the log).', '']
         b = suite['b']
-        counts = [f'{count:,}' for count in suite['passed']] or ['none']
-        passed = ' and '.join([', '.join(counts[:-1]), counts[-1]] if len(counts) > 1 else counts)
+        *counts, last = [f'{count:,}' for count in suite['passed']] or ['none']
+        passed = f'{", ".join(counts)} and {last}' if counts else last
         return [
             '## The test suite',
             '',

@@ -45,7 +45,10 @@ beside_log=$(mktemp)
 beside_pid=
 # A run that ends early ends the beside_serial run too, with the processes it started (setsid:
 # its own process group; a background job would not get a Ctrl-C).
-trap '[[ -z $beside_pid ]] || kill -TERM -- "-$beside_pid" 2>/dev/null || true; rm -f "$beside_log"' EXIT
+stop_beside() {
+  [[ -z $beside_pid ]] || kill -TERM -- "-$beside_pid" 2>/dev/null || true
+}
+trap 'stop_beside; rm -f "$beside_log"' EXIT
 beside=0
 ROS_DOMAIN_ID=$((serial_domain % 100 + 1)) setsid chrt --idle 0 \
   .venv/bin/python -m pytest -m beside_serial "$@" >"$beside_log" 2>&1 &
@@ -59,8 +62,7 @@ alone=0
 ROS_DOMAIN_ID=$serial_domain .venv/bin/python -m pytest -m alone "$@" || alone=$?
 phase 'serial phase'
 baseline
-exits="parallel $parallel, serial $serial, beside_serial $beside, alone $alone"
-echo "run_tests: exits: $exits"
+echo "run_tests: exits: parallel $parallel, serial $serial, beside_serial $beside, alone $alone"
 # Every run passed, or had no test to run (5: a subset given as arguments); one at least ran.
 ran=0
 for code in $parallel $serial $beside $alone; do
