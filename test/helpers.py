@@ -116,38 +116,67 @@ def pure_session(
     return trials, p - p[:, :1], states
 
 
+def parent_pids() -> dict[int, int]:
+    """Return {pid: parent pid} of every live process, in one pass over /proc."""
+    parents = {}
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            # Field 4, after "(comm)", which may hold spaces and parentheses.
+            parents[int(entry.name)] = int(
+                (entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue  # gone
+    return parents
+
+
 def child_processes(parent: int) -> dict[int, list[bytes]]:
     """Return {pid: argv} of the live processes whose parent is ``parent`` (read from /proc).
 
     One pass over /proc, reading each process's stat and only a child's command line.
     """
     found = {}
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
+    for pid, ppid in parent_pids().items():
+        if ppid != parent:
             continue
         try:
-            # Field 4, after "(comm)", which may hold spaces and parentheses.
-            if int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1]) != parent:
-                continue
-            found[int(entry.name)] = (entry / 'cmdline').read_bytes().split(b'\0')
-        except (OSError, ValueError, IndexError):
+            found[pid] = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+        except OSError:
             continue  # gone
     return found
 
 
-def node_processes(log_dir: Path) -> dict[str, int]:
-    """Return {node name: pid} of the live processes whose output goes to a log of ``log_dir``.
+def descendants(root: int) -> set[int]:
+    """Return the pids of the live processes below ``root``, from one pass over /proc."""
+    children: dict[int, set[int]] = {}
+    for pid, ppid in parent_pids().items():
+        children.setdefault(ppid, set()).add(pid)
+    found, todo = set(), [root]
+    while todo:
+        below = children.get(todo.pop(), set()) - found
+        found |= below
+        todo.extend(below)
+    return found
 
-    Each node process of a run writes to its own log there, named after the node.
+
+def node_of(pid: int, logs: Path) -> str | None:
+    """Return the node whose log in ``logs`` (a resolved path) process ``pid`` writes to.
+
+    Each node process of a run writes its output to its own log there, named after the node.
     """
+    try:
+        output = Path(os.readlink(f'/proc/{pid}/fd/1'))
+    except OSError:
+        return None  # gone, or no such stream
+    return output.stem if output.parent == logs and output.suffix == '.log' else None
+
+
+def node_processes(log_dir: Path) -> dict[str, int]:
+    """Return {node name: pid} of the live processes whose output goes to a log of ``log_dir``."""
+    logs = log_dir.resolve()
     found = {}
     for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            output = Path(os.readlink(entry / 'fd' / '1'))
-        except OSError:
-            continue  # gone, or no such stream
-        if output.parent == log_dir.resolve() and output.suffix == '.log':
-            found[output.stem] = int(entry.name)
+        if entry.name.isdigit() and (name := node_of(int(entry.name), logs)) is not None:
+            found[name] = int(entry.name)
     return found

@@ -16,7 +16,7 @@ import pytest
 
 from hvroc_ros.run.runner import run_session
 from hvroc_ros.run.spec import SessionSpec
-from test.helpers import child_processes, node_processes
+from test.helpers import descendants, node_of
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -34,21 +34,25 @@ class Bound:
     port: int
 
 
-def _session_processes(pid: int, log_dir: Path) -> dict[int, str]:
-    """Return the session's processes below ``pid``, each with its module or node name.
+def _session_processes(log_dir: Path) -> dict[int, str]:
+    """Return the session's processes below this one, each with its node name or module.
 
-    The domain probe is known by its module, the nodes by the log their output goes to.
+    The nodes are known by the log their output goes to, the domain probe and the node host by
+    their module. One pass over /proc: a slow sample would miss the nodes of a short session.
     """
+    logs = log_dir.resolve()
     processes = {}
-    todo = child_processes(pid)
-    while todo:
-        child, argv = todo.popitem()
-        todo.update(child_processes(child))
-        modules = [a.decode() for a in argv if a.startswith(b'hvroc_ros.')]
-        if modules:
-            processes[child] = modules[0]
-    nodes = {pid: name for name, pid in node_processes(log_dir).items()}
-    return processes | nodes
+    for pid in descendants(os.getpid()):
+        name = node_of(pid, logs)
+        if name is None:
+            try:
+                argv = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+            except OSError:
+                continue  # gone
+            name = next((a.decode() for a in argv if a.startswith(b'hvroc_ros.')), None)
+        if name is not None:
+            processes[pid] = name
+    return processes
 
 
 def _socket_inodes(pid: int) -> set[int]:
@@ -107,7 +111,7 @@ class SocketSampler(threading.Thread):
 
     def run(self) -> None:
         while not self._done.is_set():
-            processes = _session_processes(os.getpid(), self.log_dir)
+            processes = _session_processes(self.log_dir)
             self.processes.update(processes)
             bound = _bound_sockets()
             for pid, module in processes.items():
