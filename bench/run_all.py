@@ -433,8 +433,8 @@ class Page:
             f'({suite["log"]}): the wall time of each phase, and its own plain-loop baseline, '
             f'{suite["baseline_before"]:.2f} s before and {suite["baseline_after"]:.2f} s '
             f'after (b = {b:.2f} s). The bound is 10 min × max(1, b)^0.8. Tests passed in '
-            'each pytest run (the parallel phase; then the serial tests, the compute-only ones '
-            f'beside them and the window tests alone): {passed}.',
+            'each pytest run, in the order of the output (the parallel phase; the serial '
+            f'tests; the compute-only ones that ran beside both phases): {passed}.',
             '',
             *table(('Phase', 'Wall time', 'Baseline loops', 'Share of the bound'), [
                 *((name, value_s(wall), ratio(wall / b), ratio(wall / suite['bound_s']))

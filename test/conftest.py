@@ -9,12 +9,10 @@ while the other worker computes: the :data:`WALL_CLOCK` tests are one group, sch
 They judge what the software does with the faults it meets (stalls, kills, late inputs), not how
 punctual the machine is. Tests in :data:`SERIAL` judge the timing itself against a threshold
 (deadlines, rates, a preflight verdict); they are marked ``serial``, and tools/run_tests.sh runs
-them after the others, with the machine to themselves but for the :data:`BESIDE_SERIAL` tests
-(marked ``beside_serial``), which only compute and run at the idle scheduling class on the core
-the serial tests leave free; the :data:`ALONE` ones (marked ``alone``) run last, with nothing
-beside them. Each process holds its domain's lock
-(:func:`hvroc_ros.run.domain.hold_domain`), so that the sessions that choose a free domain never
-take a worker's.
+them after the others. The :data:`BESIDE` tests (marked ``beside``) only compute:
+tools/run_tests.sh runs them through both phases on the CPU time the others leave idle.
+Each process holds its domain's lock (:func:`hvroc_ros.run.domain.hold_domain`), so that the
+sessions that choose a free domain never take a worker's.
 """
 
 import os
@@ -39,22 +37,17 @@ from test.shared_study import finished_study  # noqa: E402, F401 (a fixture for 
 # one, which the other tests of this process use without choosing it.
 _DOMAIN_LOCK = hold_domain(int(os.environ['ROS_DOMAIN_ID']))
 
-# The SERIAL tests that share the machine with nothing, not even with idle-class work (marked
-# ``alone``): a pilot's session must be ok, its mouse moved by xdotool at 100 Hz keeping the force
-# fresh and the recorded force following the pointer, which next to the BESIDE_SERIAL tests it
-# did not always do, idle class or not.
-ALONE = (
-    'test/display/test_window_pilot.py',
-    'test/display/test_window_manager.py',
-)
-# Node ids (or their prefixes) that judge timing against a threshold: run alone, after the others.
+# Node ids (or their prefixes) that judge timing against a threshold: run after the others, with
+# nothing beside them but the BESIDE tests, which take only idle CPU time.
 SERIAL = (
     'test/run/test_preflight.py',
     'test/replay/test_replay.py::test_replay_re_emits_every_message_in_order_on_the_scaled',
     'test/replay/test_replay.py::test_clock_publishes_the_bag_time',
     'test/replay/test_schedule.py::test_the_real_wait_is_accurate_on_this_machine',
     'test/display/test_node.py::test_display_node_flips_at_60_hz',
-    *ALONE,
+    # A pilot's session must be ok, its mouse moved by xdotool at 100 Hz keeping the force fresh.
+    'test/display/test_window_pilot.py',
+    'test/display/test_window_manager.py',
     'test/trial/test_timing.py',
     'test/run/test_session_e2e.py::test_realtime_session_runs_on_the_wall_clock',
     # A driver's cut must end the session without a kill, which on a loaded machine is not yet
@@ -63,14 +56,25 @@ SERIAL = (
 )
 # Node ids (or their prefixes) of tests that only compute (the in-process transport, no DDS, no
 # wall-clock wait, no realtime priority) and share no fixture with another phase's tests.
-# tools/run_tests.sh runs them during the serial phase at SCHED_IDLE, which the kernel preempts
-# as soon as a serial test's process wants the CPU: the serial tests keep the CPU whenever they
-# ask for it (not the memory and disk they share with them), and the core they leave idle does
-# this work.
-BESIDE_SERIAL = (
+# tools/run_tests.sh runs them in an idle CPU cgroup from the start of the parallel phase until
+# they are done: they get a CPU only while no other test's process wants it (not the memory and
+# disk they share). What does not fit in the two phases' idle time lengthens the serial phase.
+BESIDE = (
+    # The shared study, the tests that read it, and the offline pipeline beside it.
+    'test/analysis/test_pipeline.py',
+    'test/study/test_checkpoint.py',
+    'test/io/test_privacy.py::test_a_study_is_private',
+    'test/study/test_study_e2e.py::test_study_completes_with_every_output',
+    'test/study/test_study_e2e.py::test_the_report_splits_the_gap',
+    'test/study/test_block_quality.py::test_a_refused_block_stops_the_study',
+    'test/test_node_logic.py',
     'test/cohort/test_cohort.py::test_recorded_blocks_make_a_study_root_of_real_sessions',
     'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
     'test/cohort/test_cohort.py::test_group_finds_a_known_effect_and_no_more_than_alpha',
+    # The core's identification and synthesis against exact theory.
+    'test/core/test_isoc.py',
+    'test/core/test_batched_derivatives.py',
+    'test/core/test_hvroc.py',
 )
 # Node ids (or their prefixes) that run on the wall clock and judge the faults they meet: one
 # group, on one worker, beside the other worker's tests.
@@ -95,8 +99,6 @@ WALL_CLOCK = (
     'test/study/test_block_quality.py::test_a_robot_study_on_a_loaded_machine',
 )
 WALL_CLOCK_GROUP = 'wall_clock'
-# The tests that read the one shared study (test/shared_study.py) are one group: it runs once.
-SHARED_STUDY_GROUP = 'finished_study'
 # The groups that take minutes, longest first (by their measured durations): the workers take them
 # first, so the two finish together (tools/run_tests.sh keeps this order: --no-loadscope-reorder).
 # A group is the tests that share a module- or session-scoped fixture of test/ (one per fixture
@@ -106,16 +108,12 @@ LONGEST_GROUPS = (
     WALL_CLOCK_GROUP,
     'test/study/test_study_e2e.py::test_study_killed_mid_way_resumes_without_loss_or_duplication',
     'test/cohort/test_cohort.py',
-    SHARED_STUDY_GROUP,
-    'test/study/test_block_quality.py::'
-    'test_a_refused_block_stops_the_study_with_one_line_and_is_redone_alone',
     'test/run/test_domain.py::test_two_sessions_without_a_domain_take_one_each',
     'test/test_bad_input_table.py',
     'test/run/test_session_e2e.py',
     'test/run/test_stalls.py::test_a_stalled_recorder_loses_nothing_in_lockstep',
     'test/run/test_inprocess.py::both_transports=robot',
     'test/run/test_session_robot_e2e.py',
-    'test/core/test_hvroc.py',
     'test/study/test_study_e2e.py::test_resume_with_a_setting_a_done_step_used_is_refused',
 )
 
@@ -172,14 +170,12 @@ def _groups(items: list[pytest.Item]) -> dict[str, str]:
 
 
 def pytest_itemcollected(item: pytest.Item) -> None:
-    """Mark the SERIAL, ALONE and BESIDE_SERIAL tests (as collected: ``-m`` selects on the marks
+    """Mark the SERIAL and BESIDE tests (as collected: ``-m`` selects on the marks
     before any reordering)."""
     if item.nodeid.startswith(SERIAL):
         item.add_marker(pytest.mark.serial)
-        if item.nodeid.startswith(ALONE):
-            item.add_marker(pytest.mark.alone)
-    elif item.nodeid.startswith(BESIDE_SERIAL):
-        item.add_marker(pytest.mark.beside_serial)
+    elif item.nodeid.startswith(BESIDE):
+        item.add_marker(pytest.mark.beside)
 
 
 # The tests ``-m`` deselected (test/test_groups.py checks the phases on the whole collection).

@@ -10,7 +10,7 @@ from collections import Counter
 import pytest
 from xdist.scheduler.loadgroup import LoadGroupScheduling
 
-from test.conftest import BESIDE_SERIAL, DESELECTED, _groups
+from test.conftest import BESIDE, DESELECTED, WALL_CLOCK, _groups
 
 
 def _group(item: pytest.Item) -> str:
@@ -31,13 +31,13 @@ def test_every_shared_group_is_scheduled_whole(request):
             assert split(None, f'{item.nodeid}@{_group(item)}') == _group(item), item.nodeid
 
 
-def test_the_tests_beside_the_serial_phase_only_compute_and_share_no_fixture(request):
+def test_the_tests_beside_the_phases_only_compute_and_share_no_fixture(request):
     """Over every test collected in this run, whatever ``-m`` selected.
 
-    A beside_serial test runs at SCHED_IDLE next to the serial ones: one that needs DDS could time
-    out there while they hold the CPU, and one that shares a fixture with a test of another
-    phase would set it up twice. A prefix that names no test (a renamed test) would silently
-    move nothing.
+    A beside test runs on the CPU time the others leave, and may wait for it for many seconds
+    at a time: one that needs DDS or the wall clock could time out or judge the wait, and one
+    that shares a fixture with a test of another phase would set it up twice. A prefix that
+    names no test (a renamed test) would silently move nothing.
     """
     collected = [*request.session.items, *request.session.stash.get(DESELECTED, [])]
     groups = _groups(collected)
@@ -45,12 +45,13 @@ def test_the_tests_beside_the_serial_phase_only_compute_and_share_no_fixture(req
     for item in collected:
         members.setdefault(groups[item.nodeid], []).append(item)
     modules = {item.nodeid.split('::')[0] for item in collected}
-    for prefix in BESIDE_SERIAL:
+    for prefix in BESIDE:
         if prefix.split('::')[0] in modules:
             assert any(item.nodeid.startswith(prefix) for item in collected), prefix
     for item in collected:
-        if item.get_closest_marker('beside_serial'):
+        if item.get_closest_marker('beside'):
             assert item.get_closest_marker('ros') is None, item.nodeid
             assert not item.get_closest_marker('serial'), item.nodeid
-            assert all(other.get_closest_marker('beside_serial')
+            assert not item.nodeid.startswith(WALL_CLOCK), item.nodeid
+            assert all(other.get_closest_marker('beside')
                        for other in members[groups[item.nodeid]]), item.nodeid

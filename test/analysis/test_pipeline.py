@@ -21,7 +21,7 @@ from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
 from test.shared_study import HUMAN_TRIALS
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.slow
 PAPER = config_file('subject_paper.yaml')
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture
@@ -41,6 +41,7 @@ def offenders(root: Path) -> list[str]:
     return found
 
 
+@pytest.mark.ros
 def test_a_session_is_private(tmp_path, permissive_umask):
     out = tmp_path / 'data'
     hvroc('session', '--participant', 'P05', '--condition', 'human', '--sim-human',

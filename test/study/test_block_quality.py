@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.slow
 
 
 def simulated(trials: int = 20) -> list[str]:
@@ -93,6 +93,7 @@ def running_step(state_file: Path) -> str | None:
                  if step.get('started') and not step.get('done')), None)
 
 
+@pytest.mark.ros
 def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_trials(tmp_path):
     # Every block runs on the driver's wall clock, so each reach costs its 2 s: 10 human-only
     # reaches (5 analysed, the fewest the identification takes) and 4 per assisted block are

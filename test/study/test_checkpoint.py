@@ -14,7 +14,7 @@ import pytest
 from hvroc_ros.study.procedure import Study, StudyError, StudySpec
 from test.shared_study import ASSISTED_TRIALS, HUMAN_TRIALS, PARTICIPANT, SEED, study
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.slow
 STEPS = ['human_block', 'identification', 'synthesis_high', 'synthesis_low', 'block_1',
          'questionnaire_1', 'block_2', 'questionnaire_2', 'report']
 

@@ -20,7 +20,7 @@ import pytest
 from hvroc_ros.io.bag import bag_info
 from hvroc_ros.study.answers import read_answers
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.slow
 # The procedure is under test, not the fit: 20 reaches (10 analysed) identify a model. The
 # assisted blocks need only be long enough for the kill to land in one.
 ARGS = ['--sim-human', '--trials', '20', '--assisted-trials', '6', '--seed', '3']
@@ -119,6 +119,7 @@ def recording(out: Path, participant: str) -> bool:
     return any(run.get('status') == 'recording' for run in runs)
 
 
+@pytest.mark.ros
 def test_study_killed_mid_way_resumes_without_loss_or_duplication(tmp_path):
     process = subprocess.Popen(study_command(tmp_path, 'P04', 'dds'), stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True)
