@@ -71,10 +71,8 @@ BESIDE = (
     'test/cohort/test_cohort.py::test_recorded_blocks_make_a_study_root_of_real_sessions',
     'test/cohort/test_cohort.py::test_power_over_a_tiny_grid_through_the_command_line',
     'test/cohort/test_cohort.py::test_group_finds_a_known_effect_and_no_more_than_alpha',
-    # The core's identification and synthesis against exact theory.
+    # The core's identification against exact theory.
     'test/core/test_isoc.py',
-    'test/core/test_batched_derivatives.py',
-    'test/core/test_hvroc.py',
 )
 # Node ids (or their prefixes) that run on the wall clock and judge the faults they meet: one
 # group, on one worker, beside the other worker's tests.
@@ -114,6 +112,7 @@ LONGEST_GROUPS = (
     'test/run/test_stalls.py::test_a_stalled_recorder_loses_nothing_in_lockstep',
     'test/run/test_inprocess.py::both_transports=robot',
     'test/run/test_session_robot_e2e.py',
+    'test/core/test_hvroc.py',
     'test/study/test_study_e2e.py::test_resume_with_a_setting_a_done_step_used_is_refused',
 )
 
