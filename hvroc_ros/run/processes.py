@@ -62,7 +62,16 @@ class HostedNode:
     def poll(self) -> int | None:
         """Return the exit code if the process has ended, else None."""
         self._host.collect()
+        if self.returncode is None and self._host.returncode is not None and self._ended():
+            # The host died without saying how this node ended (killed: the OOM killer, a
+            # SIGKILL), and no code will come: the node ended on the SIGTERM its parent's death
+            # sent it (die_with_parent).
+            self._host.exit_codes[self.pid] = -signal.SIGTERM
         return self.returncode
+
+    def _ended(self) -> bool:
+        """Whether the process has ended: its pidfd is readable from then on."""
+        return bool(select.select([self._pidfd], [], [], 0)[0])
 
     def wait(self, timeout: float | None = None) -> int:
         """Wait for the process to end; return its exit code (TimeoutExpired after timeout)."""
@@ -138,6 +147,11 @@ class NodeHost:
         node = HostedNode(self, self._started.pop(name))
         self._nodes.append(node)
         return node
+
+    @property
+    def returncode(self) -> int | None:
+        """The host's own exit code, once it has ended (None while it runs, or never started)."""
+        return None if self._process is None else self._process.poll()
 
     def collect(self, timeout: float = 0.0) -> bool:
         """Read what the host has said, waiting up to ``timeout``; return whether it still runs."""

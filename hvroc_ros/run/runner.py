@@ -156,9 +156,17 @@ def last_error(log: Path) -> str:
     return ''
 
 
+def _host_lost(processes: NodeProcesses) -> str:
+    """Say that the node host died (killed: the OOM killer, a SIGKILL), if it did; else ''."""
+    host = processes.host
+    if host is None or host.returncode in (None, 0):
+        return ''
+    return f'the node host ended ({host.returncode}), and its nodes with it'
+
+
 def _early_exit(processes: NodeProcesses, early: dict[str, int]) -> str:
     """Say which nodes ended before the sim, with their exit codes and last logged errors."""
-    parts = []
+    parts = [lost] if (lost := _host_lost(processes)) else []
     for name, code in early.items():
         error = last_error(processes.log_dir / f'{name}.log')
         parts.append(f'{name} exited early ({code})' + (f': {error}' if error else ''))
@@ -202,7 +210,7 @@ def _supervise(
             poll()
             time.sleep(POLL_S)
         if not failure and processes.procs[sim].returncode != 0:
-            failure = 'the sim did not finish (see its log)'
+            failure = _host_lost(processes) or 'the sim did not finish (see its log)'
         processes.stop([sim])
         sim_ended = time.monotonic()
         *others, last = graph.stop_groups(mode)

@@ -1,7 +1,8 @@
 """SIGKILL of each node of a session, and bags whose recorder was killed.
 
-The ROS part kills one node of a real lockstep session (direct path) about 1 s into stepping and
-checks what the user found wrong: the summary's counts must be the bag's (read here
+The ROS part kills one node of a real lockstep session (direct path), or the node host that
+forked them all (as the OOM killer would), about 1 s into stepping and checks what the user found
+wrong: the summary's counts must be the bag's (read here
 independently with ``mcap_ros2``), the run ``interrupted``, the bag readable (repaired by the
 runner after a recorder kill) and no node process left. The pure part checks ``hvroc bag repair``
 and the refusal of an unclosed bag by ``hvroc analyze`` and ``hvroc identify``.
@@ -23,9 +24,11 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
 from hvroc_ros.io.bag import BagWriter, bag_info, needs_repair
-from test.helpers import node_processes
+from test.helpers import node_processes, parent_pids
 
 NODES = ('recorder', 'mass_damper_sim', 'sim_human', 'task_scheduler', 'hvroc_automation')
+# The process that forked them: its nodes end with it, and the runner must see them end.
+HOST = 'node_host'
 TRIALS = 40
 # The trial counts, then (past the valid analysed reaches and any top-up) the states recorded.
 SUMMARY = re.compile(
@@ -66,7 +69,7 @@ def read_independently(bag: Path) -> tuple[int, int, int]:
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize('node', NODES)
+@pytest.mark.parametrize('node', [*NODES, HOST])
 def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_path, node):
     command = [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
                '--condition', 'human', '--sim-human', '--no-robot', '--lockstep',
@@ -83,9 +86,15 @@ def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_pat
         time.sleep(0.02)
     time.sleep(1.0)  # about 1 s into stepping
     pids = node_processes(logs)
-    assert session.poll() is None and node in pids, 'the session ended before the kill'
+    if node == HOST:
+        parents = parent_pids()
+        target = parents.get(pids.get('recorder'))
+        assert parents.get(target) == session.pid, 'the recorder was not forked by the host'
+    else:
+        target = pids.get(node)
+    assert session.poll() is None and target, 'the session ended before the kill'
     killed = time.monotonic()
-    os.kill(pids[node], signal.SIGKILL)
+    os.kill(target, signal.SIGKILL)
     output, _ = session.communicate(timeout=60)
     ended_s = time.monotonic() - killed
     print(f'\nSIGKILL {node}: the session ended {ended_s:.2f} s later; {output.strip()}')
@@ -98,6 +107,8 @@ def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_pat
     assert not needs_repair(bag)
     if node == 'recorder':
         assert (bag / 'run-01_0.mcap.orig').is_file() and 'repaired' in output, output
+    if node == HOST:
+        assert '(the node host ended (-9), and its nodes with it)' in output, output
     complete, announced, states = read_independently(bag)
     match = SUMMARY.search(output)
     assert match, output
