@@ -165,8 +165,13 @@ def _host_lost(processes: NodeProcesses) -> str:
 
 
 def _early_exit(processes: NodeProcesses, early: dict[str, int]) -> str:
-    """Say which nodes ended before the sim, with their exit codes and last logged errors."""
-    parts = [lost] if (lost := _host_lost(processes)) else []
+    """Say which nodes ended before the sim, with their exit codes and last logged errors.
+
+    A lost host is the one cause: its nodes' ends, signalled by its death, follow from it.
+    """
+    if lost := _host_lost(processes):
+        return lost
+    parts = []
     for name, code in early.items():
         error = last_error(processes.log_dir / f'{name}.log')
         parts.append(f'{name} exited early ({code})' + (f': {error}' if error else ''))
