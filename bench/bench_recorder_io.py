@@ -1,6 +1,7 @@
 """Throughput of BagWriter for the study's topic mix, against plain file writes of the same bytes.
 
-Simulated study data (rates per second of recording): /hvroc/state JointState (1 joint) 1 kHz,
+A stress mix of the study's topics, its states, wrenches and commands at 1 kHz (ten times the
+study's rate; rates per second of recording): /hvroc/state JointState (1 joint) 1 kHz,
 /iiwa/joint_states JointState (7 joints) 1 kHz, /hvroc/human/wrench and /hvroc/automation/wrench
 WrenchStamped 1 kHz each, /iiwa/forward_position_controller/commands Float64MultiArray (7) 1 kHz,
 /hvroc/task/target PointStamped 100 Hz, /hvroc/task/events String (JSON) 2 Hz: 5102 messages/s.
@@ -155,7 +156,7 @@ def main():
             f'{base_rate / rate:9.1f} {rate / per_second:8.1f}'
         )
     print('base/this: baseline throughput / this throughput (slowdown); '
-          'x needed: throughput / the 5102 msg/s the study produces')  # fmt: skip
+          'x needed: throughput / the 5102 msg/s this mix produces')  # fmt: skip
 
 
 if __name__ == '__main__':
