@@ -1,8 +1,8 @@
 """Read rosbag2 bags (any rosbag2 bag rosbags accepts, ours included) without a ROS install.
 
-Messages are decoded by ``rosbags`` (``AnyReader`` with the Jazzy typestore as default; the bag's
-own message definitions win when present). rclpy and rosbags serialise with different CDR padding,
-so compare decoded values, never bytes.
+Messages are decoded by ``rosbags`` (``AnyReader``, from the bag's own message definitions, or
+from the Jazzy typestore for a bag that has none). rclpy and rosbags serialise with different
+CDR padding, so compare decoded values, never bytes.
 
 Padding pitfall [checked here]: Fast-CDR (rclpy, i.e. what the ROS graph sends) aligns an EMPTY
 sequence of 8-byte elements (``JointState.velocity = []``, ``Float64MultiArray.data = []``) after
@@ -209,8 +209,14 @@ def read_messages(
     bag = Path(path)
     wanted = None if topics is None else set(topics)
     try:
-        reader = AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY))
-        reader.open()
+        try:
+            reader = AnyReader([bag])
+            reader.open()
+        except AnyReaderError:
+            # A bag without message definitions (another recorder's) is read with Jazzy's
+            # types; loading them costs more than reading a session's bag, which has its own.
+            reader = AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+            reader.open()
     except (AnyReaderError, ReaderError, FileNotFoundError) as exc:
         raise BagError(
             f'cannot open bag {bag}: {exc} (for a crashed recording: repair_bag)'

@@ -6,6 +6,7 @@ import os
 import random
 import shutil
 import signal
+import sqlite3
 import subprocess
 import sys
 import textwrap
@@ -29,9 +30,10 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 from rclpy.serialization import serialize_message
-from rosbags.highlevel import AnyReader
+from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
 from rosbags.interfaces import QosTime as T
+from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
@@ -326,6 +328,26 @@ def test_empty_float64_sequences_from_rclpy_decode_despite_rosbags_padding_misma
     (_, _, state), (_, _, cmd) = read_messages(tmp_path / 'bag')
     assert_same(sparse, state)
     assert_same(empty, cmd)
+
+
+def test_a_bag_without_message_definitions_is_decoded_with_jazzys_types(tmp_path):
+    # Bags recorded before Iron (and by other tools) carry no definitions; our own carry them,
+    # so the Jazzy types are loaded only for such a bag.
+    store = get_typestore(Stores.ROS2_JAZZY)
+    sent = JointState(name=['p'], position=[0.25], velocity=[-1.5], effort=[3.0])
+    bag = tmp_path / 'humble'
+    with Writer(bag, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection(
+            '/hvroc/state', 'sensor_msgs/msg/JointState', typestore=store
+        )
+        writer.write(connection, T0, serialize_message(sent))
+    with sqlite3.connect(bag / 'humble.db3') as db:
+        db.execute('DELETE FROM message_definitions')
+    with pytest.raises(AnyReaderError, match='no type definitions'):
+        AnyReader([bag]).open()
+    [(topic, t, state)] = read_messages(bag)
+    assert (topic, t) == ('/hvroc/state', T0)
+    assert_same(sent, state)
 
 
 # -- writer contract --------------------------------------------------------------------------
