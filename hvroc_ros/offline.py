@@ -28,7 +28,7 @@ from hvroc_ros.core.metrics import time_to_target
 from hvroc_ros.core.plant import P_REF, P
 from hvroc_ros.io.bag import require_closed
 from hvroc_ros.io.gains_file import load_gains, save_gains
-from hvroc_ros.io.hvroc_config import load_hvroc_settings
+from hvroc_ros.io.hvroc_config import load_hvroc_settings, load_hvroc_variants
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.session_layout import sha256_file
 from hvroc_ros.io.subject_file import load_subject, save_subject
@@ -222,11 +222,7 @@ def synthesize_to_files(
         Per variability, the result and metadata :func:`synthesize_to_file` returns.
     """
     subject = load_subject(subject_file).subject
-    settings = {
-        variability: load_hvroc_settings(config or config_file('hvroc.yaml'), variability,
-                                         overrides)
-        for variability in outs
-    }
+    settings = load_hvroc_variants(config or config_file('hvroc.yaml'), outs, overrides)
     started = time.perf_counter()
     model = solve_human(subject)
     results = synthesize_variants(model, settings, workers=workers, progress=progress)

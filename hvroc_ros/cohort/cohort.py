@@ -28,7 +28,7 @@ from hvroc_ros.cohort.participant import (
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.core.group_stats import MIN_PARTICIPANTS
 from hvroc_ros.io.files import private_dir, write_json
-from hvroc_ros.io.hvroc_config import load_hvroc_settings
+from hvroc_ros.io.hvroc_config import load_hvroc_variants
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.population_file import load_population
 from hvroc_ros.io.session_layout import COHORT_STATE, StudyPaths, sha256_file
@@ -70,8 +70,7 @@ def cohort_tasks(spec: CohortSpec) -> list[ParticipantTask]:
     """Return one task per participant (the population file and HVROC settings read here)."""
     check_participants(spec.participants)
     loaded = load_population(spec.population)
-    settings = {v: load_hvroc_settings(config_file('hvroc.yaml'), v, loaded.synthesis)
-                for v in ASSISTED}
+    settings = load_hvroc_variants(config_file('hvroc.yaml'), ASSISTED, loaded.synthesis)
     return [
         ParticipantTask(index, spec.seed, loaded.population, spec.reaches,
                         spec.assisted_reaches or spec.reaches, settings, loaded.identification,

@@ -36,7 +36,7 @@ from hvroc_ros.cohort.participant import (
 from hvroc_ros.core.group_stats import ALPHA, FINDINGS, group_statistics, scale_comparisons
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.io.files import private_dir, write_json
-from hvroc_ros.io.hvroc_config import load_hvroc_settings
+from hvroc_ros.io.hvroc_config import load_hvroc_variants
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.population_file import load_population
 from hvroc_ros.io.subject_file import subject_from_dict
@@ -114,8 +114,7 @@ def run_power(spec: PowerSpec, client: Any, say: Callable[[str], None] = print) 
     if spec.repeats < 1:
         raise CohortError(f'--repeats {spec.repeats}: at least 1')
     loaded = load_population(spec.population)
-    settings = {v: load_hvroc_settings(config_file('hvroc.yaml'), v, loaded.synthesis)
-                for v in ASSISTED}
+    settings = load_hvroc_variants(config_file('hvroc.yaml'), ASSISTED, loaded.synthesis)
     size = max(spec.participants)
     pool_tasks = [ParticipantTask(index, spec.seed, loaded.population, reaches, reaches,
                                   settings, loaded.identification)

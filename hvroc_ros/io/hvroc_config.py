@@ -5,6 +5,7 @@ the type its field has, so that a wrong file ends as :class:`HvrocConfigError` n
 instead of an optimiser's exception minutes later.
 """
 
+from collections.abc import Iterable
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -40,16 +41,34 @@ def load_hvroc_settings(
     ------
     HvrocConfigError
     """
-    if variant not in VARIANTS:
-        raise HvrocConfigError(f'variant: expected one of {VARIANTS}, got {variant!r}')
+    return load_hvroc_variants(path, (variant,), overrides)[variant]
+
+
+def load_hvroc_variants(
+    path: str | Path, variants: Iterable[str] = VARIANTS, overrides: dict[str, Any] | None = None
+) -> dict[str, HvrocSettings]:
+    """Return the settings of each of ``variants`` from one reading of the file.
+
+    As :func:`load_hvroc_settings`, variant by variant.
+    """
+    variants = tuple(variants)
+    if unknown := [v for v in variants if v not in VARIANTS]:
+        raise HvrocConfigError(f'variant: expected one of {VARIANTS}, got {unknown[0]!r}')
     document = read_yaml(Path(path), HvrocConfigError, 'HVROC settings')
     if not isinstance(document, dict):
         raise HvrocConfigError(f'{path}: top level must be a mapping')
-    if not isinstance(document.get(variant), dict):
-        raise HvrocConfigError(f'{path}: {variant}: missing or not a mapping')
     common = document.get('common') or {}
     if not isinstance(common, dict):
         raise HvrocConfigError(f'{path}: common: not a mapping')
+    return {v: _variant_settings(path, document, common, v, overrides) for v in variants}
+
+
+def _variant_settings(
+    path: str | Path, document: dict, common: dict, variant: str,
+    overrides: dict[str, Any] | None,
+) -> HvrocSettings:
+    if not isinstance(document.get(variant), dict):
+        raise HvrocConfigError(f'{path}: {variant}: missing or not a mapping')
     values = {**common, **document[variant], **(overrides or {})}
     unknown = sorted(map(str, set(values) - set(_FIELDS)))
     if unknown:

@@ -23,7 +23,7 @@ from hvroc_ros.core.hvroc import (
 from hvroc_ros.core.metrics import time_to_target
 from hvroc_ros.core.moments import propagate_moments
 from hvroc_ros.core.montecarlo import sample_coupled_trials
-from hvroc_ros.io.hvroc_config import load_hvroc_settings
+from hvroc_ros.io.hvroc_config import HvrocConfigError, load_hvroc_settings, load_hvroc_variants
 from hvroc_ros.io.paths import config_file
 from test.core.reference import PAPER_SUBJECT, SUBJECT_N100
 
@@ -209,3 +209,22 @@ def test_settings_are_validated():
         HvrocSettings(s=np.array([1.0, 0.0, -1.0, 1.0]))
     with pytest.raises(ParameterError, match='bounds_log10: lower bound'):
         HvrocSettings(s=np.array([1.0, 0.0, 1.0, 1.0]), bounds_log10=np.array([3.0, 1.0]))
+
+
+def test_both_variants_from_one_reading_equal_each_read_alone(tmp_path):
+    # The cohort and the synthesis of both gains read the file once, so that an edit between
+    # two readings cannot give the variants different common settings.
+    path = config_file('hvroc.yaml')
+    overrides = {'popsize': 3, 'seed': 7}
+    both = load_hvroc_variants(path, ('high', 'low'), overrides)
+    for variant in ('high', 'low'):
+        alone = load_hvroc_settings(path, variant, overrides)
+        assert repr(both[variant]) == repr(alone)
+        assert (both[variant].popsize, both[variant].seed) == (3, 7)
+    assert repr(both['high'].s) != repr(both['low'].s)
+    with pytest.raises(HvrocConfigError, match=r"expected one of .*got 'medium'"):
+        load_hvroc_variants(path, ('high', 'medium'))
+    missing = tmp_path / 'hvroc.yaml'
+    missing.write_text('common: {popsize: 3}\nhigh: {s: [1.0, 0.0, 1.0, 0.5]}\n')
+    with pytest.raises(HvrocConfigError, match='low: missing or not a mapping'):
+        load_hvroc_variants(missing)
