@@ -28,6 +28,9 @@ def make_executor() -> Executor:
     """Return an EventsExecutor if this rclpy has one, else a SingleThreadedExecutor.
 
     ``HVROC_EXECUTOR=single`` in the environment forces the single-threaded one (benchmarks).
+    Shut it down before destroying its nodes: an EventsExecutor holds their publishers and
+    subscriptions until then, so a context initialised later in the same process would still
+    match them and take their latched messages.
     """
     if os.environ.get(EXECUTOR_ENV, 'events') == 'single':
         return SingleThreadedExecutor()
@@ -120,7 +123,7 @@ def run_node(
     Returns what ``drive`` returned (False if interrupted before it did).
     """
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     result = False
     try:
         node = factory()
@@ -133,6 +136,8 @@ def run_node(
         if node is not None:
             node.get_logger().error(f'{error}; not joining')
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

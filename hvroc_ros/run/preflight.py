@@ -843,8 +843,8 @@ def listen(config: Mapping[str, Any]) -> dict[str, Any]:
 
     rclpy.init(args=[])
     node = rclpy.create_node(f'hvroc_preflight_{os.getpid()}')
+    executor = make_executor()
     try:
-        executor = make_executor()
         executor.add_node(node)
         node.create_subscription(JointState, states_topic, on_states, ARM_DRIVER_QOS)
         input_type, callback = {
@@ -868,6 +868,7 @@ def listen(config: Mapping[str, Any]) -> dict[str, Any]:
                    poll_s=0.02)
         measuring[0] = False
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     result: dict[str, Any] = {

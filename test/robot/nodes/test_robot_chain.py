@@ -133,7 +133,7 @@ def run_loop(processes, tmp_path, *, robot: str, command_on: str) -> dict:
             ), f'no force for step {k}'
         spin_until(executor, lambda: False, timeout_s=0.2, poll_s=0.02)
     finally:
-        executor.remove_node(probe)
+        executor.shutdown()
         probe.destroy_node()
         rclpy.try_shutdown()
     codes = processes.stop()

@@ -129,7 +129,7 @@ def run_session(directory, robot: bool) -> dict:
         finished = spin_until(executor, lambda: not procs.alive(), timeout_s=SESSION_TIMEOUT_S)
         spin_until(executor, lambda: False, timeout_s=0.3, poll_s=0.02)
     finally:
-        executor.remove_node(probe)
+        executor.shutdown()
         probe.destroy_node()
         rclpy.try_shutdown()
         codes = procs.stop()
