@@ -85,6 +85,7 @@ WALL_CLOCK = (
     'test/run/test_stalls.py::test_a_stalled_sim_in_realtime',
     'test/run/test_console.py',
     'test/run/test_kills.py::test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts',
+    'test/run/test_kills.py::test_a_sim_killed_while_its_last_states_wait_for_acknowledgement',
     'test/replay/test_replay.py',
     'test/display/test_node.py',
     'test/robot/nodes/test_bridge_zeroing.py',

@@ -214,8 +214,11 @@ def _supervise(
                 break
             poll()
             time.sleep(POLL_S)
-        if not failure and processes.procs[sim].returncode != 0:
-            failure = _host_lost(processes) or 'the sim did not finish (see its log)'
+        if not failure and (sim_code := processes.procs[sim].returncode) != 0:
+            # 1 is the sim's own "not finished"; anything else, a signal or a crash.
+            failure = _host_lost(processes) or (
+                'the sim did not finish' if sim_code == 1 else f'the sim exited with {sim_code}'
+            ) + ' (see its log)'
         processes.stop([sim])
         sim_ended = time.monotonic()
         *others, last = graph.stop_groups(mode)

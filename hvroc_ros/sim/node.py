@@ -447,7 +447,9 @@ class MassDamperSim(NodeBase):
         self._rate_mark = (self.started_ns, 0)
         self._publish()
         finished = self._run_lockstep(executor) if lockstep else self._run_realtime(executor)
-        wall = time.monotonic() - started
+        # The report is written as soon as the stepping ends, so that it survives a kill during
+        # the wait below or while the node leaves the graph.
+        report = self._report(finished, time.monotonic() - started)
         # The last states may still be in flight (the recorder follows up to follower_window
         # steps behind); once this process exits, what no subscriber has acknowledged is lost.
         if not self.state_pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
@@ -455,7 +457,7 @@ class MassDamperSim(NodeBase):
                 f'the last states were not acknowledged by every subscriber of {STATE_TOPIC} '
                 f'within {ACK_TIMEOUT_S} s; the bag may miss them'
             )
-        self._report(finished, wall)
+            self._write_report({**report, 'errors': self.errors})
         return finished
 
     def _run_lockstep(self, executor: Executor) -> bool:
@@ -548,7 +550,8 @@ class MassDamperSim(NodeBase):
             deadline += self.dt_ns
         return False
 
-    def _report(self, finished: bool, wall_s: float) -> None:
+    def _report(self, finished: bool, wall_s: float) -> dict:
+        """Log the run's end, write its report and final status; return the report."""
         steps = self.step_index
         report = {
             'mode': 'lockstep' if self.params['lockstep'] else 'realtime',
@@ -579,6 +582,7 @@ class MassDamperSim(NodeBase):
         )
         self._write_report(report)
         self._write_status(finished=finished)
+        return report
 
     def _write_report(self, report: dict) -> None:
         if self.params['report_file']:

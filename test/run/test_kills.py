@@ -1,4 +1,4 @@
-"""SIGKILL of each node of a session, and bags whose recorder was killed.
+"""SIGKILL of each node of a session, of a sim at its end, and bags whose recorder was killed.
 
 The ROS part kills one node of a real lockstep session (direct path), or the node host that
 forked them all (as the OOM killer would), about 1 s into stepping and checks what the user found
@@ -117,6 +117,51 @@ def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_pat
     assert states > 50 and announced < TRIALS  # killed while stepping, not after
     assert f'{bag_info(bag).message_count:,} messages' in output
     assert ended_s < 15
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_sim_killed_while_its_last_states_wait_for_acknowledgement_keeps_its_report(tmp_path):
+    """The sim writes its report when its stepping ends, before it waits for the acks.
+
+    A stopped recorder acknowledges nothing, so the sim waits for it at the end; that wait and
+    the leaving of the graph are where a sim on a loaded machine was once killed.
+    """
+    command = [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
+               '--condition', 'human', '--sim-human', '--no-robot', '--realtime',
+               '--trials', '2', '--out', str(tmp_path)]
+    session = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True)
+    run_dir = tmp_path / 'sub-P01' / 'ses-01'
+    logs = run_dir / 'run-01_logs'
+    sim_log = logs / 'mass_damper_sim.log'
+    report_file = run_dir / 'run-01_report.json'
+    deadline = time.monotonic() + 60
+    while session.poll() is None and time.monotonic() < deadline:
+        if sim_log.is_file() and 'starting (' in sim_log.read_text():
+            break
+        time.sleep(0.02)
+    pids = node_processes(logs)
+    assert session.poll() is None and {'recorder', 'mass_damper_sim'} <= set(pids), pids
+    os.kill(pids['recorder'], signal.SIGSTOP)
+    try:
+        while (session.poll() is None and not report_file.exists()
+               and time.monotonic() < deadline):
+            time.sleep(0.02)
+        log_then = sim_log.read_text()
+        sim_running = node_processes(logs).get('mass_damper_sim') == pids['mass_damper_sim']
+        os.kill(pids['mass_damper_sim'], signal.SIGKILL)
+    finally:
+        os.kill(pids['recorder'], signal.SIGCONT)
+    output, _ = session.communicate(timeout=60)
+    print(f'\n{output.strip()}')
+
+    assert report_file.exists() and sim_running, output
+    assert 'not acknowledged' not in log_then  # written before the wait for the acks ended
+    report = json.loads(report_file.read_text())
+    assert report['finished'] and report['steps'] > 0, report
+    assert session.returncode == 1 and node_processes(logs) == {}, output
+    assert '(the sim exited with -9 (see its log))' in output, output
 
 
 # -- unclosed bags, without ROS ---------------------------------------------------------------
