@@ -67,23 +67,29 @@ def read_independently(bag: Path) -> tuple[int, int, int]:
     return complete, len(trials), len(states)
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.parametrize('node', [*NODES, HOST])
-def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_path, node):
+def stepping_session(tmp_path: Path, pace: str, trials: int) -> tuple[subprocess.Popen, Path]:
+    """Start a simulated session (direct path) and return it, with its logs, once it steps."""
     command = [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
-               '--condition', 'human', '--sim-human', '--no-robot', '--lockstep',
-               '--trials', str(TRIALS), '--out', str(tmp_path)]
+               '--condition', 'human', '--sim-human', '--no-robot', pace,
+               '--trials', str(trials), '--out', str(tmp_path)]
     session = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                text=True)
-    run_dir = tmp_path / 'sub-P01' / 'ses-01'
-    logs = run_dir / 'run-01_logs'
+    logs = tmp_path / 'sub-P01' / 'ses-01' / 'run-01_logs'
     sim_log = logs / 'mass_damper_sim.log'
     deadline = time.monotonic() + 60
     while session.poll() is None and time.monotonic() < deadline:
         if sim_log.is_file() and 'starting (' in sim_log.read_text():
             break
         time.sleep(0.02)
+    return session, logs
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize('node', [*NODES, HOST])
+def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_path, node):
+    session, logs = stepping_session(tmp_path, '--lockstep', TRIALS)
+    run_dir = logs.parent
     time.sleep(1.0)  # about 1 s into stepping
     pids = node_processes(logs)
     if node == HOST:
@@ -124,23 +130,14 @@ def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_pat
 def test_a_sim_killed_while_its_last_states_wait_for_acknowledgement_keeps_its_report(tmp_path):
     """The sim writes its report when its stepping ends, before it waits for the acks.
 
-    A stopped recorder acknowledges nothing, so the sim waits for it at the end; that wait and
-    the leaving of the graph are where a sim on a loaded machine was once killed.
+    A stopped recorder acknowledges nothing, so the sim waits for it at the end: the wait, and
+    the leaving of the graph after it, are the last things a sim does, and a kill there must not
+    take the report of a run whose stepping is done.
     """
-    command = [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
-               '--condition', 'human', '--sim-human', '--no-robot', '--realtime',
-               '--trials', '2', '--out', str(tmp_path)]
-    session = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True)
-    run_dir = tmp_path / 'sub-P01' / 'ses-01'
-    logs = run_dir / 'run-01_logs'
+    session, logs = stepping_session(tmp_path, '--realtime', 2)
     sim_log = logs / 'mass_damper_sim.log'
-    report_file = run_dir / 'run-01_report.json'
+    report_file = logs.parent / 'run-01_report.json'
     deadline = time.monotonic() + 60
-    while session.poll() is None and time.monotonic() < deadline:
-        if sim_log.is_file() and 'starting (' in sim_log.read_text():
-            break
-        time.sleep(0.02)
     pids = node_processes(logs)
     assert session.poll() is None and {'recorder', 'mass_damper_sim'} <= set(pids), pids
     os.kill(pids['recorder'], signal.SIGSTOP)
