@@ -73,8 +73,13 @@ def efforts(probe):
 
 @pytest.mark.parametrize('lockstep', [True, False], ids=['lockstep', 'realtime'])
 def test_nan_and_inf_forces_count_as_zero(ros, lockstep):
-    bad = {10: NAN, 11: NAN, 12: INF, 13: -INF}
-    probe, sim = run_sim(ros, lambda k: bad.get(k, FORCE), lockstep=lockstep)
+    # In realtime the sim holds the newest answer at each tick, and after a stall of the
+    # machine it takes only the newest of the answers that came meanwhile: twenty bad answers,
+    # so that no stall shorter than 0.2 s can leave none of them held.
+    bad_steps = range(10, 14) if lockstep else range(10, 30)
+    bad = {k: (NAN, NAN, INF, -INF)[i % 4] for i, k in enumerate(bad_steps)}
+    probe, sim = run_sim(ros, lambda k: bad.get(k, FORCE), lockstep=lockstep,
+                         samples=20 if lockstep else 40)
     effort = efforts(probe)
     assert all(
         math.isfinite(p) and math.isfinite(v) and math.isfinite(f) for _, p, v, f in probe.states
@@ -83,7 +88,7 @@ def test_nan_and_inf_forces_count_as_zero(ros, lockstep):
         assert [effort[k + 1] for k in sorted(bad)] == [0.0] * 4
         assert effort[15] == FORCE and effort[9] == FORCE
     else:  # zero-order hold: the safety envelope's watchdog fades the last good force
-        faded = [effort[k] for k in range(11, 17) if effort[k] != FORCE]
+        faded = [effort[k] for k in range(11, 31) if effort[k] != FORCE]
         assert faded and all(0.0 <= f < FORCE for f in faded), faded
         assert faded == sorted(faded, reverse=True), faded  # a ramp down, not a step
     assert sim.errors == 0 and probe.errors('mass_damper_sim') == []
