@@ -95,11 +95,13 @@ def running_step(state_file: Path) -> str | None:
 
 @pytest.mark.ros
 def test_a_robot_study_on_a_loaded_machine_completes_and_reports_its_invalid_trials(tmp_path):
-    # Every block runs on the driver's wall clock, so each reach costs its 2 s: 10 human-only
-    # reaches (5 analysed, the fewest the identification takes) and 4 per assisted block are
-    # enough for the load to hit them.
+    # Every block runs on the driver's wall clock, so each reach costs its 2 s. The human-only
+    # block has the 20 reaches the identification needs to settle: from the 5 analysed ones of
+    # 10, a load-shaken block once gave a model whose low gains fought the participant, and
+    # the safety envelope refused the block. 4 reaches per assisted block are enough for the
+    # load to hit them.
     command = [sys.executable, '-m', 'hvroc_ros.cli', 'study', '--participant', 'P01', '--out',
-               str(tmp_path / 'data'), '--quiet', *simulated(trials=10),
+               str(tmp_path / 'data'), '--quiet', *simulated(),
                '--robot-driver', 'kuka_drivers', '--emulate-driver']
     log = tmp_path / 'study.log'
     with open(log, 'w') as stream:
