@@ -86,6 +86,7 @@ WALL_CLOCK = (
     'test/run/test_console.py',
     'test/run/test_kills.py::test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts',
     'test/run/test_kills.py::test_a_sim_killed_while_its_last_states_wait_for_acknowledgement',
+    'test/run/test_kills.py::test_last_states_never_acknowledged_count_as_an_error',
     'test/replay/test_replay.py',
     'test/display/test_node.py',
     'test/robot/nodes/test_bridge_zeroing.py',

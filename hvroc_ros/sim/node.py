@@ -457,7 +457,10 @@ class MassDamperSim(NodeBase):
                 f'the last states were not acknowledged by every subscriber of {STATE_TOPIC} '
                 f'within {ACK_TIMEOUT_S} s; the bag may miss them'
             )
+            # The report and the final status count that error too, as they did when written
+            # after the wait.
             self._write_report({**report, 'errors': self.errors})
+            self._write_status(finished=finished)
         return finished
 
     def _run_lockstep(self, executor: Executor) -> bool:

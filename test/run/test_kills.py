@@ -161,6 +161,34 @@ def test_a_sim_killed_while_its_last_states_wait_for_acknowledgement_keeps_its_r
     assert '(the sim exited with -9 (see its log))' in output, output
 
 
+@pytest.mark.ros
+@pytest.mark.slow
+def test_last_states_never_acknowledged_count_as_an_error_in_the_report_and_the_status(
+        tmp_path):
+    # The report is written before that wait; the error it may end with must still reach the
+    # report and the final status, which the console shows.
+    session, logs = stepping_session(tmp_path, '--realtime', 2)
+    sim_log = logs / 'mass_damper_sim.log'
+    pids = node_processes(logs)
+    assert session.poll() is None and 'recorder' in pids, pids
+    os.kill(pids['recorder'], signal.SIGSTOP)
+    try:
+        deadline = time.monotonic() + 60
+        while (session.poll() is None and 'not acknowledged' not in sim_log.read_text()
+               and time.monotonic() < deadline):
+            time.sleep(0.05)
+    finally:
+        os.kill(pids['recorder'], signal.SIGCONT)
+    output, _ = session.communicate(timeout=60)
+    print(f'\n{output.strip()}')
+
+    assert 'not acknowledged' in sim_log.read_text(), output
+    report = json.loads((logs.parent / 'run-01_report.json').read_text())
+    status = json.loads((logs.parent / 'run-01_mass_damper_sim_status.json').read_text())
+    assert report['finished'] and report['errors'] >= 1, report
+    assert status['finished'] and status['errors'] == report['errors'], status
+
+
 # -- unclosed bags, without ROS ---------------------------------------------------------------
 
 
