@@ -24,12 +24,14 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
 from hvroc_ros.io.bag import BagWriter, bag_info, needs_repair
+from hvroc_ros.io.status_file import read_status
 from test.helpers import node_processes, parent_pids
 
 NODES = ('recorder', 'mass_damper_sim', 'sim_human', 'task_scheduler', 'hvroc_automation')
 # The process that forked them: its nodes end with it, and the runner must see them end.
 HOST = 'node_host'
 TRIALS = 40
+KILL_AT = 400  # steps, a tenth of the 40 trials: several of the recorder's chunks
 # The trial counts, then (past the valid analysed reaches and any top-up) the states recorded.
 SUMMARY = re.compile(
     r'(\d+)/(\d+) trials recorded \(\d+ analysed[^)]*\), \d+/\d+ valid analysed reaches.*?'
@@ -90,7 +92,14 @@ def stepping_session(tmp_path: Path, pace: str, trials: int) -> tuple[subprocess
 def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_path, node):
     session, logs = stepping_session(tmp_path, '--lockstep', TRIALS)
     run_dir = logs.parent
-    time.sleep(1.0)  # about 1 s into stepping
+    # Well into stepping, by the sim's own count rather than by the clock: a slow machine steps
+    # fewer states per second, and a killed recorder's bag keeps only its complete chunks.
+    status = run_dir / 'run-01_mass_damper_sim_status.json'
+    deadline = time.monotonic() + 60
+    while session.poll() is None and time.monotonic() < deadline:
+        if read_status(status).get('steps', 0) >= KILL_AT:
+            break
+        time.sleep(0.02)
     pids = node_processes(logs)
     if node == HOST:
         parents = parent_pids()
@@ -184,7 +193,7 @@ def test_last_states_never_acknowledged_count_as_an_error_in_the_report_and_the_
 
     assert 'not acknowledged' in sim_log.read_text(), output
     report = json.loads((logs.parent / 'run-01_report.json').read_text())
-    status = json.loads((logs.parent / 'run-01_mass_damper_sim_status.json').read_text())
+    status = read_status(logs.parent / 'run-01_mass_damper_sim_status.json')
     assert report['finished'] and report['errors'] >= 1, report
     assert status['finished'] and status['errors'] == report['errors'], status
 
