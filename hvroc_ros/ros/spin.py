@@ -123,7 +123,7 @@ def run_node(
     Returns what ``drive`` returned (False if interrupted before it did).
     """
     rclpy.init(args=args)
-    node = executor = None
+    node = None
     result = False
     try:
         node = factory()
@@ -136,8 +136,6 @@ def run_node(
         if node is not None:
             node.get_logger().error(f'{error}; not joining')
     finally:
-        if executor is not None:
-            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
