@@ -28,9 +28,9 @@ def make_executor() -> Executor:
     """Return an EventsExecutor if this rclpy has one, else a SingleThreadedExecutor.
 
     ``HVROC_EXECUTOR=single`` in the environment forces the single-threaded one (benchmarks).
-    Shut it down before destroying its nodes: an EventsExecutor holds their publishers and
-    subscriptions until then, so a context initialised later in the same process would still
-    match them and take their latched messages.
+    Where another rclpy context follows in the same process, shut it down before destroying
+    its nodes: an EventsExecutor holds their publishers and subscriptions until then, and the
+    later context would still match them and take their latched messages.
     """
     if os.environ.get(EXECUTOR_ENV, 'events') == 'single':
         return SingleThreadedExecutor()
