@@ -27,6 +27,7 @@
     input_timeout: 0.1            # s, realtime: older input = stale = 0 N
     lockstep_timeout: 2.0         # s, lockstep: longest wait for an answer, then 0 N
     startup_timeout: 60.0         # s
+    ack_timeout: 10.0             # s, at the end: longest wait for the last states to be taken
     min_subscribers: 4            # subscribers of /hvroc/state; a session's run file counts them from the node table
     report_file: ''               # JSON run report; empty: none
     status_file: ''               # JSON live status for the operator console, every 0.5 s; empty: none

@@ -83,7 +83,6 @@ NODE_NAME = 'mass_damper_sim'
 RNG_STREAM = 1  # np.random.default_rng([seed, RNG_STREAM]); the simulated participant uses 2
 INPUTS = ('human', 'automation')
 CALIBRATION_STEPS = 100  # periods of the bare timing loop before a realtime run
-ACK_TIMEOUT_S = 10.0  # wait at most this long at the end for the last states to be received
 PARAMETERS = (
     Param('condition', 'Session condition; a trial announced for another is refused',
           choices=CONDITIONS),
@@ -133,6 +132,12 @@ PARAMETERS = (
         60.0,
     ),
     Param('startup_timeout', 'Wait at most this long for the graph to connect [s]', 0.1, 600.0),
+    Param(
+        'ack_timeout',
+        'At the end, wait at most this long for every subscriber to take the last states [s]',
+        0.1,
+        600.0,
+    ),
     Param(
         'min_subscribers', 'Subscribers of /hvroc/state needed before the first step [-]', 0, 100
     ),
@@ -452,10 +457,11 @@ class MassDamperSim(NodeBase):
         report = self._report(finished, time.monotonic() - started)
         # The last states may still be in flight (the recorder follows up to follower_window
         # steps behind); once this process exits, what no subscriber has acknowledged is lost.
-        if not self.state_pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+        ack_timeout = self.params['ack_timeout']
+        if not self.state_pub.wait_for_all_acked(Duration(seconds=ack_timeout)):
             self._error(
                 f'the last states were not acknowledged by every subscriber of {STATE_TOPIC} '
-                f'within {ACK_TIMEOUT_S} s; the bag may miss them'
+                f'within {ack_timeout} s; the bag may miss them'
             )
             # The report and the final status count that error too, as they did when written
             # after the wait.

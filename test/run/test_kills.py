@@ -69,11 +69,12 @@ def read_independently(bag: Path) -> tuple[int, int, int]:
     return complete, len(trials), len(states)
 
 
-def stepping_session(tmp_path: Path, pace: str, trials: int) -> tuple[subprocess.Popen, Path]:
+def stepping_session(tmp_path: Path, pace: str, trials: int,
+                     *extra: str) -> tuple[subprocess.Popen, Path]:
     """Start a simulated session (direct path) and return it, with its logs, once it steps."""
     command = [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
                '--condition', 'human', '--sim-human', '--no-robot', pace,
-               '--trials', str(trials), '--out', str(tmp_path)]
+               '--trials', str(trials), '--out', str(tmp_path), *extra]
     session = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                text=True)
     logs = tmp_path / 'sub-P01' / 'ses-01' / 'run-01_logs'
@@ -175,8 +176,12 @@ def test_a_sim_killed_while_its_last_states_wait_for_acknowledgement_keeps_its_r
 def test_last_states_never_acknowledged_count_as_an_error_in_the_report_and_the_status(
         tmp_path):
     # The report is written before that wait; the error it may end with must still reach the
-    # report and the final status, which the console shows.
-    session, logs = stepping_session(tmp_path, '--realtime', 2)
+    # report and the final status, which the console shows. The wait is shortened: its length
+    # is not under test, only what follows when it runs out.
+    params = tmp_path / 'short_ack.yaml'
+    params.write_text('/**/mass_damper_sim:\n  ros__parameters:\n    ack_timeout: 1.0\n')
+    session, logs = stepping_session(tmp_path / 'data', '--realtime', 2, '--params-file',
+                                     str(params))
     sim_log = logs / 'mass_damper_sim.log'
     pids = node_processes(logs)
     assert session.poll() is None and 'recorder' in pids, pids
@@ -192,6 +197,7 @@ def test_last_states_never_acknowledged_count_as_an_error_in_the_report_and_the_
     print(f'\n{output.strip()}')
 
     assert 'not acknowledged' in sim_log.read_text(), output
+    assert 'within 1.0 s' in sim_log.read_text(), output  # the parameter file's wait
     report = json.loads((logs.parent / 'run-01_report.json').read_text())
     status = read_status(logs.parent / 'run-01_mass_damper_sim_status.json')
     assert report['finished'] and report['errors'] >= 1, report
