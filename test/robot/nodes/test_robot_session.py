@@ -133,7 +133,7 @@ def run_session(directory, robot: bool) -> dict:
         probe.destroy_node()
         rclpy.try_shutdown()
         codes = procs.stop()
-    logs = '\n'.join(procs.log(name)[-3000:] for name in nodes)
+    logs = '\n'.join(f'== {name} ({codes[name]})\n{procs.log(name)[-3000:]}' for name in nodes)
     assert finished and codes['mass_damper_sim'] == 0, logs
     return {
         'states': probe.states,
@@ -171,7 +171,8 @@ def test_the_robot_in_the_loop_passes_the_participant_unchanged(tmp_path):
         print(f'\nattempt {attempt}: a run missed its first states (discovery), repeating')
     for run in (direct, robot):
         assert run['report']['finished'] and run['report']['errors'] == 0, run['logs']
-        assert all(code == 0 for code in run['codes'].values()), run['codes']
+        # A string, so that pytest prints every code and the logs in full.
+        assert all(code == 0 for code in run['codes'].values()), f"{run['codes']}\n{run['logs']}"
     assert sorted(robot['states']) == sorted(direct['states'])
     assert sorted(robot['forces']) == sorted(direct['forces'])
     states = np.array([robot['states'][s] for s in sorted(direct['states'])])
