@@ -71,7 +71,7 @@ class Plan:
 # The human-only block keeps its 150 trials in both: identification from fewer analysed reaches
 # takes longer, not shorter, so a short block would not shorten the study.
 QUICK = Plan('quick', 10, 3, (IDENTIFICATION_TRIALS,), 1, 10, 3, ('--assisted-trials', '10'), None)
-FULL = Plan('full', 20, 5, (17, IDENTIFICATION_TRIALS, 300, 5000), 3, 60, 8, (), (4, 75, 2))
+FULL = Plan('full', 20, 5, (17, IDENTIFICATION_TRIALS, 300, 5000), 5, 60, 8, (), (4, 75, 2))
 STUDY = ('study', '--participant', 'P01', '--sim-human', '--transport', 'inprocess', '--quiet')
 
 
