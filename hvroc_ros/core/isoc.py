@@ -465,12 +465,17 @@ def _levenberg(
     Returns the point and its value.
     """
     current, gradient, curvature = derivatives(x)
-    damping = 1e-3
-    for _ in range(iterations):
+
+    def proposal(damping: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return the damped Newton step from x, and that step clipped as the search takes it."""
         diagonal = np.diag(curvature)
         scale = np.maximum(diagonal, 1e-9 * max(diagonal.max(), 1e-300))
         free = -np.linalg.solve(curvature + damping * np.diag(scale), gradient)
-        step = np.clip(np.clip(free, -0.5, 0.5) + x, bounds[:, 0], bounds[:, 1]) - x
+        return free, np.clip(np.clip(free, -0.5, 0.5) + x, bounds[:, 0], bounds[:, 1]) - x
+
+    damping = 1e-3
+    for _ in range(iterations):
+        free, step = proposal(damping)
         predicted = -(gradient @ step + 0.5 * step @ curvature @ step)
         if predicted < tolerance(current):
             if not patient or np.array_equal(step, free):
@@ -493,6 +498,12 @@ def _levenberg(
             damping = max(damping / 10.0, 1e-9)
         elif agreement < 0.25 or decrease <= 0:
             damping *= 10.0
+            # Patient, a rejected step must come back at most half as long. Where the clipping
+            # set it (a flat direction asks for decades), a tenfold damping alone leaves it as
+            # it was, and each retry would pay a whole derivative batch for the same loss.
+            rejected = np.linalg.norm(step) if patient and decrease <= 0 else np.inf
+            while damping <= 1e9 and np.linalg.norm(proposal(damping)[1]) > 0.5 * rejected:
+                damping *= 10.0
             if damping > 1e9:
                 break
         if 0 < decrease < tolerance(current) and not patient:
