@@ -501,9 +501,10 @@ def _levenberg(
             # Patient, a rejected step must come back at most half as long. Where the clipping
             # set it (a flat direction asks for decades), a tenfold damping alone leaves it as
             # it was, and each retry would pay a whole derivative batch for the same loss.
-            rejected = np.linalg.norm(step) if patient and decrease <= 0 else np.inf
-            while damping <= 1e9 and np.linalg.norm(proposal(damping)[1]) > 0.5 * rejected:
-                damping *= 10.0
+            if patient and decrease <= 0:
+                rejected = np.linalg.norm(step)
+                while damping <= 1e9 and np.linalg.norm(proposal(damping)[1]) > 0.5 * rejected:
+                    damping *= 10.0
             if damping > 1e9:
                 break
         if 0 < decrease < tolerance(current) and not patient:
