@@ -465,8 +465,7 @@ class MassDamperSim(NodeBase):
             )
             # The report and the final status count that error too, as they did when written
             # after the wait.
-            self._write_report({**report, 'errors': self.errors})
-            self._write_status(finished=finished)
+            self._write_end({**report, 'errors': self.errors}, finished)
         return finished
 
     def _run_lockstep(self, executor: Executor) -> bool:
@@ -589,9 +588,13 @@ class MassDamperSim(NodeBase):
             f'{"finished" if finished else "stopped"}: {steps} steps in {wall_s:.2f} s '
             f'({report["steps_per_s"]:.0f} steps/s), {self.errors} errors'
         )
+        self._write_end(report, finished)
+        return report
+
+    def _write_end(self, report: dict, finished: bool) -> None:
+        """Write the run's report and its final status, which must agree."""
         self._write_report(report)
         self._write_status(finished=finished)
-        return report
 
     def _write_report(self, report: dict) -> None:
         if self.params['report_file']:
