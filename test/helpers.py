@@ -1,6 +1,12 @@
 """Shared by the tests: the paper subject, a test gains file, a pure loop, processes of a run."""
 
 import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -180,3 +186,34 @@ def node_processes(log_dir: Path) -> dict[str, int]:
         if entry.name.isdigit() and (name := node_of(int(entry.name), logs)) is not None:
             found[name] = int(entry.name)
     return found
+
+
+def stepping_session(out: Path, trials: int, *options: str) -> tuple[subprocess.Popen, Path]:
+    """Start ``hvroc session`` with the simulated participant on the direct path; return it,
+    and its logs folder, once its sim steps (or after 60 s, or when it has ended).
+
+    Its stdout and stderr come together through ``communicate()``.
+    """
+    command = [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
+               '--condition', 'human', '--sim-human', '--no-robot', '--trials', str(trials),
+               '--out', str(out), *options]
+    session = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True)
+    logs = out / 'sub-P01' / 'ses-01' / 'run-01_logs'
+    sim_log = logs / 'mass_damper_sim.log'
+    deadline = time.monotonic() + 60
+    while session.poll() is None and time.monotonic() < deadline:
+        if sim_log.is_file() and 'starting (' in sim_log.read_text():
+            break
+        time.sleep(0.02)
+    return session, logs
+
+
+@contextmanager
+def stopped(pid: int) -> Iterator[None]:
+    """Hold process ``pid`` stopped (SIGSTOP) inside the block; it goes on after it."""
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        os.kill(pid, signal.SIGCONT)

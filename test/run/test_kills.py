@@ -25,7 +25,7 @@ from std_msgs.msg import String
 
 from hvroc_ros.io.bag import BagWriter, bag_info, needs_repair
 from hvroc_ros.io.status_file import read_status
-from test.helpers import node_processes, parent_pids
+from test.helpers import node_processes, parent_pids, stepping_session, stopped
 
 NODES = ('recorder', 'mass_damper_sim', 'sim_human', 'task_scheduler', 'hvroc_automation')
 # The process that forked them: its nodes end with it, and the runner must see them end.
@@ -69,29 +69,11 @@ def read_independently(bag: Path) -> tuple[int, int, int]:
     return complete, len(trials), len(states)
 
 
-def stepping_session(tmp_path: Path, pace: str, trials: int,
-                     *extra: str) -> tuple[subprocess.Popen, Path]:
-    """Start a simulated session (direct path) and return it, with its logs, once it steps."""
-    command = [sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
-               '--condition', 'human', '--sim-human', '--no-robot', pace,
-               '--trials', str(trials), '--out', str(tmp_path), *extra]
-    session = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True)
-    logs = tmp_path / 'sub-P01' / 'ses-01' / 'run-01_logs'
-    sim_log = logs / 'mass_damper_sim.log'
-    deadline = time.monotonic() + 60
-    while session.poll() is None and time.monotonic() < deadline:
-        if sim_log.is_file() and 'starting (' in sim_log.read_text():
-            break
-        time.sleep(0.02)
-    return session, logs
-
-
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.parametrize('node', [*NODES, HOST])
 def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_path, node):
-    session, logs = stepping_session(tmp_path, '--lockstep', TRIALS)
+    session, logs = stepping_session(tmp_path, TRIALS, '--lockstep')
     run_dir = logs.parent
     # Well into stepping, by the sim's own count rather than by the clock: a slow machine steps
     # fewer states per second, and a killed recorder's bag keeps only its complete chunks.
@@ -144,22 +126,19 @@ def test_a_sim_killed_while_its_last_states_wait_for_acknowledgement_keeps_its_r
     the leaving of the graph after it, are the last things a sim does, and a kill there must not
     take the report of a run whose stepping is done.
     """
-    session, logs = stepping_session(tmp_path, '--realtime', 2)
+    session, logs = stepping_session(tmp_path, 2, '--realtime')
     sim_log = logs / 'mass_damper_sim.log'
     report_file = logs.parent / 'run-01_report.json'
     deadline = time.monotonic() + 60
     pids = node_processes(logs)
     assert session.poll() is None and {'recorder', 'mass_damper_sim'} <= set(pids), pids
-    os.kill(pids['recorder'], signal.SIGSTOP)
-    try:
+    with stopped(pids['recorder']):
         while (session.poll() is None and not report_file.exists()
                and time.monotonic() < deadline):
             time.sleep(0.02)
         log_then = sim_log.read_text()
         sim_running = node_processes(logs).get('mass_damper_sim') == pids['mass_damper_sim']
         os.kill(pids['mass_damper_sim'], signal.SIGKILL)
-    finally:
-        os.kill(pids['recorder'], signal.SIGCONT)
     output, _ = session.communicate(timeout=60)
     print(f'\n{output.strip()}')
 
@@ -180,19 +159,16 @@ def test_last_states_never_acknowledged_count_as_an_error_in_the_report_and_the_
     # is not under test, only what follows when it runs out.
     params = tmp_path / 'short_ack.yaml'
     params.write_text('/**/mass_damper_sim:\n  ros__parameters:\n    ack_timeout: 1.0\n')
-    session, logs = stepping_session(tmp_path / 'data', '--realtime', 2, '--params-file',
+    session, logs = stepping_session(tmp_path / 'data', 2, '--realtime', '--params-file',
                                      str(params))
     sim_log = logs / 'mass_damper_sim.log'
     pids = node_processes(logs)
     assert session.poll() is None and 'recorder' in pids, pids
-    os.kill(pids['recorder'], signal.SIGSTOP)
-    try:
+    with stopped(pids['recorder']):
         deadline = time.monotonic() + 60
         while (session.poll() is None and 'not acknowledged' not in sim_log.read_text()
                and time.monotonic() < deadline):
             time.sleep(0.05)
-    finally:
-        os.kill(pids['recorder'], signal.SIGCONT)
     output, _ = session.communicate(timeout=60)
     print(f'\n{output.strip()}')
 

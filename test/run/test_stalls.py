@@ -2,8 +2,6 @@
 trials are marked, topped up and left out, and the block goes on."""
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -13,7 +11,7 @@ import numpy as np
 import pytest
 
 from hvroc_ros.analysis.recording import load_recording, trial_positions
-from test.helpers import node_processes
+from test.helpers import node_processes, stepping_session, stopped
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 STALL_S = 2.5
@@ -21,26 +19,16 @@ STALL_S = 2.5
 
 def stalled_session(out: Path, node: str, *mode: str, trials: int):
     """Run a session, stop ``node`` for STALL_S once it steps; return the result."""
-    command = [
-        sys.executable, '-m', 'hvroc_ros.cli', 'session', '--participant', 'P01',
-        '--condition', 'human', '--sim-human', '--no-robot', '--trials', str(trials),
-        '--out', str(out), *mode,
-    ]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    log = out / 'sub-P01' / 'ses-01' / 'run-01_logs' / 'mass_damper_sim.log'
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (log.exists() and 'starting' in log.read_text()):
-        time.sleep(0.05)
+    session, logs = stepping_session(out, trials, *mode)
     time.sleep(2.0)  # inside the first trials
-    pid = node_processes(log.parent).get(node)
+    pid = node_processes(logs).get(node)
     assert pid is not None, f'no {node} process'
-    os.kill(pid, signal.SIGSTOP)
-    time.sleep(STALL_S)
-    os.kill(pid, signal.SIGCONT)
-    stdout, stderr = process.communicate(timeout=300)
+    with stopped(pid):
+        time.sleep(STALL_S)
+    output, _ = session.communicate(timeout=300)
     report = json.loads((out / 'sub-P01' / 'ses-01' / 'run-01_report.json').read_text())
     bag = out / 'sub-P01' / 'ses-01' / 'run-01'
-    return process.returncode, stdout + stderr, report, load_recording(bag)
+    return session.returncode, output, report, load_recording(bag)
 
 
 def test_a_stalled_recorder_loses_nothing_in_lockstep(tmp_path):
