@@ -46,51 +46,133 @@ def can_fork() -> bool:
             and not multiprocessing.current_process().daemon)
 
 
-class ForkedCall:
-    """``function(tell, *args)`` run in a forked process; its result, or its error, taken here.
+class Parent:
+    """The caller of a forked call, as the call sees it: its messages, and its help once it waits.
 
-    ``tell(message)`` sends a message to this process on the way (e.g. progress); the caller
-    takes the messages with :meth:`poll` or :meth:`result`. Use it as a context manager: leaving
-    it ends the process if its result was not wanted.
+    A caller that made the call with ``serve`` and now waits in :meth:`ForkedCall.result` has
+    nothing else to do: the call may hand it part of its work with :meth:`request`, go on with
+    its own part, and take the caller's with :meth:`answer`. While both work, :meth:`exchange`
+    trades values between them in step.
     """
 
-    def __init__(self, function: Callable[..., Any], *args: Any) -> None:
+    def __init__(self, connection: Connection) -> None:
+        self._connection = connection
+        self._helping = False
+
+    def tell(self, message: Any) -> None:
+        """Send ``message`` to the caller (e.g. progress), taken there on its way to the result."""
+        self._connection.send(('message', message))
+
+    def helping(self) -> bool:
+        """Whether the caller now waits for the result and takes requests (it then stays so)."""
+        if not self._helping and self._connection.poll():
+            self._expect('helping')
+            self._helping = True
+        return self._helping
+
+    def request(self, payload: Any) -> None:
+        """Have the waiting caller run ``serve(payload, exchange)``; :meth:`answer` takes it."""
+        self._connection.send(('request', payload))
+
+    def exchange(self, value: Any) -> Any:
+        """Send ``value`` to the request being served and return the value it sends."""
+        self._connection.send(('exchange', value))
+        return self._expect('exchange')
+
+    def answer(self) -> Any:
+        """Wait for what ``serve`` returned for the last request."""
+        return self._expect('answer')
+
+    def _expect(self, kind: str) -> Any:
+        received, payload = self._connection.recv()
+        if received != kind:
+            raise RuntimeError(f'a forked call expected {kind!r}, got {received!r}')
+        return payload
+
+
+class ForkedCall:
+    """``function(parent, *args)`` run in a forked process; its result, or its error, taken here.
+
+    ``parent`` is the :class:`Parent` the call reaches this process through: its messages (e.g.
+    progress), taken here with :meth:`poll` or :meth:`result`, and, with ``serve``, the requests
+    that :meth:`result` serves while it waits. Use it as a context manager: leaving it ends the
+    process if its result was not wanted.
+    """
+
+    def __init__(
+        self, function: Callable[..., Any], *args: Any,
+        serve: Callable[[Any, Callable[[Any], Any]], Any] | None = None,
+    ) -> None:
         context = multiprocessing.get_context('fork')
-        self._receiver, sender = context.Pipe(duplex=False)
-        self._process = context.Process(target=_run, args=(function, args, sender))
+        self._connection, child = context.Pipe()
+        self._process = context.Process(target=_run, args=(function, args, child))
         self._process.start()
-        sender.close()
+        child.close()
+        self._serve = serve
+        self._on_message: Callable[[Any], None] | None = None
+        self._helping = False  # told the call that this process now takes its requests
         self._done = False
         self._result: Any = None
 
-    def _take(self, on_message: Callable[[Any], None] | None) -> None:
-        try:
-            kind, payload = self._receiver.recv()
-        except EOFError:
-            raise RuntimeError('a forked process ended without its result') from None
-        if kind == 'error':
-            raise payload
-        if kind == 'message':
-            if on_message is not None:
-                on_message(payload)
-        else:
+    def _receive(self) -> tuple[str, Any]:
+        """Return the call's next message that is not progress; raise the call's error."""
+        while True:
+            try:
+                kind, payload = self._connection.recv()
+            except EOFError:
+                raise RuntimeError('a forked process ended without its result') from None
+            if kind == 'error':
+                raise payload
+            if kind != 'message':
+                return kind, payload
+            if self._on_message is not None:
+                self._on_message(payload)
+
+    def _take(self) -> None:
+        kind, payload = self._receive()
+        if kind == 'request':
+            self._send(('answer', self._serve(payload, self._exchange)))
+        elif kind == 'result':
             self._done, self._result = True, payload
+        else:
+            raise RuntimeError(f'a forked call sent {kind!r} where no request was served')
+
+    def _send(self, message: tuple[str, Any]) -> None:
+        try:
+            self._connection.send(message)
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # the call has ended: the next receive gives its result, its error or its end
+
+    def _exchange(self, value: Any) -> Any:
+        self._send(('exchange', value))
+        kind, payload = self._receive()
+        if kind != 'exchange':
+            raise RuntimeError(f'a forked call sent {kind!r} in the middle of an exchange')
+        return payload
 
     def poll(self, on_message: Callable[[Any], None] | None = None) -> bool:
         """Take the messages sent so far, without waiting; return whether the result is in."""
-        while not self._done and self._receiver.poll():
-            self._take(on_message)
+        self._on_message = on_message
+        while not self._done and self._connection.poll():
+            self._take()
         return self._done
 
     def result(self, on_message: Callable[[Any], None] | None = None) -> Any:
-        """Wait for the result, taking the messages on the way; raise the call's error."""
+        """Wait for the result, taking the messages and serving the requests on the way.
+
+        Raise the call's error.
+        """
+        self._on_message = on_message
+        if self._serve is not None and not self._done and not self._helping:
+            self._send(('helping', None))
+            self._helping = True
         while not self._done:
-            self._take(on_message)
+            self._take()
         return self._result
 
     def close(self) -> None:
         """End the process (at once if it is still working) and free its pipe."""
-        self._receiver.close()
+        self._connection.close()
         if self._process.is_alive():
             self._process.terminate()
         self._process.join()
@@ -102,12 +184,11 @@ class ForkedCall:
         self.close()
 
 
-def _run(function: Callable[..., Any], args: tuple, sender: Connection) -> None:
+def _run(function: Callable[..., Any], args: tuple, connection: Connection) -> None:
     """In the forked process: run the call, sending its messages, then its result or error."""
     try:
-        sender.send(('result', function(lambda message: sender.send(('message', message)),
-                                        *args)))
+        connection.send(('result', function(Parent(connection), *args)))
     except BaseException as error:  # raised in the caller, as if the call had run there
-        sender.send(('error', error))
+        connection.send(('error', error))
     finally:
-        sender.close()
+        connection.close()

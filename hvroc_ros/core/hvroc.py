@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy  # its subpackages load on first use: the CLI starts without them
 
-from hvroc_ros.core._parallel import ForkedCall, can_fork, one_blas_thread
+from hvroc_ros.core._parallel import ForkedCall, Parent, can_fork, one_blas_thread
 from hvroc_ros.core._validate import as_array
 from hvroc_ros.core.automation import (
     AutomationGains,
@@ -399,7 +399,7 @@ def synthesize_variants(
     shares = [{n: settings[n] for n in names[index::processes]} for index in range(processes)]
     results: dict[str, HvrocResult] = {}
     with ExitStack() as stack:
-        calls = [stack.enter_context(ForkedCall(_synthesize_share, model, share))
+        calls = [stack.enter_context(ForkedCall(_synthesize_forked_share, model, share))
                  for share in shares[1:]]
 
         def advance_here(told: tuple[str, int]) -> None:
@@ -411,6 +411,13 @@ def synthesize_variants(
         for call in calls:
             results.update(call.result(advance))
     return {name: results[name] for name in names}
+
+
+def _synthesize_forked_share(
+    parent: Parent, model: HumanModel, settings: Mapping[str, HvrocSettings],
+) -> dict[str, HvrocResult]:
+    """:func:`_synthesize_share` in a forked process, telling the caller how it moves on."""
+    return _synthesize_share(parent.tell, model, settings)
 
 
 def _synthesize_share(

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import scipy  # its subpackages load on first use: the CLI starts without them
 
-from hvroc_ros.core._parallel import ForkedCall, can_fork, one_blas_thread
+from hvroc_ros.core._parallel import ForkedCall, Parent, can_fork, one_blas_thread
 from hvroc_ros.core._validate import as_array
 from hvroc_ros.core.exceptions import ParameterError
 from hvroc_ros.core.human import SubjectParameters, human_problem
@@ -191,17 +191,19 @@ class _Model:
         # parameters in the last finite-difference batch: the warm start of the next batch.
         self._anchor: tuple[np.ndarray, np.ndarray] | None = None
         self._tangent: tuple[np.ndarray, np.ndarray] | None = None
+        # In a forked process, the process that forked it: once it waits, it solves half of
+        # each finite-difference batch of :meth:`trajectory` (:meth:`trajectory_rows`).
+        self.partner: Parent | None = None
 
-    def _solve(
-        self, thetas: np.ndarray, *, rtol: float = 1e-13, lockstep: bool = False
-    ) -> tuple[list[LinearStochasticSystem], list[Moments]]:
-        """Solve and propagate a batch; ``rtol`` and ``lockstep`` as in solve_lqs_batch.
+    def _rows(
+        self, thetas: np.ndarray, initial_filter: np.ndarray | None, rtol: float,
+        lockstep: bool, agree: Callable[[bool], bool] | None = None,
+    ) -> tuple[np.ndarray, list[LinearStochasticSystem], list[Moments]]:
+        """Solve and propagate rows of ``thetas``; return their filter gains, loops and moments.
 
-        At rtol 1e-13 the likelihood of 2000 trials repeats to about 1e-4 nats (1e-3 at 1e-10):
-        the default, for values the search compares. A global start only ranks its candidates
-        and asks for less; a finite-difference batch asks for lockstep.
+        Every row's arithmetic is its own: a row gives the same bits in any batch, which is what
+        lets a batch be split (``agree`` as in solve_lqs_batch).
         """
-        thetas = np.atleast_2d(thetas)
         problems = [
             human_problem(vector_to_parameters(theta, self.template), self.plant, check=False)
             for theta in thetas
@@ -213,19 +215,35 @@ class _Model:
             rtol=rtol,
             max_iterations=60,
             raise_on_failure=False,
-            initial_filter=self._warm_start(thetas),
+            initial_filter=initial_filter,
             lockstep=lockstep,
+            agree=agree,
         )
-        gains = np.stack([solution.K for solution in solutions])
-        self._anchor = (thetas[0], gains[0])
-        if lockstep and len(thetas) > 1:
-            self._tangent = (thetas[1:] - thetas[0], gains[1:] - gains[0])
-        self.evaluations += len(problems)
         systems = [
             human_loop(problem, solution.L, solution.K)
             for problem, solution in zip(problems, solutions, strict=True)
         ]
-        return systems, propagate_moments_batch(systems)
+        gains = np.stack([solution.K for solution in solutions])
+        return gains, systems, propagate_moments_batch(systems)
+
+    def trajectory_rows(
+        self, thetas: np.ndarray, initial_filter: np.ndarray | None, rtol: float,
+        lockstep: bool, agree: Callable[[bool], bool] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the filter gains, mean and covariance across time of rows (:meth:`trajectory`).
+
+        Changes nothing here: what the partner runs for a forked process's batch.
+        """
+        gains, systems, moments = self._rows(thetas, initial_filter, rtol, lockstep, agree)
+        mean = np.stack([m.mean[:, self.columns] for m in moments])
+        return gains, mean, cross_covariance_batch(systems, moments, self.columns)
+
+    def _remember(self, thetas: np.ndarray, gains: np.ndarray, lockstep: bool) -> None:
+        """Count the rows and keep what the next batch's warm start is made from."""
+        self._anchor = (thetas[0], gains[0])
+        if lockstep and len(thetas) > 1:
+            self._tangent = (thetas[1:] - thetas[0], gains[1:] - gains[0])
+        self.evaluations += len(thetas)
 
     @property
     def warm_state(self) -> tuple:
@@ -248,27 +266,59 @@ class _Model:
             return None
         theta, gains = self._anchor
         if self._tangent is None:
-            return gains
+            return np.broadcast_to(gains, (len(thetas), *gains.shape))
         directions, changes = self._tangent
         coefficients = np.linalg.lstsq(directions.T, (thetas - theta).T, rcond=None)[0]
         moved = coefficients.T @ changes.reshape(changes.shape[0], -1)
         return gains + moved.reshape(len(thetas), *gains.shape)
 
-    def __call__(self, thetas: np.ndarray, **accuracy: Any) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(
+        self, thetas: np.ndarray, *, rtol: float = 1e-13, lockstep: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Return mean, var (b, N, c) for log10 parameter rows thetas (b, 12).
 
-        ``accuracy``: ``rtol`` and ``lockstep`` of the solve (:meth:`_solve`).
+        At rtol 1e-13 the likelihood of 2000 trials repeats to about 1e-4 nats (1e-3 at 1e-10):
+        the default, for values the search compares. A global start only ranks its candidates
+        and asks for less; a finite-difference batch asks for ``lockstep`` (solve_lqs_batch).
         """
-        _, moments = self._solve(thetas, **accuracy)
+        thetas = np.atleast_2d(thetas)
+        gains, _, moments = self._rows(thetas, self._warm_start(thetas), rtol, lockstep)
+        self._remember(thetas, gains, lockstep)
         mean = np.stack([m.mean[:, self.columns] for m in moments])
         var = np.stack([m.cov[:, self.columns, self.columns] for m in moments])
         return mean, var
 
-    def trajectory(self, thetas: np.ndarray, **accuracy: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Return mean (b, N, c) and covariance across time (b, N, c, N, c) for thetas (b, 12)."""
-        systems, moments = self._solve(thetas, **accuracy)
-        mean = np.stack([m.mean[:, self.columns] for m in moments])
-        return mean, cross_covariance_batch(systems, moments, self.columns)
+    def trajectory(
+        self, thetas: np.ndarray, *, rtol: float = 1e-13, lockstep: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Return mean (b, N, c) and covariance across time (b, N, c, N, c) for thetas (b, 12).
+
+        ``rtol`` and ``lockstep`` as in :meth:`__call__`. With a partner that waits, the partner
+        solves the second half of a lockstep batch while this process solves the first, the two
+        agreeing on every iteration: the same bits as one batch, in about the time of half.
+        """
+        thetas = np.atleast_2d(thetas)
+        warm = self._warm_start(thetas)
+        if (lockstep and len(thetas) > 1 and self.partner is not None
+                and self.partner.helping()):
+            half = (len(thetas) + 1) // 2
+            self.partner.request(
+                ('trajectory', thetas[half:], None if warm is None else warm[half:], rtol)
+            )
+
+            def agree(done: bool) -> bool:
+                return bool(self.partner.exchange(done)) and done
+
+            first = self.trajectory_rows(
+                thetas[:half], None if warm is None else warm[:half], rtol, True, agree
+            )
+            gains, mean, cov = (
+                np.concatenate(pair) for pair in zip(first, self.partner.answer(), strict=True)
+            )
+        else:
+            gains, mean, cov = self.trajectory_rows(thetas, warm, rtol, lockstep)
+        self._remember(thetas, gains, lockstep)
+        return mean, cov
 
 
 def _mean_residuals(mean: np.ndarray, data: TrialMoments) -> np.ndarray:
@@ -323,7 +373,11 @@ class _TrajectoryLikelihood:
             centred = eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
         self.data_root = centred
         self.n_trials = data.n_trials
-        self._linearised: tuple | None = None
+        # The last linearisation, and the one of the lowest value the derivatives gave: a search
+        # stays at its lowest point when it rejects a trial point, and the standard errors need
+        # the derivatives where the fit ended.
+        self._last: tuple | None = None
+        self._lowest: tuple = (np.inf, None)
 
     def moments(self, thetas: np.ndarray, **accuracy: Any) -> tuple[np.ndarray, np.ndarray]:
         """Scaled model mean (b, D) and covariance (b, D, D) on the valid samples."""
@@ -359,19 +413,19 @@ class _TrajectoryLikelihood:
     def _linearise(self, theta: np.ndarray, step: float) -> tuple:
         """Model mean, S's Cholesky factor G and the whitened forward-difference derivatives.
 
-        Those are G^-1 d_mean (D, 12) and G^-1 dS_i G^-T (12, D, D). The last point's are kept:
-        the standard errors need them where the fit ended.
+        Those are G^-1 d_mean (D, 12) and G^-1 dS_i G^-T (12, D, D).
         """
         key = (theta.tobytes(), step)
-        if self._linearised is not None and self._linearised[0] == key:
-            return self._linearised[1]
+        for kept in (self._last, self._lowest[1]):
+            if kept is not None and kept[0] == key:
+                return kept[1]
         points = np.vstack([theta, theta + step * np.eye(theta.size)])
         mean, cov = self.moments(points, lockstep=True)
         factor = scipy.linalg.cholesky(cov[0], lower=True)
         white_d_mean = _whiten_vectors(factor, ((mean[1:] - mean[0]) / step).T)
         white_d_cov = _whiten(factor, (cov[1:] - cov[0]) / step)
         linearised = (mean[0], factor, white_d_mean, white_d_cov)
-        self._linearised = (key, linearised)
+        self._last = (key, linearised)
         return linearised
 
     def derivatives(
@@ -391,6 +445,8 @@ class _TrajectoryLikelihood:
         """
         mean, factor, white_d_mean, white_d_cov = self._linearise(theta, step)
         value, white_root, white_error = self._value(mean, factor)
+        if value < self._lowest[0]:
+            self._lowest = (value, self._last)
         scatter = white_root @ white_root.T + np.outer(white_error, white_error)
         flat = white_d_cov.reshape(white_d_cov.shape[0], -1)
         gradient = (
@@ -411,9 +467,40 @@ class _TrajectoryLikelihood:
         Score of trial k: (tr(S^-1 dS_i) - e_k' S^-1 dS_i S^-1 e_k) / 2 - dm_i' S^-1 e_k with
         e_k = y_k - m. For Gaussian trials J equals the Fisher information; the multiplicative
         noise makes the trials heavy-tailed and J larger, so the standard errors use both.
+
+        It is summed over two halves of the trials, the second by a partner that waits, if any:
+        with 5000 trials the products of every trial's error with every derivative cost about
+        as much as two finite-difference batches.
         """
-        mean, factor, white_d_mean, white_d_cov = self._linearise(theta, step)
-        white_errors = _whiten_vectors(factor, (self.trials - mean).T)  # (D, M)
+        linearised = self._linearise(theta, step)
+        half = self.n_trials // 2
+        partner = self.model.partner
+        if partner is not None and partner.helping():
+            partner.request(('scores', linearised, half))
+            return self.score_share(linearised, slice(None, half)) + partner.answer()
+        return (self.score_share(linearised, slice(None, half))
+                + self.score_share(linearised, slice(half, None)))
+
+    def take_share(self, request: tuple, exchange: Callable[[Any], Any]) -> Any:
+        """Do the share of a forked copy's work it asks for, as its partner (``serve``).
+
+        ``('trajectory', thetas, initial_filter, rtol)``: the rows of a lockstep batch
+        (:meth:`_Model.trajectory`); ``('scores', linearised, half)``: the second half of the
+        score covariance (:meth:`score_covariance`). Changes nothing here.
+        """
+        kind, *arguments = request
+        if kind == 'trajectory':
+            thetas, initial_filter, rtol = arguments
+            return self.model.trajectory_rows(
+                thetas, initial_filter, rtol, True, lambda done: bool(exchange(done)) and done
+            )
+        linearised, half = arguments
+        return self.score_share(linearised, slice(half, None))
+
+    def score_share(self, linearised: tuple, trials: slice) -> np.ndarray:
+        """Return the share of J (12, 12) of ``trials``, from :meth:`_linearise`'s result."""
+        mean, factor, white_d_mean, white_d_cov = linearised
+        white_errors = _whiten_vectors(factor, (self.trials[trials] - mean).T)  # (D, M)
         quadratic = np.stack([
             np.sum((d @ white_errors) * white_errors, axis=0) for d in white_d_cov
         ])
@@ -669,11 +756,12 @@ def identify(
         if progress is not None:
             progress(entry)
 
-    def finish(_: Callable | None, theta: np.ndarray, warm: tuple) -> tuple:
+    def finish(parent: Parent | None, theta: np.ndarray, warm: tuple) -> tuple:
         """Take the last step from ``theta``; return where it ends and that point's figures.
 
         It starts from the warm start the solver had when ``theta`` was scored, so that it gives
-        the same wherever and whenever it runs (here or ahead, in a forked process). The last
+        the same wherever and whenever it runs (here or ahead, in a forked process, whose
+        ``parent`` takes a share of its work once it has nothing else to do). The last
         step weighs every sample, and how samples vary together, by the trajectory
         quasi-likelihood; Fisher scoring, because quasi-Newton with finite-difference gradients
         of the likelihood stalls here: its curvature spans ten decades between the
@@ -683,6 +771,7 @@ def identify(
         many iterations as the rest.
         """
         model.warm_state = warm
+        model.partner = parent
         counted = model.evaluations
         theta, objective = _levenberg(
             likelihood.derivatives, theta, bounds, settings.local_iterations,
@@ -725,7 +814,7 @@ def identify(
             if max(changes) < settings.tol:
                 break
             if workers > 1 and outer + 1 < settings.max_outer and can_fork():
-                ahead = ForkedCall(finish, best, warm)
+                ahead = ForkedCall(finish, best, warm, serve=likelihood.take_share)
         if ahead is None:
             theta, objective, mean, var, standard_error, flat, _ = finish(None, best, warm)
             evaluations = model.evaluations

@@ -11,6 +11,7 @@ with cost E[x_N' Q_N x_N + sum_{t<N} (x_t' Q_t x_t + u_t' R u_t)]. Time runs ove
 acting on the transition t -> t+1.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 
@@ -299,6 +300,7 @@ def solve_lqs_batch(
     raise_on_failure: bool = True,
     initial_filter: np.ndarray | None = None,
     lockstep: bool = False,
+    agree: Callable[[bool], bool] | None = None,
 ) -> list[LQSSolution]:
     """Solve several LQS problems of one structure together (see :func:`solve_lqs`).
 
@@ -320,6 +322,11 @@ def solve_lqs_batch(
         of iterations from the same start. Finite differences across the batch then see a smooth
         function of the problems' data: stopping each problem on its own adds a jump of the
         size of the tolerance, which a small difference step magnifies.
+    agree : callable, optional
+        With ``lockstep``, for a batch split over several calls (e.g. in two processes):
+        ``agree(done)`` is told whether this call's problems have all met the criterion, after
+        every iteration, and returns whether every call's have. The split batch then iterates as
+        the whole batch would.
 
     Returns
     -------
@@ -354,7 +361,7 @@ def solve_lqs_batch(
                 rtol * np.abs(cost_new), atol
             )
             if lockstep:
-                done[:] = done.all()
+                done[:] = done.all() if agree is None else agree(bool(done.all()))
         history.append(cost)
         if done.all():
             break
