@@ -14,7 +14,6 @@ Scores are stored for a reader's convenience but recomputed from the raw answers
 a file cannot carry a score its answers do not give.
 """
 
-import datetime as dt
 import json
 import os
 import re
@@ -26,7 +25,7 @@ from typing import Any
 from hvroc_ros import __version__
 from hvroc_ros.core.exceptions import HvrocError
 from hvroc_ros.io.files import FileError, private_dir, write_json
-from hvroc_ros.io.session_layout import validate_pseudonym
+from hvroc_ros.io.session_layout import utc_now, validate_pseudonym
 from hvroc_ros.study.questionnaires import (
     Questionnaire,
     QuestionnaireError,
@@ -85,11 +84,6 @@ class ConditionAnswers:
         for response in self.responses:
             merged.update(response.scores)
         return merged
-
-
-def utc_now() -> str:
-    """Return the current UTC time as ISO 8601 with second resolution (``...Z``)."""
-    return dt.datetime.now(dt.UTC).isoformat(timespec='seconds').replace('+00:00', 'Z')
 
 
 def _check_condition(condition: str) -> str:

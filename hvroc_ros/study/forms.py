@@ -8,12 +8,12 @@ the answers are returned only when every questionnaire is complete (and then wri
 from collections.abc import Callable, Sequence
 from typing import TextIO
 
+from hvroc_ros.io.session_layout import utc_now
 from hvroc_ros.study.answers import (
     ConditionAnswers,
     QuestionnaireResponse,
     check_labels,
     make_response,
-    utc_now,
 )
 from hvroc_ros.study.questionnaires import (
     QUESTIONNAIRES,

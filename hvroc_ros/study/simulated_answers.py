@@ -8,7 +8,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hvroc_ros.study.answers import ConditionAnswers, check_labels, make_response, utc_now
+from hvroc_ros.io.session_layout import utc_now
+from hvroc_ros.study.answers import ConditionAnswers, check_labels, make_response
 from hvroc_ros.study.questionnaires import QUESTIONNAIRES, Questionnaire
 
 
