@@ -124,7 +124,7 @@ def measure(plan: Plan, root: Path) -> dict:
     )
     figures['study_wait'] = study_wait_s(root / 'study' / 'sub-P01' / 'study.json')
     say(f'study {figures["commands"]["study"]:.1f} s, the participant waited '
-        f'{figures["study_wait"]:.0f} s')
+        f'{figures["study_wait"]:.1f} s')
     if plan.cohort is not None:
         participants, reaches, workers = plan.cohort
         figures['cohort'] = cohort_s(root / 'cohort', participants, reaches, 'sampled', workers)
@@ -135,7 +135,7 @@ def measure(plan: Plan, root: Path) -> dict:
 
 
 def study_wait_s(state_file: Path) -> float:
-    """The participant's wait in a study's own record, as its report gives it (to the second)."""
+    """The participant's wait in a study's own record, as its report gives it."""
     wait = participant_wait_s(json.loads(state_file.read_text())['steps'])
     if wait is None:
         raise RuntimeError(f'{state_file} does not time the human-only and the first block')
@@ -302,7 +302,7 @@ class Page:
             'block and the first assisted block is the identification and both syntheses side '
             'by side, as the study runs them; the goal is at most 10 baseline loops. The main '
             "job's study (under Commands) records the same wait with its reading of the bag, "
-            'its files and its start of the next block, to the second.',
+            'its files and its start of the next block.',
             '',
             *table(('Figure', 'Value', 'Baseline loops', 'Evaluations', 'Per evaluation'), [
                 *((f'Synthesis {variant} ({f["workers"]} worker)', value_s(f['seconds']),
@@ -313,7 +313,7 @@ class Page:
                  value_s(together['seconds']), self.loops(together['seconds']),
                  sum(together['evaluations'].values()), ''),
                 ("The participant's wait", value_s(wait_s), self.loops(wait_s), '', ''),
-                ("The wait in the main job's study.json (to the second)",
+                ("The wait in the main job's study.json",
                  value_s(self.figures['study_wait']), self.loops(self.figures['study_wait']),
                  '', ''),
             ]),

@@ -61,9 +61,13 @@ class LayoutError(HvrocError, ValueError):
     """A label, index or directory of the study layout is invalid or would be overwritten."""
 
 
-def utc_now() -> str:
-    """Return the time now in UTC, ISO 8601 to the second (``2026-01-31T09:00:00Z``)."""
-    return dt.datetime.now(dt.UTC).isoformat(timespec='seconds').replace('+00:00', 'Z')
+def utc_now(timespec: str = 'seconds') -> str:
+    """Return the time now in UTC, ISO 8601 (``2026-01-31T09:00:00Z``).
+
+    ``timespec`` as in :meth:`datetime.datetime.isoformat`: ``'milliseconds'`` for times that
+    durations of a few seconds are taken from.
+    """
+    return dt.datetime.now(dt.UTC).isoformat(timespec=timespec).replace('+00:00', 'Z')
 
 
 def _looks_like_date(digits: str) -> bool:

@@ -517,12 +517,13 @@ class Study:
             for name in todo:
                 if steps.get(name, {}).get('started'):
                     self.say(f'{name}: was interrupted; doing it again')
-            start_time = utc_now()
+            # To the millisecond: the participant's wait between the blocks is a few seconds.
+            start_time = utc_now('milliseconds')
             for name in todo:
                 steps[name] = {'started': True, 'start_time': start_time}
             self._save()
             outputs = action(todo)
-            end_time = utc_now()
+            end_time = utc_now('milliseconds')
             for name in todo:
                 steps[name] = {'started': True, 'done': True, **outputs[name],
                                'start_time': start_time, 'end_time': end_time}

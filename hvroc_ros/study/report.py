@@ -310,11 +310,11 @@ def _steps_html(steps: Mapping[str, Mapping[str, Any]]) -> str:
         return ''
     rows = ''.join(
         f'<tr><th>{_e(name)}</th><td>{_e(step["start_time"])}</td><td>{_e(step["end_time"])}'
-        f'</td><td>{_seconds_between(step["start_time"], step["end_time"]):.0f} s</td></tr>'
+        f'</td><td>{_seconds_between(step["start_time"], step["end_time"]):.1f} s</td></tr>'
         for name, step in timed.items()
     )
     wait = participant_wait_s(steps)
-    said = ('' if wait is None else f'<p id="wait">The participant waited {wait:.0f} s between '
+    said = ('' if wait is None else f'<p id="wait">The participant waited {wait:.1f} s between '
             'the human-only block and the first assisted block.</p>')
     head = '<tr><th>step</th><th>start (UTC)</th><th>end (UTC)</th><th>duration</th></tr>'
     return f'<h2>Study steps</h2>{said}<table id="steps">{head}{rows}</table>'

@@ -7,6 +7,7 @@ identification, the synthesis, the questionnaires and the report.
 import hashlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -71,14 +72,17 @@ def test_study_completes_with_every_output(finished_study):
         assert not info.needs_repair and info.message_count > 1000
     assert os.stat(root).st_mode & 0o777 == 0o700
     # Every step is timed, and the report says how long the participant waited between the
-    # human-only block's end and the first assisted block's start (UTC, to the second).
+    # human-only block's end and the first assisted block's start (UTC, to the millisecond: the
+    # wait is a few seconds).
     times = [(steps[name]['start_time'], steps[name]['end_time']) for name in steps]
+    stamp = re.compile(r'\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}Z')
+    assert all(stamp.fullmatch(value) for pair in times for value in pair), times
     assert all(start <= end for start, end in times)
     assert [start for start, _ in times] == sorted(start for start, _ in times)
     waited = (datetime.fromisoformat(steps['block_1']['start_time'])
               - datetime.fromisoformat(steps['human_block']['end_time'])).total_seconds()
     html = Path(steps['report']['report']).read_text()
-    assert f'The participant waited {waited:.0f} s between' in html
+    assert f'The participant waited {waited:.1f} s between' in html
     assert 'the participant waited' in printed
     # The study refreshed the dataset-level files at the root.
     table = (out / 'participants.tsv').read_text().splitlines()
