@@ -115,22 +115,25 @@ class ForkedCall:
         self._result: Any = None
 
     def _receive(self) -> tuple[str, Any]:
-        """Return the call's next message that is not progress; raise the call's error."""
-        while True:
-            try:
-                kind, payload = self._connection.recv()
-            except EOFError:
-                raise RuntimeError('a forked process ended without its result') from None
-            if kind == 'error':
-                raise payload
-            if kind != 'message':
-                return kind, payload
-            if self._on_message is not None:
-                self._on_message(payload)
+        """Return the call's next message; raise the call's error."""
+        try:
+            kind, payload = self._connection.recv()
+        except EOFError:
+            raise RuntimeError('a forked process ended without its result') from None
+        if kind == 'error':
+            raise payload
+        return kind, payload
+
+    def _told(self, payload: Any) -> None:
+        if self._on_message is not None:
+            self._on_message(payload)
 
     def _take(self) -> None:
+        """Take one message: progress, a request to serve, or the result."""
         kind, payload = self._receive()
-        if kind == 'request':
+        if kind == 'message':
+            self._told(payload)
+        elif kind == 'request':
             self._send(('answer', self._serve(payload, self._exchange)))
         elif kind == 'result':
             self._done, self._result = True, payload
@@ -145,10 +148,13 @@ class ForkedCall:
 
     def _exchange(self, value: Any) -> Any:
         self._send(('exchange', value))
-        kind, payload = self._receive()
-        if kind != 'exchange':
-            raise RuntimeError(f'a forked call sent {kind!r} in the middle of an exchange')
-        return payload
+        while True:
+            kind, payload = self._receive()
+            if kind == 'exchange':
+                return payload
+            if kind != 'message':
+                raise RuntimeError(f'a forked call sent {kind!r} in the middle of an exchange')
+            self._told(payload)
 
     def poll(self, on_message: Callable[[Any], None] | None = None) -> bool:
         """Take the messages sent so far, without waiting; return whether the result is in."""

@@ -117,3 +117,27 @@ def test_a_call_that_ended_before_its_caller_waits_still_gives_its_result():
         while multiprocessing.active_children() and time.monotonic() < deadline:
             time.sleep(0.01)
         assert call.result() == 'done'
+
+
+def _tells_then_waits_for_its_caller(parent: Parent) -> str:
+    parent.tell('started')
+    deadline = time.monotonic() + 30.0
+    while not parent.helping():
+        if time.monotonic() > deadline:
+            raise TimeoutError('the caller never came to wait for the result')
+        time.sleep(0.01)
+    return 'done'
+
+
+def test_poll_takes_the_messages_so_far_and_does_not_wait_for_the_result():
+    # The synthesis polls its forked share's progress between its own steps: a poll that waited
+    # for the result would run the two shares one after the other. This call ends only once the
+    # caller waits in result(), so a poll that waited would fail on the call's timeout.
+    told = []
+    with ForkedCall(_tells_then_waits_for_its_caller,
+                    serve=lambda request, exchange: None) as call:
+        while not told:
+            assert not call.poll(told.append)
+            time.sleep(0.01)
+        assert told == ['started']
+        assert call.result() == 'done'
