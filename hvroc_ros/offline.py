@@ -4,6 +4,7 @@ Each step reads its inputs from files and writes its outputs atomically, so that
 between any two steps and resume: bags -> identified subject file, subject file -> gains file.
 """
 
+import importlib
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -44,6 +45,17 @@ def _bag_hashes(bags: list[Path]) -> dict[str, str]:
     return {
         str(mcap): sha256_file(mcap) for bag in bags for mcap in sorted(Path(bag).glob('*.mcap'))
     }
+
+
+def load_wait_libraries() -> None:
+    """Import the libraries that the identification and the synthesis load on first use.
+
+    The command line starts without scipy.linalg, scipy.optimize and threadpoolctl. A study
+    imports them before its human-only block, so that the participant does not wait for the
+    imports between the blocks, and the synthesis's forked process inherits them.
+    """
+    for name in ('scipy.linalg', 'scipy.optimize', 'threadpoolctl'):
+        importlib.import_module(name)
 
 
 def identification_steps(settings: IdentificationSettings | None = None) -> int:

@@ -130,3 +130,22 @@ def test_gains_for_another_subject_are_refused(low_gains, tmp_path):
     result = hvroc('simulate', '--subject', str(path), '--gains', str(low_gains), check=False)
     assert result.returncode != 0
     assert 'gains were made for another subject model (subject hash' in result.stderr
+
+
+def test_a_study_loads_the_waits_libraries_that_its_command_line_starts_without():
+    # The identification and the synthesis load scipy.linalg and scipy.optimize on first use; a
+    # study loads them before its human-only block, or the participant would wait for the
+    # imports between the blocks.
+    libraries = ('scipy.linalg', 'scipy.optimize', 'threadpoolctl')
+    code = (
+        'import sys\n'
+        'import hvroc_ros.cli, hvroc_ros.study.procedure\n'
+        'from hvroc_ros.offline import load_wait_libraries\n'
+        f'libraries = {libraries!r}\n'
+        'print(*[name in sys.modules for name in libraries])\n'
+        'load_wait_libraries()\n'
+        'print(*[name in sys.modules for name in libraries])\n'
+    )
+    printed = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                             check=True).stdout.splitlines()
+    assert printed == ['False False False', 'True True True']

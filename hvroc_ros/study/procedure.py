@@ -61,6 +61,7 @@ from hvroc_ros.offline import (
     PAPER_TRANSITION,
     identification_steps,
     identify_from_bags,
+    load_wait_libraries,
     plot_identification,
     predicted_peak_ratios,
     synthesis_steps,
@@ -734,6 +735,8 @@ class Study:
         opens with its instructions.
         """
         order = self.state['order']
+        if not self.state['steps'].get('block_1', {}).get('done'):
+            load_wait_libraries()
         self._preflight()
         self._step('human_block', lambda: self._block(HUMAN_SESSION, 'human', None))
         syntheses = [f'synthesis_{variability}' for variability in ASSISTED]
