@@ -44,6 +44,7 @@ from hvroc_ros.commands._args import Parser, output_file
 from hvroc_ros.core.human import solve_human
 from hvroc_ros.io.paths import config_file
 from hvroc_ros.io.subject_file import load_subject
+from hvroc_ros.offline import load_wait_libraries
 from hvroc_ros.study.report import participant_wait_s
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -84,6 +85,8 @@ def measure(plan: Plan, root: Path) -> dict:
     """Run every benchmark of ``plan`` (bags and study folders under ``root``); the figures."""
     figures: dict = {'baseline_before': python_loop_s()}
     say(f'baseline {figures["baseline_before"]:.2f} s')
+    # As a study does before its human-only block: no figure below pays for an import.
+    load_wait_libraries()
     paper = load_subject(config_file('subject_paper.yaml')).subject
     figures['lqs'] = lqs_figures(paper, plan.lqs_repeats, max(1, plan.lqs_repeats // 4))
     figures['batched'] = {
