@@ -73,7 +73,13 @@ def read_independently(bag: Path) -> tuple[int, int, int]:
 @pytest.mark.slow
 @pytest.mark.parametrize('node', [*NODES, HOST])
 def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_path, node):
-    session, logs = stepping_session(tmp_path, TRIALS, '--lockstep')
+    # A kill of the recorder loses the chunk in progress, up to flush_interval of states. At the
+    # shipped 0.5 s a fast machine steps all KILL_AT states inside the first chunk; flushed
+    # often, the bag keeps all but the last few at any stepping speed.
+    params = tmp_path / 'often_flushed.yaml'
+    params.write_text('/**/recorder:\n  ros__parameters:\n    flush_interval: 0.05\n')
+    session, logs = stepping_session(tmp_path / 'data', TRIALS, '--lockstep', '--params-file',
+                                     str(params))
     run_dir = logs.parent
     # Well into stepping, by the sim's own count rather than by the clock: a slow machine steps
     # fewer states per second, and a killed recorder's bag keeps only its complete chunks.
