@@ -228,12 +228,15 @@ class _Model:
 
     def trajectory_rows(
         self, thetas: np.ndarray, initial_filter: np.ndarray | None, rtol: float,
-        lockstep: bool, agree: Callable[[bool], bool] | None = None,
+        lockstep: bool, exchange: Callable[[Any], Any] | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return the filter gains, mean and covariance across time of rows (:meth:`trajectory`).
 
+        ``exchange`` trades with the process that solves the batch's other rows (Parent.exchange
+        on one side, the served request's on the other), so that both halves stop together.
         Changes nothing here: what the partner runs for a forked process's batch.
         """
+        agree = None if exchange is None else lambda done: bool(exchange(done)) and done
         gains, systems, moments = self._rows(thetas, initial_filter, rtol, lockstep, agree)
         mean = np.stack([m.mean[:, self.columns] for m in moments])
         return gains, mean, cross_covariance_batch(systems, moments, self.columns)
@@ -305,12 +308,9 @@ class _Model:
             self.partner.request(
                 ('trajectory', thetas[half:], None if warm is None else warm[half:], rtol)
             )
-
-            def agree(done: bool) -> bool:
-                return bool(self.partner.exchange(done)) and done
-
             first = self.trajectory_rows(
-                thetas[:half], None if warm is None else warm[:half], rtol, True, agree
+                thetas[:half], None if warm is None else warm[:half], rtol, True,
+                self.partner.exchange,
             )
             gains, mean, cov = (
                 np.concatenate(pair) for pair in zip(first, self.partner.answer(), strict=True)
@@ -491,9 +491,7 @@ class _TrajectoryLikelihood:
         kind, *arguments = request
         if kind == 'trajectory':
             thetas, initial_filter, rtol = arguments
-            return self.model.trajectory_rows(
-                thetas, initial_filter, rtol, True, lambda done: bool(exchange(done)) and done
-            )
+            return self.model.trajectory_rows(thetas, initial_filter, rtol, True, exchange)
         linearised, half = arguments
         return self.score_share(linearised, slice(half, None))
 

@@ -735,12 +735,12 @@ class Study:
         opens with its instructions.
         """
         order = self.state['order']
-        if not self.state['steps'].get('block_1', {}).get('done'):
+        waiting = not self.state['steps'].get('block_1', {}).get('done')
+        if waiting:
             load_wait_libraries()
         self._preflight()
         self._step('human_block', lambda: self._block(HUMAN_SESSION, 'human', None))
         syntheses = [f'synthesis_{variability}' for variability in ASSISTED]
-        waiting = not self.state['steps'].get('block_1', {}).get('done')
         if waiting:
             self.say('the participant waits: identification and synthesis')
         waited = time.monotonic()

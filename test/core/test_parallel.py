@@ -34,13 +34,18 @@ def _likelihood(n_trials: int) -> tuple[_TrajectoryLikelihood, np.ndarray]:
     return likelihood, theta
 
 
-def _once_helped(parent: Parent, likelihood: _TrajectoryLikelihood, theta: np.ndarray) -> tuple:
-    """In the forked copy: wait for the caller's help, then take derivatives and scores."""
-    deadline = time.monotonic() + 60.0
+def _wait_for_the_caller(parent: Parent) -> None:
+    """In the forked call: wait until the caller waits in result() and takes requests."""
+    deadline = time.monotonic() + 30.0
     while not parent.helping():
         if time.monotonic() > deadline:
-            raise TimeoutError('the caller never came to help')
+            raise TimeoutError('the caller never came to wait for the result')
         time.sleep(0.01)
+
+
+def _once_helped(parent: Parent, likelihood: _TrajectoryLikelihood, theta: np.ndarray) -> tuple:
+    """In the forked copy: wait for the caller's help, then take derivatives and scores."""
+    _wait_for_the_caller(parent)
     likelihood.model.partner = parent
     value, gradient, information = likelihood.derivatives(theta)
     return (value, gradient, information, likelihood.score_covariance(theta),
@@ -76,8 +81,7 @@ def test_a_batch_and_the_scores_shared_with_the_waiting_caller_give_the_bits_of_
 
 
 def _fails_after_asking(parent: Parent) -> None:
-    while not parent.helping():
-        time.sleep(0.01)
+    _wait_for_the_caller(parent)
     parent.request('work')
     raise ValueError('the forked call failed in the middle of shared work')
 
@@ -121,11 +125,7 @@ def test_a_call_that_ended_before_its_caller_waits_still_gives_its_result():
 
 def _tells_then_waits_for_its_caller(parent: Parent) -> str:
     parent.tell('started')
-    deadline = time.monotonic() + 30.0
-    while not parent.helping():
-        if time.monotonic() > deadline:
-            raise TimeoutError('the caller never came to wait for the result')
-        time.sleep(0.01)
+    _wait_for_the_caller(parent)
     return 'done'
 
 

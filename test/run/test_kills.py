@@ -39,6 +39,16 @@ SUMMARY = re.compile(
 )
 
 
+def node_parameters(path: Path, node: str, **values: float) -> str:
+    """Write a params file that sets ``values`` of ``node``; return its path for --params-file.
+
+    It belongs beside the session's data folder, not in it.
+    """
+    lines = ''.join(f'    {key}: {value}\n' for key, value in values.items())
+    path.write_text(f'/**/{node}:\n  ros__parameters:\n{lines}')
+    return str(path)
+
+
 def hvroc(*argv: str, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, '-m', 'hvroc_ros.cli', *argv], capture_output=True,
                           text=True, timeout=120, **kwargs)
@@ -76,10 +86,9 @@ def test_sigkill_of_a_node_ends_the_run_interrupted_with_the_bags_counts(tmp_pat
     # A kill of the recorder loses the chunk in progress, up to flush_interval of states. At the
     # shipped 0.5 s a fast machine steps all KILL_AT states inside the first chunk; flushed
     # often, the bag keeps all but the last few at any stepping speed.
-    params = tmp_path / 'often_flushed.yaml'
-    params.write_text('/**/recorder:\n  ros__parameters:\n    flush_interval: 0.05\n')
+    params = node_parameters(tmp_path / 'often_flushed.yaml', 'recorder', flush_interval=0.05)
     session, logs = stepping_session(tmp_path / 'data', TRIALS, '--lockstep', '--params-file',
-                                     str(params))
+                                     params)
     run_dir = logs.parent
     # Well into stepping, by the sim's own count rather than by the clock: a slow machine steps
     # fewer states per second, and a killed recorder's bag keeps only its complete chunks.
@@ -163,10 +172,8 @@ def test_last_states_never_acknowledged_count_as_an_error_in_the_report_and_the_
     # The report is written before that wait; the error it may end with must still reach the
     # report and the final status, which the console shows. The wait is shortened: its length
     # is not under test, only what follows when it runs out.
-    params = tmp_path / 'short_ack.yaml'
-    params.write_text('/**/mass_damper_sim:\n  ros__parameters:\n    ack_timeout: 1.0\n')
-    session, logs = stepping_session(tmp_path / 'data', 2, '--realtime', '--params-file',
-                                     str(params))
+    params = node_parameters(tmp_path / 'short_ack.yaml', 'mass_damper_sim', ack_timeout=1.0)
+    session, logs = stepping_session(tmp_path / 'data', 2, '--realtime', '--params-file', params)
     sim_log = logs / 'mass_damper_sim.log'
     pids = node_processes(logs)
     assert session.poll() is None and 'recorder' in pids, pids
